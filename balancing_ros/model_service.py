@@ -1,0 +1,233 @@
+"""Batch evaluation and description of the models, as the model node serves them (no ROS).
+
+Requests arrive as flat arrays (the shape ROS messages carry); replies are plain dataclasses
+with ``success`` and ``message``. Nothing a request contains can raise out of this module: a
+malformed request gives ``success=False`` and a message that says what was wrong.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from balancing_ros.models import MODELS, BalancingModel, ModelInputError, get_model
+
+APR20_CASES = (1, 2, 3)
+PUMA560_CASES = (0,)
+
+DEFAULT_MAX_DESIGNS = 100_000
+DEFAULT_MAX_LOAD_VALUES = 20_000_000
+
+
+@dataclass(frozen=True)
+class ModelSettings:
+    """Settings the model node's parameters give to the models.
+
+    apr20_grid: 0 for the paper's 4 workspace corners, n >= 2 for an n x n grid.
+    puma560_step_deg: grid step of both joint angles in degrees.
+    *_params: overrides of the fixed parameters (field name -> value, SI units).
+    max_designs: largest batch accepted; max_load_values: largest number of per-point load
+    values (designs x points x components) returned in one reply.
+    """
+
+    apr20_grid: int = 0
+    apr20_constraints: str = "deflection"
+    puma560_step_deg: float = 20.0
+    puma560_variant: str = "exact"
+    apr20_params: Mapping[str, float] = field(default_factory=dict)
+    puma560_params: Mapping[str, float] = field(default_factory=dict)
+    max_designs: int = DEFAULT_MAX_DESIGNS
+    max_load_values: int = DEFAULT_MAX_LOAD_VALUES
+
+
+@dataclass
+class EvaluationReply:
+    """Reply to an evaluation request; arrays are flat, row-major."""
+
+    success: bool
+    message: str
+    n_designs: int = 0
+    n_objectives: int = 0
+    objectives: list[float] = field(default_factory=list)
+    objective_names: list[str] = field(default_factory=list)
+    violations: list[float] = field(default_factory=list)
+    loads: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    loads_shape: list[int] = field(default_factory=list)
+    load_names: list[str] = field(default_factory=list)
+
+
+@dataclass
+class DescriptionReply:
+    """Reply to a describe request."""
+
+    success: bool
+    message: str
+    variable_names: list[str] = field(default_factory=list)
+    units: list[str] = field(default_factory=list)
+    lower_bounds: list[float] = field(default_factory=list)
+    upper_bounds: list[float] = field(default_factory=list)
+    objective_names: list[str] = field(default_factory=list)
+    load_names: list[str] = field(default_factory=list)
+    n_points: int = 0
+    fixed_parameter_names: list[str] = field(default_factory=list)
+    fixed_parameter_values: list[float] = field(default_factory=list)
+
+
+def params_type(model_name: str) -> type:
+    """The frozen dataclass of a model's fixed parameters."""
+    if model_name == "apr20":
+        from balancing_ros.models.apr20 import APR20Params
+
+        return APR20Params
+    if model_name == "puma560":
+        from balancing_ros.models.puma560 import PUMA560Params
+
+        return PUMA560Params
+    raise ModelInputError(f"unknown model {model_name!r}; known models: {', '.join(MODELS)}")
+
+
+def model_kwargs(settings: ModelSettings, model_name: str, case_id: int) -> dict[str, object]:
+    """Keyword arguments of ``get_model`` for a model, case and node settings."""
+    if model_name == "apr20":
+        if case_id not in APR20_CASES:
+            raise ModelInputError(f"apr20 has cases 1, 2 and 3, got case_id {case_id}")
+        params = params_type("apr20")(**settings.apr20_params)
+        return {
+            "case": case_id,
+            "grid": settings.apr20_grid or None,
+            "constraints": settings.apr20_constraints,
+            "params": params,
+        }
+    if model_name == "puma560":
+        if case_id not in PUMA560_CASES:
+            raise ModelInputError(f"puma560 has no cases: case_id must be 0, got {case_id}")
+        params = params_type("puma560")(**settings.puma560_params)
+        return {
+            "step_deg": settings.puma560_step_deg,
+            "variant": settings.puma560_variant,
+            "params": params,
+        }
+    raise ModelInputError(f"unknown model {model_name!r}; known models: {', '.join(MODELS)}")
+
+
+def build_model(settings: ModelSettings, model_name: str, case_id: int) -> BalancingModel:
+    """Build the model a request names, with the node's settings; raises ModelInputError."""
+    try:
+        return get_model(model_name, **model_kwargs(settings, model_name, case_id))
+    except TypeError as exc:
+        raise ModelInputError(f"invalid settings for {model_name!r}: {exc}") from None
+
+
+class ModelService:
+    """Builds models on first use and answers evaluation and description requests."""
+
+    def __init__(self, settings: ModelSettings | None = None) -> None:
+        self._settings = settings or ModelSettings()
+        self._models: dict[tuple[str, int], BalancingModel] = {}
+
+    @property
+    def settings(self) -> ModelSettings:
+        return self._settings
+
+    def configure(self, settings: ModelSettings) -> None:
+        """Replace the settings after checking that every model builds with them.
+
+        Raises ModelInputError (and keeps the old settings) when one does not.
+        """
+        for name, cases in (("apr20", APR20_CASES), ("puma560", PUMA560_CASES)):
+            build_model(settings, name, cases[0])
+        self._settings = settings
+        self._models.clear()
+
+    def model(self, model_name: str, case_id: int) -> BalancingModel:
+        key = (model_name, int(case_id))
+        if key not in self._models:
+            self._models[key] = build_model(self._settings, model_name, int(case_id))
+        return self._models[key]
+
+    def describe(self, model_name: str, case_id: int) -> DescriptionReply:
+        try:
+            model = self.model(model_name, case_id)
+        except ModelInputError as exc:
+            return DescriptionReply(False, str(exc))
+        fixed = model.fixed_parameters()
+        return DescriptionReply(
+            success=True,
+            message="",
+            variable_names=list(model.variable_names),
+            units=list(model.units),
+            lower_bounds=[float(v) for v in model.lower_bounds],
+            upper_bounds=[float(v) for v in model.upper_bounds],
+            objective_names=list(model.objective_names),
+            load_names=list(model.load_names),
+            n_points=int(model.n_points),
+            fixed_parameter_names=list(fixed),
+            fixed_parameter_values=[float(v) for v in fixed.values()],
+        )
+
+    def evaluate(
+        self,
+        model_name: str,
+        case_id: int,
+        n_variables: int,
+        designs: Sequence[float] | np.ndarray,
+        return_loads: bool = False,
+    ) -> EvaluationReply:
+        """Evaluate a flat row-major batch of designs."""
+        try:
+            model = self.model(model_name, case_id)
+            matrix = self._designs_matrix(model, n_variables, designs)
+            if return_loads:
+                values = matrix.shape[0] * model.n_points * len(model.load_names)
+                if values > self._settings.max_load_values:
+                    raise ModelInputError(
+                        f"per-point loads for {matrix.shape[0]} designs would be {values} values, "
+                        f"above the limit of {self._settings.max_load_values}; ask for loads on at "
+                        f"most {self._settings.max_load_values // (model.n_points * len(model.load_names))} "
+                        "designs per request"
+                    )
+            result = model.evaluate(matrix, return_loads=return_loads)
+        except ModelInputError as exc:
+            return EvaluationReply(False, str(exc))
+        except (ValueError, FloatingPointError, MemoryError) as exc:
+            return EvaluationReply(False, f"evaluation failed: {type(exc).__name__}: {exc}")
+        reply = EvaluationReply(
+            success=True,
+            message="",
+            n_designs=matrix.shape[0],
+            n_objectives=model.n_objectives,
+            objectives=result.objectives.ravel().tolist(),
+            objective_names=list(model.objective_names),
+            violations=result.violations.tolist(),
+            load_names=list(model.load_names),
+        )
+        if return_loads and result.loads is not None:
+            reply.loads = np.ascontiguousarray(result.loads, dtype=np.float64).ravel()
+            reply.loads_shape = [int(s) for s in result.loads.shape]
+        return reply
+
+    def _designs_matrix(
+        self, model: BalancingModel, n_variables: int, designs: Sequence[float] | np.ndarray
+    ) -> np.ndarray:
+        flat = np.asarray(designs, dtype=np.float64).ravel()
+        if n_variables != model.n_variables:
+            raise ModelInputError(
+                f"n_variables is {n_variables}, but model {model.name!r} has "
+                f"{model.n_variables} design variables ({', '.join(model.variable_names)})"
+            )
+        if flat.size == 0:
+            raise ModelInputError("designs is empty: send at least one design")
+        if flat.size % n_variables:
+            raise ModelInputError(
+                f"designs has {flat.size} values, not a multiple of n_variables = {n_variables}"
+            )
+        n = flat.size // n_variables
+        if n > self._settings.max_designs:
+            raise ModelInputError(
+                f"{n} designs in one request exceed the limit of {self._settings.max_designs}; "
+                "split the batch"
+            )
+        return model.validate(flat.reshape(n, n_variables))
+

@@ -1,0 +1,104 @@
+"""Common shape of the balancing models: designs in, objectives, violations and loads out."""
+
+from __future__ import annotations
+
+import dataclasses
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class ModelInputError(ValueError):
+    """Raised when designs or settings given to a model are malformed."""
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Result of evaluating a population.
+
+    objectives: (n, n_objectives); violations: (n,), total constraint violation, 0 when
+    feasible; loads: (n, n_points, n_components) per-point loads, or None when not asked for.
+    """
+
+    objectives: np.ndarray
+    violations: np.ndarray
+    loads: np.ndarray | None = None
+
+
+class BalancingModel(ABC):
+    """A balancing design problem evaluated on whole populations.
+
+    Subclasses set the class attributes and implement ``_evaluate``.
+    """
+
+    name: str
+    variable_names: tuple[str, ...]
+    units: tuple[str, ...]
+    objective_names: tuple[str, ...]
+    load_names: tuple[str, ...]
+    lower_bounds: np.ndarray
+    upper_bounds: np.ndarray
+
+    @property
+    def n_variables(self) -> int:
+        return len(self.variable_names)
+
+    @property
+    def n_objectives(self) -> int:
+        return len(self.objective_names)
+
+    @property
+    @abstractmethod
+    def n_points(self) -> int:
+        """Number of per-point load rows returned for one design."""
+
+    @abstractmethod
+    def fixed_parameters(self) -> dict[str, float]:
+        """The fixed (non-design) parameters as a flat name -> value mapping, SI units."""
+
+    @abstractmethod
+    def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
+        """Evaluate validated designs of shape (n, n_variables)."""
+
+    def validate(self, designs: object) -> np.ndarray:
+        """Return designs as a float64 array of shape (n, n_variables), or raise ModelInputError."""
+        try:
+            array = np.asarray(designs, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ModelInputError(f"designs must be numeric: {exc}") from None
+        if array.ndim == 1 and array.size == self.n_variables:
+            array = array.reshape(1, -1)
+        if array.ndim != 2 or array.shape[1] != self.n_variables:
+            raise ModelInputError(
+                f"designs must have shape (n, {self.n_variables}) for model {self.name!r}, "
+                f"got {array.shape}"
+            )
+        if array.shape[0] == 0:
+            raise ModelInputError("designs is empty: at least one design is needed")
+        if not np.all(np.isfinite(array)):
+            bad = np.argwhere(~np.isfinite(array))[0]
+            raise ModelInputError(
+                f"designs must be finite: design {bad[0]}, variable "
+                f"{self.variable_names[bad[1]]!r} is {array[bad[0], bad[1]]}"
+            )
+        return array
+
+    def evaluate(self, designs: object, return_loads: bool = False) -> Evaluation:
+        """Evaluate a population.
+
+        designs: (n, n_variables) array-like (a single design of length n_variables is taken
+        as n = 1). Returns an ``Evaluation``; loads only when ``return_loads`` is true.
+        """
+        return self._evaluate(self.validate(designs), return_loads)
+
+    def bounds_violation(self, designs: np.ndarray) -> np.ndarray:
+        """Sum over variables of the distance outside [lower, upper], shape (n,)."""
+        below = np.maximum(self.lower_bounds - designs, 0.0)
+        above = np.maximum(designs - self.upper_bounds, 0.0)
+        return (below + above).sum(axis=1)
+
+
+def parameters_as_dict(params: object) -> dict[str, float]:
+    """Flatten a frozen dataclass of scalar parameters to name -> float."""
+    return {f.name: float(getattr(params, f.name)) for f in dataclasses.fields(params)}

@@ -1,0 +1,49 @@
+"""Entry-point plumbing shared by the nodes: init, spin, clean shutdown on SIGINT/SIGTERM."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+
+import rclpy
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+
+def run_node(
+    make_node: Callable[[], Node],
+    args: Sequence[str] | None = None,
+    executor: Executor | None = None,
+) -> int:
+    """Create a node, spin it until SIGINT/SIGTERM, destroy it; return the exit code.
+
+    A clean shutdown by signal exits with 0; errors while building the node exit with 2 after
+    printing the reason.
+    """
+    rclpy.init(args=list(args) if args is not None else sys.argv)
+    node = None
+    try:
+        node = make_node()
+        executor = executor or SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except StartupError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        if executor is not None:
+            executor.shutdown()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
+
+
+class StartupError(RuntimeError):
+    """A node cannot start with the parameters it was given."""

@@ -1,0 +1,33 @@
+"""balancing_ros: ROS 2 optimisation service for the balancing design of robot manipulators."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "balancing_ros"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/msg_defs/msg", glob("msg_defs/msg/*.msg")),
+    ],
+    package_data={PACKAGE: ["py.typed"]},
+    install_requires=["setuptools", "numpy", "scipy", "pymoo", "rosbags", "matplotlib", "PyYAML"],
+    extras_require={"test": ["pytest", "hypothesis", "mcap", "pin", "ruff"], "bench": ["mealpy"]},
+    zip_safe=True,
+    maintainer="balancing_ros maintainers",
+    maintainer_email="maintainers@balancing-ros.org",
+    description="Optimisation service for spring and counterweight balancing of robot arms.",
+    license="Apache-2.0",
+    python_requires=">=3.11",
+    entry_points={
+        "console_scripts": [
+            "balancing-model-node = balancing_ros.nodes.model_node:main",
+        ],
+    },
+)

@@ -1,0 +1,158 @@
+"""Fixtures for tests that run real ROS 2 nodes in real processes over DDS.
+
+Every test gets its own ROS_DOMAIN_ID and localhost-only discovery, so tests never see each
+other or other machines.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+
+BIN = Path(sys.executable).parent
+_domains = itertools.cycle(range(1 + os.getpid() % 50, 101))
+
+
+def entry_point(name: str) -> str:
+    """Path of one of the package's console scripts in the running venv."""
+    path = BIN / name
+    if not path.exists():
+        raise FileNotFoundError(f"console script {name} not installed next to {sys.executable}")
+    return str(path)
+
+
+@pytest.fixture
+def ros_domain() -> int:
+    return next(_domains)
+
+
+@pytest.fixture
+def ros_env(ros_domain: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(ros_domain)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+@pytest.fixture
+def ros_context(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> Iterator[object]:
+    """An initialised rclpy context on the test's domain."""
+    import rclpy
+    from rclpy.context import Context
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", ros_env["ROS_DOMAIN_ID"])
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    context = Context()
+    rclpy.init(context=context, domain_id=int(ros_env["ROS_DOMAIN_ID"]))
+    yield context
+    context.try_shutdown()
+
+
+@pytest.fixture
+def make_node(ros_context: object) -> Iterator[Callable[[str], object]]:
+    """Create client nodes in the test's context; destroyed at teardown."""
+    import rclpy
+
+    nodes = []
+
+    def make(name: str) -> object:
+        node = rclpy.create_node(name, context=ros_context)
+        nodes.append(node)
+        return node
+
+    yield make
+    for node in nodes:
+        node.destroy_node()
+
+
+class Processes:
+    """Starts console scripts as processes and stops them at teardown."""
+
+    def __init__(self, env: dict[str, str], logs: Path) -> None:
+        self.env = env
+        self.logs = logs
+        self.started: list[subprocess.Popen] = []
+
+    def start(self, name: str, *args: str, cwd: Path | None = None) -> subprocess.Popen:
+        log = self.logs / f"{name}-{len(self.started)}.log"
+        handle = log.open("w")
+        proc = subprocess.Popen(
+            [entry_point(name), *args],
+            env=self.env,
+            stdout=handle,
+            stderr=subprocess.STDOUT,
+            cwd=cwd,
+        )
+        proc.log_path = log  # type: ignore[attr-defined]
+        self.started.append(proc)
+        return proc
+
+    def stop(self, proc: subprocess.Popen, sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
+        if proc.poll() is None:
+            proc.send_signal(sig)
+            try:
+                proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        return proc.returncode
+
+    def stop_all(self) -> None:
+        for proc in reversed(self.started):
+            self.stop(proc)
+
+
+def log_of(proc: subprocess.Popen) -> str:
+    return Path(proc.log_path).read_text()  # type: ignore[attr-defined]
+
+
+@pytest.fixture
+def processes(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Processes]:
+    procs = Processes(ros_env, tmp_path)
+    yield procs
+    procs.stop_all()
+
+
+def wait_for_service(client: object, proc: subprocess.Popen | None = None, timeout: float = 20.0):
+    """Wait until a service client sees its server; fail early if the server process died."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if client.wait_for_service(timeout_sec=0.2):
+            return
+        if proc is not None and proc.poll() is not None:
+            pytest.fail(f"server exited with {proc.returncode}:\n{log_of(proc)}")
+    pytest.fail(f"service {client.srv_name} not available after {timeout} s")
+
+
+def call(node: object, client: object, request: object, timeout: float = 30.0) -> object:
+    """Call a service and spin the node until the reply arrives."""
+    future = client.call_async(request)
+    spin_until(node, future.done, timeout)
+    if not future.done():
+        pytest.fail(f"no reply from {client.srv_name} within {timeout} s")
+    return future.result()
+
+
+def spin_until(node: object, done: Callable[[], bool], timeout: float) -> bool:
+    """Spin a node (in its own context) until done() is true or the timeout passes."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    deadline = time.monotonic() + timeout
+    try:
+        while not done() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+    return done()
