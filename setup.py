@@ -28,6 +28,9 @@ setup(
     entry_points={
         "console_scripts": [
             "balancing-model-node = balancing_ros.nodes.model_node:main",
+            "balancing-optimizer-node = balancing_ros.nodes.optimizer_node:main",
+            "balancing-launch = balancing_ros.launch:main",
+            "balancing-run = balancing_ros.run_client:main",
         ],
     },
 )

@@ -180,13 +180,13 @@ class ModelService:
             model = self.model(model_name, case_id)
             matrix = self._designs_matrix(model, n_variables, designs)
             if return_loads:
-                values = matrix.shape[0] * model.n_points * len(model.load_names)
-                if values > self._settings.max_load_values:
+                per_design = model.n_points * len(model.load_names)
+                limit = self._settings.max_load_values
+                if matrix.shape[0] * per_design > limit:
                     raise ModelInputError(
-                        f"per-point loads for {matrix.shape[0]} designs would be {values} values, "
-                        f"above the limit of {self._settings.max_load_values}; ask for loads on at "
-                        f"most {self._settings.max_load_values // (model.n_points * len(model.load_names))} "
-                        "designs per request"
+                        f"per-point loads for {matrix.shape[0]} designs would be "
+                        f"{matrix.shape[0] * per_design} values, above the limit of {limit}; ask "
+                        f"for loads on at most {limit // per_design} designs per request"
                     )
             result = model.evaluate(matrix, return_loads=return_loads)
         except ModelInputError as exc:
@@ -230,4 +230,3 @@ class ModelService:
                 "split the batch"
             )
         return model.validate(flat.reshape(n, n_variables))
-

@@ -13,7 +13,7 @@ from rclpy.node import Node
 def run_node(
     make_node: Callable[[], Node],
     args: Sequence[str] | None = None,
-    executor: Executor | None = None,
+    executor_factory: Callable[[], Executor] = SingleThreadedExecutor,
 ) -> int:
     """Create a node, spin it until SIGINT/SIGTERM, destroy it; return the exit code.
 
@@ -22,9 +22,10 @@ def run_node(
     """
     rclpy.init(args=list(args) if args is not None else sys.argv)
     node = None
+    executor = None
     try:
         node = make_node()
-        executor = executor or SingleThreadedExecutor()
+        executor = executor_factory()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

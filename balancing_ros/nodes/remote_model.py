@@ -1,0 +1,160 @@
+"""A model whose evaluations run on one or more model nodes over ``~/evaluate``.
+
+The optimiser node hands this to ``minimize`` like any other model: each population is split
+into contiguous chunks, one per live model node, sent concurrently and stitched back in order,
+so the result is the same as local evaluation. A node that fails or does not answer within the
+timeout is dropped and its chunk re-sent to the others; with none left the run fails.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+from balancing_interfaces.srv import DescribeModel, EvaluateDesigns
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.client import Client
+from rclpy.node import Node
+
+from balancing_ros.models.base import BalancingModel, Evaluation
+from balancing_ros.nodes.conversions import float_array, to_numpy
+
+
+class RemoteEvaluationError(RuntimeError):
+    """No model node could evaluate a batch."""
+
+
+def _wait(future: object, timeout: float) -> bool:
+    done = threading.Event()
+    future.add_done_callback(lambda _: done.set())
+    return done.wait(timeout)
+
+
+class RemoteModel(BalancingModel):
+    """Evaluates on model nodes; metadata comes from the first node's ``~/describe``.
+
+    The node that owns this must be spun by a multi-threaded executor while ``evaluate`` waits
+    (it is called from a worker thread).
+    """
+
+    def __init__(
+        self,
+        node: Node,
+        model_nodes: list[str],
+        model_name: str,
+        case_id: int,
+        timeout: float = 10.0,
+    ) -> None:
+        if not model_nodes:
+            raise ValueError("remote evaluation needs at least one model node name")
+        self.name = model_name
+        self.case_id = case_id
+        self.timeout = timeout
+        self._node = node
+        group = ReentrantCallbackGroup()
+        self._clients: dict[str, Client] = {}
+        self._describers: dict[str, Client] = {}
+        for name in model_nodes:
+            base = name.rstrip("/")
+            self._clients[name] = node.create_client(
+                EvaluateDesigns, f"{base}/evaluate", callback_group=group
+            )
+            self._describers[name] = node.create_client(
+                DescribeModel, f"{base}/describe", callback_group=group
+            )
+        self._live = list(model_nodes)
+        self._describe()
+
+    def close(self) -> None:
+        """Destroy the service clients."""
+        for client in [*self._clients.values(), *self._describers.values()]:
+            self._node.destroy_client(client)
+        self._clients.clear()
+        self._describers.clear()
+
+    def _describe(self) -> None:
+        deadline = time.monotonic() + self.timeout
+        reasons = []
+        for name in list(self._live):
+            client = self._describers[name]
+            if not client.wait_for_service(timeout_sec=max(0.0, deadline - time.monotonic())):
+                reasons.append(f"{name}: no ~/describe service")
+                self._live.remove(name)
+                continue
+            future = client.call_async(DescribeModel.Request(model=self.name, case_id=self.case_id))
+            if not _wait(future, max(0.1, deadline - time.monotonic())):
+                reasons.append(f"{name}: ~/describe timed out")
+                self._live.remove(name)
+                continue
+            reply = future.result()
+            if not reply.success:
+                raise RemoteEvaluationError(f"{name} cannot describe {self.name}: {reply.message}")
+            self.variable_names = tuple(reply.variable_names)
+            self.units = tuple(reply.units)
+            self.objective_names = tuple(reply.objective_names)
+            self.load_names = tuple(reply.load_names)
+            self.lower_bounds = np.asarray(reply.lower_bounds, dtype=np.float64)
+            self.upper_bounds = np.asarray(reply.upper_bounds, dtype=np.float64)
+            self._n_points = int(reply.n_points)
+            self._fixed = dict(
+                zip(reply.fixed_parameter_names, reply.fixed_parameter_values, strict=True)
+            )
+            if self._live:
+                return
+        raise RemoteEvaluationError(
+            f"no model node answered within {self.timeout} s ({'; '.join(reasons)})"
+        )
+
+    @property
+    def n_points(self) -> int:
+        return self._n_points
+
+    def fixed_parameters(self) -> dict[str, float]:
+        return dict(self._fixed)
+
+    def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
+        n = len(designs)
+        objectives = np.empty((n, self.n_objectives))
+        violations = np.empty(n)
+        loads = np.empty((n, self.n_points, len(self.load_names))) if return_loads else None
+        chunks = [rows for rows in np.array_split(np.arange(n), len(self._live)) if len(rows)]
+        failures: list[str] = []
+        while chunks:
+            if not self._live:
+                raise RemoteEvaluationError(
+                    "remote evaluation failed on every model node: " + "; ".join(failures)
+                )
+            names = [self._live[i % len(self._live)] for i in range(len(chunks))]
+            sent = [
+                (name, rows, self._send(name, designs[rows], return_loads))
+                for name, rows in zip(names, chunks, strict=True)
+            ]
+            chunks = []
+            deadline = time.monotonic() + self.timeout
+            for name, rows, future in sent:
+                if not _wait(future, max(0.0, deadline - time.monotonic())):
+                    future.cancel()
+                    failures.append(f"{name} did not answer within {self.timeout} s")
+                    if name in self._live:
+                        self._live.remove(name)
+                    chunks.append(rows)
+                    continue
+                reply = future.result()
+                if not reply.success:
+                    raise RemoteEvaluationError(f"{name} refused the batch: {reply.message}")
+                objectives[rows] = to_numpy(reply.objectives).reshape(len(rows), -1)
+                violations[rows] = to_numpy(reply.violations)
+                if loads is not None:
+                    loads[rows] = to_numpy(reply.loads).reshape(loads[rows].shape)
+        return Evaluation(objectives, violations, loads)
+
+    def _send(self, name: str, designs: np.ndarray, return_loads: bool) -> object:
+        request = EvaluateDesigns.Request(
+            model=self.name,
+            case_id=self.case_id,
+            n_variables=self.n_variables,
+            designs=float_array(designs),
+            return_loads=return_loads,
+        )
+        return self._clients[name].call_async(request)

@@ -1,0 +1,158 @@
+"""One optimisation run: its configuration, its execution, its outcome (no ROS).
+
+The optimiser node, ``balancing-run --in-process`` and the benchmarks all run optimisations
+through ``execute_run``, so a run through ROS and a run in a script do the same work.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+import secrets
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from balancing_ros.model_service import ModelSettings, build_model
+from balancing_ros.models import BalancingModel, ModelInputError
+from balancing_ros.optimizers import GenerationInfo, OptimizeResult, minimize, validate_options
+
+STATUS_SUCCEEDED = "succeeded"
+STATUS_CANCELLED = "cancelled"
+STATUS_FAILED = "failed"
+
+MAX_SEED = 2**63 - 1
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """What to optimise and how.
+
+    case_id: APR 20 case 1-3 (ignored for PUMA-560, reported as 0); generations 0 means "until
+    max_evaluations"; max_evaluations 0 means no evaluation limit; seed < 0 draws a fresh seed
+    (the outcome reports it); weights and criterion apply to PUMA-560's min-max fitness only.
+    """
+
+    model: str = "apr20"
+    case_id: int = 1
+    algorithm: str = "tlbo"
+    population_size: int = 50
+    generations: int = 100
+    max_evaluations: int = 0
+    seed: int = 0
+    weights: tuple[float, ...] = (0.25, 0.25, 0.25, 0.25)
+    criterion: str = "weighted_sum"
+    options: dict[str, object] = field(default_factory=dict)
+
+    @property
+    def effective_case(self) -> int:
+        return self.case_id if self.model == "apr20" else 0
+
+    def minimize_kwargs(self, model: BalancingModel) -> dict[str, object]:
+        """Keyword arguments of ``minimize`` (all but model, method and seed)."""
+        kwargs: dict[str, object] = {
+            "generations": self.generations or None,
+            "max_evaluations": self.max_evaluations or None,
+            "population_size": self.population_size or None,
+            **self.options,
+        }
+        if model.n_objectives > 1:
+            kwargs["weights"] = np.asarray(self.weights, dtype=np.float64)
+            kwargs["criterion"] = self.criterion
+        return kwargs
+
+
+@dataclass
+class RunOutcome:
+    """The end of a run: status (succeeded, cancelled, failed), message, result when one exists."""
+
+    run_id: str
+    config: RunConfig
+    seed: int
+    status: str
+    message: str
+    result: OptimizeResult | None
+    wall_time: float
+    parameter_names: tuple[str, ...] = ()
+    objective_names: tuple[str, ...] = ()
+
+
+def check_config(config: RunConfig, settings: ModelSettings) -> BalancingModel:
+    """Build the run's model and validate the optimiser options; raise ValueError with a reason."""
+    if config.generations < 0 or config.max_evaluations < 0 or config.population_size < 0:
+        raise ValueError("generations, max_evaluations and population_size must not be negative")
+    if config.generations == 0 and config.max_evaluations == 0:
+        raise ValueError("give generations > 0 or max_evaluations > 0: a run needs a budget")
+    if config.seed > MAX_SEED:
+        raise ValueError(f"seed must be at most {MAX_SEED}")
+    model = build_model(settings, config.model, config.effective_case)
+    validate_options(model, config.algorithm, **config.minimize_kwargs(model))
+    return model
+
+
+def new_run_id(config: RunConfig, seed: int) -> str:
+    """A unique, file-name-safe run id: model, case, algorithm, seed, UTC time, random suffix."""
+    stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime())
+    algorithm = re.sub(r"[^A-Za-z0-9_]+", "_", config.algorithm)
+    suffix = secrets.token_hex(3)
+    return f"{config.model}-c{config.effective_case}-{algorithm}-s{seed}-{stamp}-{suffix}"
+
+
+def resolve_seed(seed: int) -> int:
+    return secrets.randbelow(MAX_SEED) if seed < 0 else seed
+
+
+def execute_run(
+    config: RunConfig,
+    model: BalancingModel,
+    *,
+    seed: int,
+    run_id: str,
+    on_generation: Callable[[GenerationInfo], None] | None = None,
+    cancel: threading.Event | None = None,
+) -> RunOutcome:
+    """Run ``minimize`` on a checked config; never raises for a failing run (status failed)."""
+    cancelled = cancel or threading.Event()
+
+    def callback(info: GenerationInfo) -> bool:
+        if on_generation is not None:
+            on_generation(info)
+        return cancelled.is_set()
+
+    outcome = RunOutcome(
+        run_id=run_id,
+        config=config,
+        seed=seed,
+        status=STATUS_FAILED,
+        message="",
+        result=None,
+        wall_time=0.0,
+        parameter_names=tuple(model.variable_names),
+        objective_names=tuple(model.objective_names),
+    )
+    start = time.perf_counter()
+    try:
+        result = minimize(
+            model, config.algorithm, seed=seed, callback=callback, **config.minimize_kwargs(model)
+        )
+    except (ModelInputError, ValueError, RuntimeError, TimeoutError) as exc:
+        outcome.wall_time = time.perf_counter() - start
+        outcome.message = f"{type(exc).__name__}: {exc}"
+        return outcome
+    outcome.wall_time = time.perf_counter() - start
+    outcome.result = result
+    if cancelled.is_set():
+        outcome.status = STATUS_CANCELLED
+        outcome.message = "cancelled on request"
+    else:
+        outcome.status = STATUS_SUCCEEDED
+        outcome.message = str(result.message)
+    return outcome
+
+
+def config_with(config: RunConfig, **changes: object) -> RunConfig:
+    """A copy of a config with some fields replaced."""
+    return dataclasses.replace(config, **changes)
