@@ -6,6 +6,7 @@ other or other machines.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import os
 import signal
@@ -29,49 +30,92 @@ def entry_point(name: str) -> str:
     return str(path)
 
 
-@pytest.fixture
-def ros_domain() -> int:
-    return next(_domains)
-
-
-@pytest.fixture
-def ros_env(ros_domain: int) -> dict[str, str]:
+def isolated_env(domain: int) -> dict[str, str]:
+    """The environment of a process on its own ROS domain, discovering on localhost only."""
     env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(ros_domain)
+    env["ROS_DOMAIN_ID"] = str(domain)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["PYTHONUNBUFFERED"] = "1"
     return env
 
 
-@pytest.fixture
-def ros_context(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> Iterator[object]:
-    """An initialised rclpy context on the test's domain."""
+@contextlib.contextmanager
+def rclpy_context(env: dict[str, str]) -> Iterator[object]:
+    """An initialised rclpy context on the domain of env."""
     import rclpy
     from rclpy.context import Context
 
-    monkeypatch.setenv("ROS_DOMAIN_ID", ros_env["ROS_DOMAIN_ID"])
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
+    os.environ.update({k: env[k] for k in saved})
     context = Context()
-    rclpy.init(context=context, domain_id=int(ros_env["ROS_DOMAIN_ID"]))
-    yield context
-    context.try_shutdown()
+    rclpy.init(context=context, domain_id=int(env["ROS_DOMAIN_ID"]))
+    try:
+        yield context
+    finally:
+        context.try_shutdown()
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
 
 
-@pytest.fixture
-def make_node(ros_context: object) -> Iterator[Callable[[str], object]]:
-    """Create client nodes in the test's context; destroyed at teardown."""
+@contextlib.contextmanager
+def node_factory(context: object) -> Iterator[Callable[[str], object]]:
     import rclpy
 
     nodes = []
 
     def make(name: str) -> object:
-        node = rclpy.create_node(name, context=ros_context)
+        node = rclpy.create_node(name, context=context)
         nodes.append(node)
         return node
 
-    yield make
-    for node in nodes:
-        node.destroy_node()
+    try:
+        yield make
+    finally:
+        for node in nodes:
+            node.destroy_node()
+
+
+@pytest.fixture
+def ros_env() -> dict[str, str]:
+    """A fresh ROS domain for the test."""
+    return isolated_env(next(_domains))
+
+
+@pytest.fixture
+def ros_context(ros_env: dict[str, str]) -> Iterator[object]:
+    with rclpy_context(ros_env) as context:
+        yield context
+
+
+@pytest.fixture
+def make_node(ros_context: object) -> Iterator[Callable[[str], object]]:
+    """Create client nodes in the test's context; destroyed at teardown."""
+    with node_factory(ros_context) as make:
+        yield make
+
+
+@pytest.fixture(scope="module")
+def module_ros_env() -> dict[str, str]:
+    """A ROS domain shared by the tests of one module (for a server they all use)."""
+    return isolated_env(next(_domains))
+
+
+@pytest.fixture(scope="module")
+def module_make_node(module_ros_env: dict[str, str]) -> Iterator[Callable[[str], object]]:
+    with rclpy_context(module_ros_env) as context, node_factory(context) as make:
+        yield make
+
+
+@pytest.fixture(scope="module")
+def module_processes(
+    module_ros_env: dict[str, str], tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[Processes]:
+    procs = Processes(module_ros_env, tmp_path_factory.mktemp("processes"))
+    yield procs
+    procs.stop_all()
 
 
 class Processes:

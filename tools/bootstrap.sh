@@ -39,7 +39,9 @@ for req in "${req_files[@]}"; do
   key="$(hash_files "$req")"
   if ! stamp_ok "$name" "$key"; then
     log "installing $(basename "$req")"
-    "${pip[@]}" install -r "$req"
+    nodeps=()
+    [[ "$(basename "$req")" == requirements-bench.txt ]] && nodeps=(--no-deps)
+    "${pip[@]}" install "${nodeps[@]}" -r "$req"
     stamp_set "$name" "$key"
   fi
 done
