@@ -31,6 +31,9 @@ setup(
             "balancing-optimizer-node = balancing_ros.nodes.optimizer_node:main",
             "balancing-launch = balancing_ros.launch:main",
             "balancing-run = balancing_ros.run_client:main",
+            "balancing-recorder = balancing_ros.nodes.recorder_node:main",
+            "balancing-replay = balancing_ros.nodes.replay:main",
+            "balancing-report = balancing_ros.report:main",
         ],
     },
 )

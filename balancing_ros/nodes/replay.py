@@ -1,0 +1,134 @@
+"""Replay: republish a recorded run on its topics, as other nodes would have seen it live.
+
+``balancing-replay BAG [--rate R] [--topics T ...] [--wait S] [--linger S]`` publishes the bag's
+messages unchanged (the recorded CDR bytes) on their recorded topics with the optimiser's QoS
+(balancing_ros.nodes.qos), spaced by their recorded times divided by ``R`` (``--rate 0``: as fast
+as possible). It first waits up to ``--wait`` seconds for a subscriber on every topic, waits for
+reliable delivery at the end, and exits 0. A path that is not a readable bag of the project's
+topics exits 2 with the reason, before anything is published.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import rclpy
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.publisher import Publisher
+from rclpy.utilities import remove_ros_args
+
+from balancing_ros.bag import BagError, BagMessage, read_bag
+from balancing_ros.nodes.qos import kind_of_type
+
+NODE_NAME = "balancing_replay"
+
+
+class ReplayNode(Node):
+    """Holds one publisher per recorded topic."""
+
+    def __init__(self, messages: list[BagMessage]) -> None:
+        super().__init__(NODE_NAME)
+        self._by_topic: dict[str, Publisher] = {}
+        for message in messages:
+            if message.topic not in self._by_topic:
+                kind = kind_of_type(message.msgtype)
+                assert kind is not None, message.msgtype  # read_bag keeps the project's types only
+                self._by_topic[message.topic] = self.create_publisher(
+                    kind.msg_type, message.topic, kind.qos
+                )
+
+    def wait_for_subscribers(self, timeout: float) -> list[str]:
+        """Wait until every topic has a subscriber; returns the topics still without one."""
+        deadline = time.monotonic() + timeout
+        while True:
+            lonely = [t for t, p in self._by_topic.items() if p.get_subscription_count() == 0]
+            if not lonely or time.monotonic() >= deadline or not self.context.ok():
+                return lonely
+            time.sleep(0.02)
+
+    def play(self, messages: list[BagMessage], rate: float) -> int:
+        """Publish the messages with their recorded spacing over ``rate``; returns how many."""
+        start, first = time.monotonic(), messages[0].timestamp
+        for count, message in enumerate(messages):
+            if rate > 0 and not self.sleep_until(start + (message.timestamp - first) / 1e9 / rate):
+                return count
+            if not self.context.ok():
+                return count
+            self._by_topic[message.topic].publish(message.data)
+        return len(messages)
+
+    def flush(self, timeout: float) -> bool:
+        """Wait until every subscriber acknowledged every message (reliable QoS)."""
+        wait = Duration(seconds=timeout)
+        return all(p.wait_for_all_acked(wait) for p in self._by_topic.values())
+
+    def sleep_until(self, due: float) -> bool:
+        """Sleep until a monotonic time; False when ROS shut down (SIGINT/SIGTERM) meanwhile."""
+        while (left := due - time.monotonic()) > 0:
+            if not self.context.ok():
+                return False
+            time.sleep(min(left, 0.05))
+        return True
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="balancing-replay", description="Republish a recorded optimisation run."
+    )
+    parser.add_argument("bag", type=Path, help="bag folder (or .mcap / .db3 file)")
+    parser.add_argument(
+        "--rate", type=float, default=1.0, help="speed factor on recorded timing; 0: no pauses"
+    )
+    parser.add_argument("--topics", nargs="+", metavar="TOPIC", help="replay only these topics")
+    parser.add_argument(
+        "--wait", type=float, default=2.0, help="seconds to wait for subscribers first"
+    )
+    parser.add_argument(
+        "--linger", type=float, default=0.0, help="seconds to stay up after the last message"
+    )
+    return parser
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point; ``args`` are the command-line arguments after the program name."""
+    argv = [sys.argv[0], *(sys.argv[1:] if args is None else args)]
+    parser = _parser()
+    options = parser.parse_args(remove_ros_args(argv)[1:])
+    if options.rate < 0 or options.wait < 0 or options.linger < 0:
+        parser.error("--rate, --wait and --linger must not be negative")
+    try:
+        messages = read_bag(options.bag, options.topics)
+    except BagError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if not messages:
+        print(f"error: {options.bag}: no messages to replay", file=sys.stderr)
+        return 2
+    rclpy.init(args=argv)
+    node = ReplayNode(messages)
+    try:
+        lonely = node.wait_for_subscribers(options.wait)
+        if lonely:
+            print(f"no subscriber on {', '.join(lonely)}; replaying anyway", file=sys.stderr)
+        began = time.monotonic()
+        sent = node.play(messages, options.rate)
+        if node.context.ok() and not node.flush(5.0):
+            print("warning: not every subscriber acknowledged every message", file=sys.stderr)
+        print(
+            f"replayed {sent} of {len(messages)} messages from {options.bag} "
+            f"in {time.monotonic() - began:.2f} s"
+        )
+        node.sleep_until(time.monotonic() + options.linger)
+    finally:
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

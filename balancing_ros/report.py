@@ -1,0 +1,171 @@
+"""Report on a recorded run (no ROS needed): summary, convergence plot, designs in objective space.
+
+``balancing-report BAG [--output DIR]`` prints each run's summary and writes
+``<name>-convergence.png`` (best fitness against generation and against evaluations, log scale
+when every value is positive) and, for runs with several objectives (PUMA-560),
+``<name>-objectives.png`` (each generation's best design in every pair of objectives). DIR
+defaults to the bag's folder. An unreadable bag or one without the project's topics exits 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from balancing_ros.bag import BagError, Run, read_runs, safe_name
+
+
+def _fmt(value: float) -> str:
+    return f"{value:.10g}"
+
+
+def summary(run: Run, bag: Path | None = None) -> str:
+    """The run's settings and outcome as aligned text lines."""
+    last = run.last
+    if last is None:
+        return f"run {run.run_id}: no messages"
+    rows = [("run", run.run_id)]
+    if bag is not None:
+        rows.append(("bag", str(bag)))
+    rows.append(("model", f"{last.model} case {last.case_id}" if last.case_id else last.model))
+    rows += [("algorithm", last.algorithm), ("seed", str(last.seed))]
+    result = run.result
+    if result is not None:
+        rows.append(("status", result.status + (f": {result.message}" if result.message else "")))
+    else:
+        rows.append(("status", "incomplete (no result in the bag)"))
+    rows.append(("best fitness", _fmt(last.best_fitness)))
+    rows.append(("violation", _fmt(last.best_violation)))
+    names = list(last.parameter_names) or [f"x{i + 1}" for i in range(len(last.best_parameters))]
+    rows.append(("parameters", ""))
+    rows += [
+        (f"  {name}", _fmt(value)) for name, value in zip(names, last.best_parameters, strict=False)
+    ]
+    if len(last.best_objectives):
+        rows.append(("objectives", ""))
+        rows += [
+            (f"  {name}", _fmt(value))
+            for name, value in zip(last.objective_names, last.best_objectives, strict=False)
+        ]
+    rows.append(("evaluations", str(last.evaluations)))
+    generations = result.generations if result is not None else last.generation
+    rows.append(("generations", f"{generations} ({len(run.generations)} reports recorded)"))
+    rows.append(("wall time", f"{result.wall_time:.3f} s" if result is not None else "unknown"))
+    width = max(len(key) for key, _ in rows)
+    return "\n".join(f"{key:<{width}}  {value}".rstrip() for key, value in rows)
+
+
+def _title(run: Run) -> str:
+    last = run.last
+    case = f" case {last.case_id}" if last.case_id else ""
+    return f"{last.model}{case}, {last.algorithm}, seed {last.seed}"
+
+
+def convergence_figure(run: Run) -> Figure:
+    """Best fitness against generation and against evaluations."""
+    reports = sorted(run.generations, key=lambda r: r.generation)
+    generation = np.array([r.generation for r in reports], dtype=float)
+    evaluations = np.array([r.evaluations for r in reports], dtype=float)
+    best = np.array([r.best_fitness for r in reports], dtype=float)
+    finite = best[np.isfinite(best)]
+    log = finite.size > 0 and bool(np.all(finite > 0))
+    fig = Figure(figsize=(10, 4), layout="constrained")
+    FigureCanvasAgg(fig)
+    for ax, x, label in zip(
+        fig.subplots(1, 2, sharey=True),
+        (generation, evaluations),
+        ("generation", "evaluations"),
+        strict=True,
+    ):
+        ax.plot(x, best, marker="." if len(x) < 60 else None)
+        ax.set_xlabel(label)
+        ax.grid(True, which="both", alpha=0.3)
+        if log:
+            ax.set_yscale("log")
+    fig.axes[0].set_ylabel("best fitness")
+    fig.suptitle(f"Convergence: {_title(run)}")
+    return fig
+
+
+def objectives_figure(run: Run) -> Figure | None:
+    """Each generation's best design in every pair of objectives; None with fewer than two."""
+    reports = sorted(run.generations, key=lambda r: r.generation)
+    if not reports or len(reports[-1].best_objectives) < 2:
+        return None
+    names = list(reports[-1].objective_names) or [
+        f"f{i + 1}" for i in range(len(reports[-1].best_objectives))
+    ]
+    values = np.array([r.best_objectives for r in reports if len(r.best_objectives) == len(names)])
+    generation = [r.generation for r in reports if len(r.best_objectives) == len(names)]
+    pairs = list(itertools.combinations(range(len(names)), 2))
+    cols = min(3, len(pairs))
+    rows = math.ceil(len(pairs) / cols)
+    fig = Figure(figsize=(4 * cols + 1, 3.6 * rows), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
+    points = None
+    for ax, (i, j) in zip(axes, pairs, strict=False):
+        points = ax.scatter(values[:, i], values[:, j], c=generation, cmap="viridis", s=14)
+        ax.scatter(values[-1, i], values[-1, j], marker="*", s=160, c="red", label="final best")
+        ax.set_xlabel(names[i])
+        ax.set_ylabel(names[j])
+        ax.grid(True, alpha=0.3)
+    for ax in axes[len(pairs) :]:
+        ax.set_visible(False)
+    axes[0].legend(loc="best")
+    fig.colorbar(points, ax=list(axes[: len(pairs)]), label="generation")
+    fig.suptitle(f"Best design per generation in objective space: {_title(run)}")
+    return fig
+
+
+def write_report(bag: Path, output: Path | None = None) -> tuple[list[Run], list[Path]]:
+    """Read a bag, write its figures; returns the runs and the files written."""
+    runs = [run for run in read_runs(bag) if run.last is not None]
+    if not runs:
+        raise BagError(f"{bag}: no run in the bag")
+    folder = output or (bag if bag.is_dir() else bag.parent)
+    folder.mkdir(parents=True, exist_ok=True)
+    base = bag.name if bag.is_dir() else bag.stem
+    written = []
+    for run in runs:
+        stem = base if len(runs) == 1 else f"{base}-{safe_name(run.run_id)}"
+        figures = {"convergence": convergence_figure(run) if run.generations else None}
+        figures["objectives"] = objectives_figure(run)
+        for kind, fig in figures.items():
+            if fig is not None:
+                path = folder / f"{stem}-{kind}.png"
+                fig.savefig(path, dpi=110)
+                written.append(path)
+    return runs, written
+
+
+def main(args: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="balancing-report", description="Summarise a recorded optimisation run and plot it."
+    )
+    parser.add_argument("bag", type=Path, help="bag folder (or .mcap / .db3 file)")
+    parser.add_argument("--output", type=Path, help="folder for the PNG files (default: the bag's)")
+    options = parser.parse_args(args)  # args: after the program name; None: sys.argv
+    try:
+        runs, written = write_report(options.bag, options.output)
+    except BagError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"error: cannot write the figures: {exc}", file=sys.stderr)
+        return 2
+    print("\n\n".join(summary(run, options.bag) for run in runs))
+    for path in written:
+        print(f"figure      {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
