@@ -284,12 +284,12 @@ class OptimizerNode(Node):
         if last:
             self._publish_report(last[0], feedback)
         result = self._result_message(outcome)
+        self._release()
         self._result_pub.publish(result)
         self.get_logger().info(
             f"run {outcome.run_id} {outcome.status}: best {result.best_fitness:.6g} after "
             f"{result.evaluations} evaluations in {outcome.wall_time:.3f} s"
         )
-        self._release()
         return result
 
     def _publish_report(self, report: GenerationReport, feedback: object | None) -> None:

@@ -1,0 +1,164 @@
+"""The optimiser node in a real process: start/cancel, topics, the action, remote evaluation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import call, spin_until, wait_for_service
+
+SMALL_RUN = ["-p", "population_size:=10", "-p", "generations:=8", "-p", "seed:=7"]
+
+
+def ros_args(*params: str) -> list[str]:
+    return ["--ros-args", *params]
+
+
+@pytest.fixture
+def optimizer_client(make_node):
+    """A client node subscribed to the optimiser's topics, with its service clients."""
+    from balancing_interfaces.msg import GenerationReport, RunResult
+    from std_srvs.srv import Trigger
+
+    from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS
+
+    node = make_node("optimizer_test_client")
+    node.reports, node.results = [], []
+    node.create_subscription(
+        GenerationReport, "/balancing_optimizer/generation", node.reports.append, GENERATION_QOS
+    )
+    node.create_subscription(
+        RunResult, "/balancing_optimizer/result", node.results.append, RESULT_QOS
+    )
+    node.start = node.create_client(Trigger, "/balancing_optimizer/start")
+    node.cancel = node.create_client(Trigger, "/balancing_optimizer/cancel")
+    return node
+
+
+def run_once(node, server, timeout: float = 60.0):
+    from std_srvs.srv import Trigger
+
+    wait_for_service(node.start, server)
+    spin_until(node, lambda: False, 0.5)  # let the subscriptions match
+    reply = call(node, node.start, Trigger.Request())
+    assert reply.success, reply.message
+    run_id = reply.message
+    assert spin_until(node, lambda: any(r.run_id == run_id for r in node.results), timeout)
+    result = next(r for r in node.results if r.run_id == run_id)
+    reports = [r for r in node.reports if r.run_id == run_id]
+    return run_id, reports, result
+
+
+def test_a_run_publishes_one_report_per_generation_then_the_result(processes, optimizer_client):
+    from balancing_ros.models import get_model
+    from balancing_ros.optimizers import minimize
+
+    server = processes.start("balancing-optimizer-node", *ros_args(*SMALL_RUN))
+    _, reports, result = run_once(optimizer_client, server)
+
+    assert result.status == "succeeded", result.message
+    assert [r.generation for r in reports] == list(range(len(reports)))
+    assert len(reports) == 9  # the initial population and 8 generations
+    # The best design only improves under Deb's rules: violation never grows, and once
+    # feasible the fitness never grows.
+    for before, after in zip(reports[:-1], reports[1:], strict=True):
+        assert after.best_violation <= before.best_violation
+        if before.best_violation == 0.0:
+            assert after.best_fitness <= before.best_fitness
+    assert np.all(np.diff([r.evaluations for r in reports]) > 0)
+    last = reports[-1]
+    assert result.best_fitness == last.best_fitness
+    assert list(result.best_parameters) == list(last.best_parameters)
+    assert result.evaluations == last.evaluations
+    assert result.seed == 7 and result.model == "apr20" and result.case_id == 1
+    assert list(result.parameter_names)[:2] == ["k1", "l01"]
+
+    local = minimize(get_model("apr20", case=1), "tlbo", seed=7, population_size=10, generations=8)
+    assert result.best_fitness == local.fun
+    np.testing.assert_array_equal(np.asarray(result.best_parameters), local.x)
+    assert result.evaluations == local.nfev
+
+
+def test_start_refuses_while_running_and_cancel_stops_the_run(processes, optimizer_client):
+    from std_srvs.srv import Trigger
+
+    node = optimizer_client
+    server = processes.start(
+        "balancing-optimizer-node", *ros_args("-p", "generations:=100000", "-p", "seed:=3")
+    )
+    wait_for_service(node.cancel, server)
+    idle = call(node, node.cancel, Trigger.Request())
+    assert not idle.success and "no run" in idle.message
+
+    first = call(node, node.start, Trigger.Request())
+    assert first.success
+    second = call(node, node.start, Trigger.Request())
+    assert not second.success and first.message in second.message
+
+    assert spin_until(node, lambda: len(node.reports) >= 3, 20.0)
+    stop = call(node, node.cancel, Trigger.Request())
+    assert stop.success
+    assert spin_until(node, lambda: bool(node.results), 20.0)
+    result = node.results[-1]
+    assert result.run_id == first.message
+    assert result.status == "cancelled"
+    assert 0 < result.generations < 100000
+
+    again = call(node, node.start, Trigger.Request())
+    assert again.success, again.message
+    call(node, node.cancel, Trigger.Request())
+
+
+def test_action_runs_the_goal_configuration_and_rejects_bad_goals(processes, make_node):
+    from balancing_interfaces.action import Optimize
+    from rclpy.action import ActionClient
+
+    server = processes.start("balancing-optimizer-node")
+    node = make_node("action_client")
+    client = ActionClient(node, Optimize, "/balancing_optimizer/optimize")
+    assert spin_until(node, lambda: client.server_is_ready(), 20.0), "no action server"
+
+    feedback = []
+    goal = Optimize.Goal(
+        model="apr20", case_id=2, algorithm="tlbo", population_size=8, generations=5, seed=11
+    )
+    future = client.send_goal_async(goal, feedback_callback=lambda f: feedback.append(f.feedback))
+    assert spin_until(node, future.done, 20.0)
+    handle = future.result()
+    assert handle.accepted
+    result_future = handle.get_result_async()
+    assert spin_until(node, result_future.done, 60.0)
+    result = result_future.result().result.result
+    assert result.status == "succeeded" and result.case_id == 2 and result.seed == 11
+    assert [f.report.generation for f in feedback] == list(range(6))
+    assert feedback[-1].report.best_fitness == result.best_fitness
+
+    bad = Optimize.Goal(model="apr20", case_id=1, algorithm="no_such_method", generations=5)
+    future = client.send_goal_async(bad)
+    assert spin_until(node, future.done, 20.0)
+    assert not future.result().accepted
+    assert server.poll() is None
+    client.destroy()
+
+
+def test_remote_evaluation_on_two_model_nodes_equals_local(processes, optimizer_client):
+    remote = ros_args(
+        *SMALL_RUN,
+        "-p",
+        "evaluator:=remote",
+        "-p",
+        'model_nodes:=["/model_a", "/model_b"]',
+    )
+    model_a = processes.start("balancing-model-node", *ros_args("-r", "__node:=model_a"))
+    model_b = processes.start("balancing-model-node", *ros_args("-r", "__node:=model_b"))
+    server = processes.start("balancing-optimizer-node", *remote)
+    _, _, remote_result = run_once(optimizer_client, server)
+    assert remote_result.status == "succeeded", remote_result.message
+    assert model_a.poll() is None and model_b.poll() is None
+
+    processes.stop(server)
+    optimizer_client.results.clear()
+    local = processes.start("balancing-optimizer-node", *ros_args(*SMALL_RUN))
+    _, _, local_result = run_once(optimizer_client, local)
+    assert remote_result.best_fitness == local_result.best_fitness
+    assert list(remote_result.best_parameters) == list(local_result.best_parameters)
+    assert remote_result.evaluations == local_result.evaluations
