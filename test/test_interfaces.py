@@ -16,21 +16,53 @@ def test_interfaces_import_with_their_fields() -> None:
     from balancing_interfaces.srv import DescribeModel, EvaluateDesigns
 
     report = GenerationReport()
-    for name in (
-        "header run_id model case_id algorithm generation evaluations best_fitness mean_fitness "
-        "best_violation best_parameters parameter_names best_objectives"
-    ).split():
+    for name in [
+        "header",
+        "run_id",
+        "model",
+        "case_id",
+        "algorithm",
+        "generation",
+        "evaluations",
+        "best_fitness",
+        "mean_fitness",
+        "best_violation",
+        "best_parameters",
+        "parameter_names",
+        "best_objectives",
+    ]:
         assert hasattr(report, name), name
     result = RunResult()
-    for name in (
-        "header run_id model case_id algorithm seed status message best_fitness best_parameters "
-        "parameter_names best_objectives evaluations generations wall_time"
-    ).split():
+    for name in [
+        "header",
+        "run_id",
+        "model",
+        "case_id",
+        "algorithm",
+        "seed",
+        "status",
+        "message",
+        "best_fitness",
+        "best_parameters",
+        "parameter_names",
+        "best_objectives",
+        "evaluations",
+        "generations",
+        "wall_time",
+    ]:
         assert hasattr(result, name), name
     request = EvaluateDesigns.Request(model="apr20", case_id=1, n_variables=2, designs=[1.0, 2.0])
     assert list(request.designs) == [1.0, 2.0]
     response = EvaluateDesigns.Response()
-    for name in "success message n_objectives objectives objective_names violations loads".split():
+    for name in [
+        "success",
+        "message",
+        "n_objectives",
+        "objectives",
+        "objective_names",
+        "violations",
+        "loads",
+    ]:
         assert hasattr(response, name), name
     assert hasattr(response, "loads_shape")
     assert hasattr(DescribeModel.Response(), "fixed_parameter_values")

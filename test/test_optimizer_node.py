@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from conftest import call, spin_until, wait_for_service
@@ -60,7 +62,7 @@ def test_a_run_publishes_one_report_per_generation_then_the_result(processes, op
     assert len(reports) == 9  # the initial population and 8 generations
     # The best design only improves under Deb's rules: violation never grows, and once
     # feasible the fitness never grows.
-    for before, after in zip(reports[:-1], reports[1:], strict=True):
+    for before, after in itertools.pairwise(reports):
         assert after.best_violation <= before.best_violation
         if before.best_violation == 0.0:
             assert after.best_fitness <= before.best_fitness
