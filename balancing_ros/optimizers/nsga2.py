@@ -1,0 +1,142 @@
+"""NSGA-II: pymoo's ``NSGA2`` (SBX, polynomial mutation, rank and crowding survival),
+feasibility-first constraints.
+
+On a one-objective model (APR 20) it minimises the fitness. On several objectives (PUMA-560) it
+works on the raw objectives and the result gains ``front``, a ``ParetoFront`` of the final
+population's non-dominated feasible designs with
+
+- its hypervolume: objectives divided by the reference point, against (1, ..., 1), i.e. the
+  dominated fraction of the box [0, reference]. The fixed reference for PUMA-560 is
+  ``REFERENCE_POINTS["puma560"]`` = (250 N m, 50 N m, 1000 N, 500 N), above every value in Table 1
+  (largest: 216.76, 41.94, 891.62, 452.31); option ``reference_point`` overrides it;
+- per weight vector (option ``pick_weights``, default Table 1's 15 for PUMA-560, else the run's
+  weights) the member minimising the run's criterion with the run's ideal vector.
+
+``x``, ``fun`` stay the best design evaluated under the run's fitness (as for every method).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from pymoo.algorithms.moo.nsga2 import NSGA2
+from pymoo.indicators.hv import HV
+
+from balancing_ros.models.base import BalancingModel
+from balancing_ros.models.puma560_table1 import TABLE1
+from balancing_ros.optimizers import minmax
+from balancing_ros.optimizers.problem import Problem
+from balancing_ros.optimizers.progress import Progress
+from balancing_ros.optimizers.pymoo_support import PymooAdapter, run_pymoo
+from balancing_ros.optimizers.result import OptimizeResult, ParetoFront, Status
+from balancing_ros.optimizers.settings import MethodSpec, RunSettings
+
+REFERENCE_POINTS: dict[str, np.ndarray] = {"puma560": np.array([250.0, 50.0, 1000.0, 500.0])}
+
+
+def table1_weights() -> np.ndarray:
+    """The 15 weight vectors of Table 1 in printed order, shape (15, 4)."""
+    weights: list[tuple[float, ...]] = []
+    for row in TABLE1:
+        if row.weights not in weights:
+            weights.append(row.weights)
+    return np.array(weights, dtype=np.float64)
+
+
+def hypervolume(objectives: np.ndarray, reference: np.ndarray) -> float:
+    """Hypervolume of objectives (p, k) / reference (k,) against (1, ..., 1); 0 for no points."""
+    if len(objectives) == 0:
+        return 0.0
+    scaled = np.asarray(objectives, dtype=np.float64) / reference
+    return float(HV(ref_point=np.ones(len(reference)))(scaled))
+
+
+def pareto_front(
+    x: np.ndarray,
+    objectives: np.ndarray,
+    weights: np.ndarray,
+    criterion: str,
+    ideal: np.ndarray,
+    reference: np.ndarray | None,
+) -> ParetoFront:
+    """A ``ParetoFront`` of designs x (p, m) with objectives (p, k), picks per weights (q, k)."""
+    values = minmax.criterion_values(objectives[:, None, :], weights[None, :, :], ideal, criterion)
+    picks = values.argmin(axis=0) if len(x) else np.zeros(0, dtype=np.int64)
+    pick_values = values[picks, np.arange(len(weights))] if len(x) else np.zeros(0)
+    return ParetoFront(
+        x=x,
+        objectives=objectives,
+        hypervolume=None if reference is None else hypervolume(objectives, reference),
+        reference_point=reference,
+        weights=weights,
+        criterion=criterion,
+        picks=picks,
+        pick_values=pick_values,
+    )
+
+
+def run(problem: Problem, settings: RunSettings, progress: Progress) -> OptimizeResult:
+    """Run pymoo's NSGA-II (see the module docstring)."""
+    multi = problem.n_objectives > 1
+    adapter = PymooAdapter(problem, multi_objective=multi)
+    algorithm = NSGA2(pop_size=settings.population_size)
+    run_pymoo(
+        algorithm,
+        adapter,
+        seed=settings.seed,
+        generations=settings.generations,
+        progress=progress,
+    )
+    if not multi:
+        return progress.result(Status.GENERATIONS)
+    o = settings.options
+    scalarisation = problem.fitness_of
+    opt = algorithm.opt
+    feasible = opt.get("CV")[:, 0] <= 0.0
+    if o["pick_weights"] is not None:
+        weights = o["pick_weights"]
+    elif problem.model.name == "puma560":
+        weights = table1_weights()
+    else:
+        weights = scalarisation.weights[None, :]
+    reference = o["reference_point"]
+    if reference is None:
+        reference = REFERENCE_POINTS.get(problem.model.name)
+    front = pareto_front(
+        opt.get("X")[feasible],
+        opt.get("F")[feasible],
+        weights,
+        scalarisation.criterion,
+        scalarisation.ideal,
+        reference,
+    )
+    return progress.result(Status.GENERATIONS, front=front)
+
+
+def check_options(
+    options: dict[str, Any], model: BalancingModel, population_size: int
+) -> dict[str, Any]:
+    """Normalise NSGA-II's options or raise ValueError."""
+    out = dict(options)
+    k = model.n_objectives
+    if out["reference_point"] is not None:
+        reference = np.asarray(out["reference_point"], dtype=np.float64)
+        if reference.shape != (k,) or not np.all(np.isfinite(reference)) or np.any(reference <= 0):
+            raise ValueError(f"reference_point must be {k} finite numbers > 0, got {reference}")
+        out["reference_point"] = reference
+    if out["pick_weights"] is not None:
+        w = np.atleast_2d(np.asarray(out["pick_weights"], dtype=np.float64))
+        out["pick_weights"] = np.array([minmax.check_weights(row, k) for row in w])
+    return out
+
+
+SPEC = MethodSpec(
+    run=run,
+    summary="NSGA-II (pymoo); on several objectives also the Pareto front and its hypervolume",
+    options={"reference_point": None, "pick_weights": None},
+    min_population=4,
+    default_population=lambda n_variables: 100,
+    default_generations=100,
+    check_options=check_options,
+)

@@ -1,0 +1,54 @@
+"""Genetic algorithm: pymoo's ``GA`` (real-coded, SBX crossover, polynomial mutation, binary
+tournament by violation then fitness, elitist survival), feasibility-first constraints.
+
+Options: eliminate_duplicates (pymoo's, default True).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pymoo.algorithms.soo.nonconvex.ga import GA
+
+from balancing_ros.models.base import BalancingModel
+from balancing_ros.optimizers.problem import Problem
+from balancing_ros.optimizers.progress import Progress
+from balancing_ros.optimizers.pymoo_support import PymooAdapter, run_pymoo
+from balancing_ros.optimizers.result import OptimizeResult, Status
+from balancing_ros.optimizers.settings import MethodSpec, RunSettings, as_bool
+
+
+def run(problem: Problem, settings: RunSettings, progress: Progress) -> OptimizeResult:
+    """Run pymoo's GA on the problem's fitness."""
+    algorithm = GA(
+        pop_size=settings.population_size,
+        eliminate_duplicates=settings.options["eliminate_duplicates"],
+    )
+    run_pymoo(
+        algorithm,
+        PymooAdapter(problem),
+        seed=settings.seed,
+        generations=settings.generations,
+        progress=progress,
+    )
+    return progress.result(Status.GENERATIONS)
+
+
+def check_options(
+    options: dict[str, Any], model: BalancingModel, population_size: int
+) -> dict[str, Any]:
+    """Normalise the GA's options or raise ValueError."""
+    return {
+        "eliminate_duplicates": as_bool("eliminate_duplicates", options["eliminate_duplicates"])
+    }
+
+
+SPEC = MethodSpec(
+    run=run,
+    summary="genetic algorithm (pymoo GA, SBX + polynomial mutation)",
+    options={"eliminate_duplicates": True},
+    min_population=2,
+    default_population=lambda n_variables: 100,
+    default_generations=100,
+    check_options=check_options,
+)
