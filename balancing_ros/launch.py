@@ -71,7 +71,7 @@ class System:
             optimizer += ["-p", "evaluator:=remote", "-p", f"model_nodes:=[{names}]"]
         commands.append(("/balancing_optimizer", optimizer + self.extra_args))
         if self.recorder:
-            recorder = [script("balancing-recorder"), *base]
+            recorder = [script("balancing-recorder"), *base, "-p", "create_output_dir:=true"]
             if self.output_dir:
                 recorder += ["-p", f"output_dir:={self.output_dir}"]
             commands.append(("/balancing_recorder", recorder))

@@ -108,13 +108,17 @@ def format_result(result: object, bag: Path | None) -> str:
 
 def find_bag(output_dir: Path, run_id: str, timeout: float) -> Path | None:
     """The closed bag of a run in the recorder's output folder (waits up to timeout)."""
-    from balancing_ros.bag import find_run_bag
+    from balancing_ros.bag import list_bags
+    from balancing_ros.bag.reader import run_id_of
 
     deadline = time.monotonic() + timeout
     while True:
-        found = find_run_bag(output_dir, run_id)
-        if found is not None or time.monotonic() > deadline:
-            return found
+        if output_dir.is_dir():
+            for bag in list_bags(output_dir):
+                if run_id_of(bag) == run_id:
+                    return bag
+        if time.monotonic() > deadline:
+            return None
         time.sleep(0.1)
 
 

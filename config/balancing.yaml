@@ -18,7 +18,7 @@ balancing_optimizer:
     algorithm: tlbo
     population_size: 50
     generations: 100          # 50 x 100 x 2 = 10,000 evaluations, as in the paper
-    max_evaluations: 0
+    max_evaluations: 10000    # the paper's budget (the initial population counts too)
     seed: 1
     weights: [0.25, 0.25, 0.25, 0.25]
     criterion: weighted_sum
