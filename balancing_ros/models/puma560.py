@@ -1,0 +1,407 @@
+"""PUMA-560 two-link arm with counterweights: joint torques and joint forces, exact and vectorised.
+
+A planar arm in a vertical plane (x horizontal, y up, gravity -g y). Joint 1 is fixed; theta1 is
+link 1's angle from the horizontal, theta2 link 2's angle relative to link 1. Link i carries its
+mass m_i as a point at e_i from its joint with centroidal inertia J_i; link 2 carries the payload
+m3 at its end L2; counterweight x3 sits at distance x1 behind joint 1 on link 1's extension, x4
+at x2 behind joint 2 on link 2's extension. Per design the arm reduces to seven quantities
+(``design_quantities``), and every load is linear in them, so a population is evaluated as a
+matrix product against per-state bases (``load_basis``).
+
+With u1, n1 (u2, n2) the unit vectors along and normal to link 1 (2), c2 = cos theta2, c1 =
+cos theta1, c12 = cos(theta1 + theta2), w = (w1, w2) the joint rates, a = (a1, a2) the joint
+accelerations, W = w1 + w2, A = a1 + a2:
+
+  tau2 = I2 A + L1 S2 c2 a1 + L1 S2v s2 w1^2 + g S2 c12
+  tau1 = (I1 + I2 + M2 L1^2 + 2 L1 S2 c2) a1 + (I2 + L1 S2 c2) a2
+         - L1 S2v s2 (2 w1 w2 + w2^2) + g (S1 + M2 L1) c1 + g S2 c12
+  F2   = M2 L1 (a1 n1 - w1^2 u1) + S2 A n2 - S2v W^2 u2 + g M2 y     (force of link 1 on link 2)
+  F1   = F2 + S1 (a1 n1 - w1^2 u1) + g M1 y                            (force of the base on link 1)
+
+I1, I2 are the link inertias about their joints, S1, S2 the first moments of mass along the links,
+M1, M2 the link masses (counterweights and payload included). S2v = S2 in the exact physics; the
+literature-reproduction variant "koski1990" takes S2v = m2 e2 + m3 L2 + x4 x2, i.e. the link-2
+counterweight's velocity-squared inertial force as if it sat at +x2 (see docs/puma560_model.md).
+
+Objectives: f1, f2 = max |tau1|, |tau2|; f3, f4 = max |F1|, |F2| over the joint grid and the
+velocity/acceleration states. The max over theta1 is taken in closed form: at fixed theta2 and
+state every load is K + G . (cos theta1, sin theta1) (forces: |F|^2 = |H|^2 + W^2 + 2 W H . v),
+and the max of a linear form over the grid's unit vectors is found at the grid angle nearest to
+the form's direction, so the work per design is O(n_theta2 x n_states), exactly equal to the
+brute-force max over the whole grid.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from balancing_ros.models.base import (
+    BalancingModel,
+    Evaluation,
+    ModelInputError,
+    parameters_as_dict,
+)
+
+PROFILES = ("trapezoidal", "trapezoidal_phases")
+VARIANTS = ("exact", "koski1990")
+QUANTITY_NAMES = ("I1", "S1", "M1", "I2", "S2", "M2", "S2v")
+WORLD_LOAD_NAMES = ("tau1", "tau2", "F1x", "F1y", "F2x", "F2y")
+_CHUNK_BYTES = 150e6
+_POINTS_PER_CHUNK = 50_000
+_ANGLE_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class PUMA560Params:
+    """Fixed data of the arm (eq. 8 of the paper); SI units, joint limits in degrees.
+
+    g is not printed in the paper; 9.81 m/s^2 reproduces Table 1.
+    """
+
+    m1: float = 17.0
+    m2: float = 6.0
+    m3: float = 2.0
+    l1: float = 0.43
+    l2: float = 0.43
+    e1: float = 0.07
+    e2: float = 0.14
+    j1: float = 0.2619
+    j2: float = 0.0924
+    g: float = 9.81
+    theta1_min_deg: float = -40.0
+    theta1_max_deg: float = 220.0
+    theta2_min_deg: float = -140.0
+    theta2_max_deg: float = 140.0
+    dq1_max: float = 2.0
+    dq2_max: float = 4.0
+    ddq1_max: float = 10.0
+    ddq2_max: float = 20.0
+
+
+def design_quantities(
+    designs: np.ndarray, params: PUMA560Params, variant: str = "exact"
+) -> np.ndarray:
+    """The seven quantities (I1, S1, M1, I2, S2, M2, S2v) of each design, shape (n, 7).
+
+    designs: (n, 4) = (x1 [m], x2 [m], x3 [kg], x4 [kg]). Units: kg m^2, kg m, kg.
+    """
+    _check_choice("variant", variant, VARIANTS)
+    p = params
+    x1, x2, x3, x4 = designs.T
+    s0 = p.m2 * p.e2 + p.m3 * p.l2
+    s2 = s0 - x4 * x2
+    s2v = s2 if variant == "exact" else s0 + x4 * x2
+    return np.stack(
+        [
+            p.j1 + p.m1 * p.e1**2 + x3 * x1**2,
+            p.m1 * p.e1 - x3 * x1,
+            p.m1 + x3,
+            p.j2 + p.m2 * p.e2**2 + p.m3 * p.l2**2 + x4 * x2**2,
+            s2,
+            p.m2 + p.m3 + x4,
+            s2v,
+        ],
+        axis=1,
+    )
+
+
+def load_basis(
+    theta1: np.ndarray, theta2: np.ndarray, dq: np.ndarray, ddq: np.ndarray, params: PUMA560Params
+) -> np.ndarray:
+    """Loads per unit of each design quantity, shape (m, 6, 7).
+
+    theta1, theta2: (m,) joint angles in rad; dq, ddq: (m, 2) joint rates in rad/s and
+    accelerations in rad/s^2. Axis 1 is (tau1, tau2, F1x, F1y, F2x, F2y) in N m and N (world
+    frame), axis 2 the quantities of ``design_quantities``.
+    """
+    L1, g = params.l1, params.g
+    c1, s1 = np.cos(theta1), np.sin(theta1)
+    c2, s2 = np.cos(theta2), np.sin(theta2)
+    c12, s12 = np.cos(theta1 + theta2), np.sin(theta1 + theta2)
+    w1, w2 = dq[:, 0], dq[:, 1]
+    a1, a2 = ddq[:, 0], ddq[:, 1]
+    ww, aa = (w1 + w2) ** 2, a1 + a2
+    zero = np.zeros_like(theta1)
+    # link-1 motion per unit first moment: a1 n1 - w1^2 u1
+    k1x, k1y = -a1 * s1 - w1**2 * c1, a1 * c1 - w1**2 * s1
+    rows = {
+        "tau1": (
+            a1,
+            g * c1,
+            zero,
+            aa,
+            L1 * c2 * (2 * a1 + a2) + g * c12,
+            L1**2 * a1 + g * L1 * c1,
+            -L1 * s2 * (2 * w1 * w2 + w2**2),
+        ),
+        "tau2": (zero, zero, zero, aa, L1 * c2 * a1 + g * c12, zero, L1 * s2 * w1**2),
+        "F2x": (zero, zero, zero, zero, -aa * s12, L1 * k1x, -ww * c12),
+        "F2y": (zero, zero, zero, zero, aa * c12, L1 * k1y + g, -ww * s12),
+    }
+    f2x, f2y = rows["F2x"], rows["F2y"]
+    rows["F1x"] = (zero, k1x, zero, *f2x[3:])
+    rows["F1y"] = (zero, k1y, zero + g, *f2y[3:])
+    return np.stack([np.stack(rows[name], axis=-1) for name in WORLD_LOAD_NAMES], axis=1)
+
+
+def joint_loads(
+    designs: np.ndarray,
+    theta1: np.ndarray,
+    theta2: np.ndarray,
+    dq: np.ndarray,
+    ddq: np.ndarray,
+    params: PUMA560Params | None = None,
+    variant: str = "exact",
+) -> np.ndarray:
+    """Joint torques and joint forces of each design at each state, shape (n, m, 6).
+
+    designs: (n, 4); theta1, theta2: (m,) in rad; dq, ddq: (m, 2). Components (tau1, tau2, F1x,
+    F1y, F2x, F2y): torques in N m, force of the base on link 1 and of link 1 on link 2 in N.
+    """
+    params = params or PUMA560Params()
+    q = design_quantities(np.asarray(designs, dtype=np.float64).reshape(-1, 4), params, variant)
+    basis = load_basis(
+        np.asarray(theta1), np.asarray(theta2), np.asarray(dq), np.asarray(ddq), params
+    )
+    return np.einsum("nk,mlk->nml", q, basis)
+
+
+def load_magnitudes(loads: np.ndarray) -> np.ndarray:
+    """(tau1, tau2, |F1|, |F2|) from loads (..., 6) of ``joint_loads``, shape (..., 4)."""
+    return np.stack(
+        [
+            loads[..., 0],
+            loads[..., 1],
+            np.hypot(loads[..., 2], loads[..., 3]),
+            np.hypot(loads[..., 4], loads[..., 5]),
+        ],
+        axis=-1,
+    )
+
+
+def joint_grid(lower_deg: float, upper_deg: float, step_deg: float) -> np.ndarray:
+    """Angles lower, lower + step, ... in degrees, with upper always included (the last
+    interval is shorter when step does not divide the range)."""
+    if not (np.isfinite(step_deg) and step_deg > 0):
+        raise ModelInputError(f"step_deg must be a finite positive number, got {step_deg!r}")
+    span = upper_deg - lower_deg
+    if not span >= 0:
+        raise ModelInputError(f"joint range [{lower_deg}, {upper_deg}] is empty")
+    count = int(np.floor(span / step_deg + _ANGLE_TOL))
+    grid = lower_deg + step_deg * np.arange(count + 1)
+    if span - step_deg * count > _ANGLE_TOL * max(1.0, span):
+        grid = np.append(grid, upper_deg)
+    return grid
+
+
+def velocity_states(profile: str, params: PUMA560Params) -> np.ndarray:
+    """Joint rate/acceleration states (dq1, dq2, ddq1, ddq2) of a profile, shape (s, 4).
+
+    "trapezoidal": every sign combination of the maxima (16 states: both joints accelerating or
+    decelerating at full speed, in both directions). "trapezoidal_phases": each joint in any
+    phase of its trapezoid, dq in {-v, 0, v} x ddq in {-a, 0, a} (81 states).
+    """
+    _check_choice("profile", profile, PROFILES)
+    p = params
+    levels = (-1.0, 1.0) if profile == "trapezoidal" else (-1.0, 0.0, 1.0)
+    grid = np.array(np.meshgrid(levels, levels, levels, levels, indexing="ij")).reshape(4, -1).T
+    return grid * np.array([p.dq1_max, p.dq2_max, p.ddq1_max, p.ddq2_max])
+
+
+def equivalent_states(states: np.ndarray, mirror: bool) -> np.ndarray:
+    """One representative of each class of states giving the same load magnitudes, (r, 4).
+
+    The loads are even in the joint rates, so (dq, ddq) ~ (-dq, ddq). With ``mirror`` (a grid
+    symmetric under theta1 -> 180 deg - theta1, theta2 -> -theta2, which reflects the arm in the
+    vertical axis and negates all rates) also (dq, ddq) ~ (dq, -ddq).
+    """
+    dq1, dq2, a1, a2 = states.T
+    keys = np.stack([dq1**2, dq2**2, dq1 * dq2, a1, a2], axis=1)
+    if mirror:
+        flipped = keys * np.array([1, 1, 1, -1, -1])
+        keys = np.where(_lexicographic_less(flipped, keys)[:, None], flipped, keys)
+    _, first = np.unique(np.round(keys, 12), axis=0, return_index=True)
+    return states[np.sort(first)]
+
+
+def _lexicographic_less(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    differs = a != b
+    first = np.argmax(differs, axis=1)
+    rows = np.arange(len(a))
+    return differs.any(axis=1) & (a[rows, first] < b[rows, first])
+
+
+def _check_choice(name: str, value: object, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ModelInputError(f"unknown {name} {value!r}; choose one of {', '.join(choices)}")
+
+
+def _grid_support(vx: np.ndarray, vy: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Max over the grid angles (rad, ascending, span < 2 pi) of vx cos a + vy sin a.
+
+    Exact: the max of cos(a - alpha) is at the grid angle nearest to alpha = atan2(vy, vx), which
+    is the rounded index on the uniform part of the grid or one of the two ends (the last
+    interval may be shorter, and an alpha outside the arc is nearest to an end).
+    """
+    cos, sin = np.cos(angles), np.sin(angles)
+    best = np.maximum(vx * cos[0] + vy * sin[0], vx * cos[-1] + vy * sin[-1])
+    n = len(angles)
+    if n < 3:
+        return best
+    index = np.arctan2(vy, vx)
+    index -= angles[0]
+    np.mod(index, 2 * np.pi, out=index)
+    index *= (n - 2) / (angles[-2] - angles[0])
+    np.rint(index, out=index)
+    np.minimum(index, n - 1, out=index)
+    k = index.astype(np.intp)
+    nearest = vx * cos[k]
+    nearest += vy * sin[k]
+    return np.maximum(best, nearest, out=best)
+
+
+class PUMA560Model(BalancingModel):
+    """Counterweight balancing of the PUMA-560's first two links (Koski and Osyczka 1990).
+
+    step_deg: grid step of both joints in degrees (20 as in the paper's GA; Table 1's values come
+    from a 1-degree grid); both joint limits are always grid points. profile: "trapezoidal" (16
+    states) or "trapezoidal_phases" (81 states), see ``velocity_states``. variant: "exact"
+    (rigid-body dynamics) or "koski1990" (a literature-reproduction mode that is not physics).
+    Loads, when asked: (n, n_grid * n_states, 4) = (tau1 [N m], tau2 [N m], |F1| [N], |F2| [N]),
+    point-major in the order of ``points``; torques are signed.
+    """
+
+    name = "puma560"
+    variable_names = ("x1", "x2", "x3", "x4")
+    units = ("m", "m", "kg", "kg")
+    objective_names = (
+        "f1_max_torque_joint1_Nm",
+        "f2_max_torque_joint2_Nm",
+        "f3_max_force_joint1_N",
+        "f4_max_force_joint2_N",
+    )
+    load_names = ("M1", "M2", "R1", "R2")
+    lower_bounds = np.array([0.0, 0.0, 0.0, 0.0])
+    upper_bounds = np.array([0.2, 0.2, 35.0, 15.0])
+
+    def __init__(
+        self,
+        step_deg: float = 20.0,
+        profile: str = "trapezoidal",
+        variant: str = "exact",
+        params: PUMA560Params | None = None,
+    ) -> None:
+        try:
+            step = float(step_deg)
+        except (TypeError, ValueError):
+            raise ModelInputError(f"step_deg must be a number, got {step_deg!r}") from None
+        _check_choice("profile", profile, PROFILES)
+        _check_choice("variant", variant, VARIANTS)
+        if params is not None and not isinstance(params, PUMA560Params):
+            raise ModelInputError(f"params must be a PUMA560Params, got {type(params).__name__}")
+        self.params = params or PUMA560Params()
+        if not all(np.isfinite(v) for v in parameters_as_dict(self.params).values()):
+            raise ModelInputError("every PUMA560Params value must be finite")
+        p = self.params
+        if not p.theta1_max_deg - p.theta1_min_deg < 360.0:
+            raise ModelInputError("the theta1 range must span less than 360 degrees")
+        self.step_deg, self.profile, self.variant = step, profile, variant
+        self.theta1_deg = joint_grid(p.theta1_min_deg, p.theta1_max_deg, step)
+        self.theta2_deg = joint_grid(p.theta2_min_deg, p.theta2_max_deg, step)
+        self.states = velocity_states(profile, p)
+        self.mirror_symmetric = bool(
+            np.allclose(self.theta1_deg + self.theta1_deg[::-1], 180.0, atol=_ANGLE_TOL)
+            and np.allclose(self.theta2_deg + self.theta2_deg[::-1], 0.0, atol=_ANGLE_TOL)
+        )
+        self.reduced_states = equivalent_states(self.states, self.mirror_symmetric)
+        self._theta1 = np.radians(self.theta1_deg)
+        self._gravity_basis, self._state_basis = self._theta2_bases()
+
+    @property
+    def n_points(self) -> int:
+        return len(self.theta1_deg) * len(self.theta2_deg) * len(self.states)
+
+    @property
+    def points(self) -> np.ndarray:
+        """(n_points, 6) = (theta1 [deg], theta2 [deg], dq1, dq2, ddq1, ddq2) of each load row."""
+        t1, t2 = np.meshgrid(self.theta1_deg, self.theta2_deg, indexing="ij")
+        angles = np.repeat(np.stack([t1.ravel(), t2.ravel()], axis=1), len(self.states), axis=0)
+        return np.hstack([angles, np.tile(self.states, (t1.size, 1))])
+
+    def fixed_parameters(self) -> dict[str, float]:
+        return parameters_as_dict(self.params)
+
+    def _theta2_bases(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bases of the theta1-free parts of the loads, each of shape (7, columns).
+
+        Gravity torques G_c cos theta1 + G_s sin theta1 per theta2, columns (n2, 4) = (Gc1, Gs1,
+        Gc2, Gs2). Inertial loads per (theta2, reduced state), columns (n2, r, 6) = (K1, K2, H1u,
+        H1n, H2u, H2n): torques and forces in link-1 axes (along, normal) without gravity. At
+        theta1 = 0 the link-1 axes are the world axes.
+        """
+        theta2, states = np.radians(self.theta2_deg), self.reduced_states
+        zero, quarter = np.zeros_like(theta2), np.full_like(theta2, np.pi / 2)
+        rest = np.zeros((len(theta2), 2))
+        g_c = load_basis(zero, theta2, rest, rest, self.params)[:, :2]
+        g_s = load_basis(quarter, theta2, rest, rest, self.params)[:, :2]
+        gravity = np.stack([g_c[:, 0], g_s[:, 0], g_c[:, 1], g_s[:, 1]], axis=1)
+        t2 = np.repeat(theta2, len(states))
+        st = np.tile(states, (len(theta2), 1))
+        rest = np.zeros_like(st[:, :2])
+        inertial = load_basis(0 * t2, t2, st[:, :2], st[:, 2:], self.params) - load_basis(
+            0 * t2, t2, rest, rest, self.params
+        )
+        shape = (len(theta2), len(states), 6, 7)
+        return gravity.reshape(-1, 7).T.copy(), inertial.reshape(shape).reshape(-1, 7).T.copy()
+
+    def _objectives(self, q: np.ndarray) -> np.ndarray:
+        """Objectives of design quantities q (n, 7), max over theta1 in closed form, (n, 4)."""
+        n, n2, r = len(q), len(self.theta2_deg), len(self.reduced_states)
+        gravity = (q @ self._gravity_basis).reshape(n, n2, 4)
+        inertial = (q @ self._state_basis).reshape(n, n2, r, 6)
+        theta1, out = self._theta1, np.empty((n, 4))
+        for j in range(2):
+            torque = inertial[..., j]
+            g_c, g_s = gravity[..., 2 * j], gravity[..., 2 * j + 1]
+            high = torque.max(axis=2) + _grid_support(g_c, g_s, theta1)
+            low = -torque.min(axis=2) + _grid_support(-g_c, -g_s, theta1)
+            out[:, j] = np.maximum(high, low).max(axis=1)
+        masses = (q[:, 2] + q[:, 5], q[:, 5])
+        for j, mass in enumerate(masses):
+            hu, hn = inertial[..., 2 + 2 * j], inertial[..., 3 + 2 * j]
+            weight = self.params.g * mass[:, None, None]
+            # the weight in link-1 axes is weight (sin theta1, cos theta1), weight > 0
+            squared = 2 * weight * _grid_support(hn, hu, theta1)
+            squared += hu**2
+            squared += hn**2
+            squared += weight**2
+            out[:, 2 + j] = np.sqrt(np.maximum(squared.max(axis=(1, 2)), 0.0))
+        return out
+
+    def _loads(self, q: np.ndarray) -> np.ndarray:
+        """Per-point (tau1, tau2, |F1|, |F2|) of design quantities q (n, 7), (n, n_points, 4)."""
+        pts, out = self.points, np.empty((len(q), self.n_points, 4))
+        for start in range(0, len(pts), _POINTS_PER_CHUNK):
+            chunk = pts[start : start + _POINTS_PER_CHUNK]
+            basis = load_basis(
+                np.radians(chunk[:, 0]),
+                np.radians(chunk[:, 1]),
+                chunk[:, 2:4],
+                chunk[:, 4:6],
+                self.params,
+            )
+            loads = (q @ basis.reshape(-1, 7).T).reshape(len(q), len(chunk), 6)
+            out[:, start : start + len(chunk)] = load_magnitudes(loads)
+        return out
+
+    def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
+        q = design_quantities(designs, self.params, self.variant)
+        per_design = 8 * (self._state_basis.shape[1] * 3 + self._gravity_basis.shape[1] * 4)
+        chunk = max(1, int(_CHUNK_BYTES // per_design))
+        objectives = np.concatenate(
+            [self._objectives(q[i : i + chunk]) for i in range(0, len(q), chunk)]
+        )
+        loads = self._loads(q) if return_loads else None
+        return Evaluation(objectives, self.bounds_violation(designs), loads)
