@@ -19,12 +19,14 @@ import numpy as np
 from balancing_ros.model_service import ModelSettings, build_model
 from balancing_ros.models import BalancingModel, ModelInputError
 from balancing_ros.optimizers import GenerationInfo, OptimizeResult, minimize, validate_options
+from balancing_ros.optimizers.minmax import CRITERIA, check_weights
 
 STATUS_SUCCEEDED = "succeeded"
 STATUS_CANCELLED = "cancelled"
 STATUS_FAILED = "failed"
 
 MAX_SEED = 2**63 - 1
+PUMA560_OBJECTIVES = 4
 
 
 @dataclass(frozen=True)
@@ -88,6 +90,10 @@ def check_config(config: RunConfig, settings: ModelSettings) -> BalancingModel:
         raise ValueError("give generations > 0 or max_evaluations > 0: a run needs a budget")
     if config.seed > MAX_SEED:
         raise ValueError(f"seed must be at most {MAX_SEED}")
+    check_weights(config.weights, PUMA560_OBJECTIVES)
+    if config.criterion not in CRITERIA:
+        choices = ", ".join(CRITERIA)
+        raise ValueError(f"criterion must be one of {choices}, got {config.criterion!r}")
     model = build_model(settings, config.model, config.effective_case)
     validate_options(model, config.algorithm, **config.minimize_kwargs(model))
     return model

@@ -14,7 +14,7 @@ from collections.abc import Callable
 
 import rclpy
 from balancing_interfaces.msg import GenerationReport, RunResult
-from rcl_interfaces.srv import GetParameters, SetParameters
+from rcl_interfaces.srv import GetParameters, SetParametersAtomically
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter, parameter_value_to_python
@@ -42,7 +42,9 @@ class OptimizerClient:
         )
         self._start = self.node.create_client(Trigger, f"{self.optimizer}/start")
         self._cancel = self.node.create_client(Trigger, f"{self.optimizer}/cancel")
-        self._set = self.node.create_client(SetParameters, f"{self.optimizer}/set_parameters")
+        self._set = self.node.create_client(
+            SetParametersAtomically, f"{self.optimizer}/set_parameters_atomically"
+        )
         self._get = self.node.create_client(GetParameters, f"{self.optimizer}/get_parameters")
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self.node)
@@ -89,12 +91,12 @@ class OptimizerClient:
         return future.result()
 
     def set_parameters(self, values: dict[str, object]) -> str:
-        """Set the optimiser's parameters; return '' or the reasons of the refusals."""
-        request = SetParameters.Request(
+        """Set the optimiser's parameters together; return '' or the reason of the refusal."""
+        request = SetParametersAtomically.Request(
             parameters=[Parameter(n, value=v).to_parameter_msg() for n, v in values.items()]
         )
         reply = self._call(self._set, request)
-        return "; ".join(r.reason for r in reply.results if not r.successful)
+        return "" if reply.result.successful else reply.result.reason
 
     def get_parameter(self, name: str) -> object:
         reply = self._call(self._get, GetParameters.Request(names=[name]))

@@ -285,16 +285,24 @@ class OptimizerNode(Node):
             self._publish_report(last[0], feedback)
         result = self._result_message(outcome)
         self._release()
-        self._result_pub.publish(result)
+        self._publish(self._result_pub, result)
         self.get_logger().info(
             f"run {outcome.run_id} {outcome.status}: best {result.best_fitness:.6g} after "
             f"{result.evaluations} evaluations in {outcome.wall_time:.3f} s"
         )
         return result
 
+    def _publish(self, publisher: object, msg: object) -> None:
+        """Publish unless the node is shutting down (a run cancelled by SIGINT ends quietly)."""
+        try:
+            publisher.publish(msg)
+        except Exception:
+            if self.context.ok():
+                raise
+
     def _publish_report(self, report: GenerationReport, feedback: object | None) -> None:
-        self._generation_pub.publish(report)
-        if feedback is not None:
+        self._publish(self._generation_pub, report)
+        if feedback is not None and self.context.ok():
             feedback(report)
 
     def _report(

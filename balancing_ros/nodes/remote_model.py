@@ -26,9 +26,12 @@ class RemoteEvaluationError(RuntimeError):
 
 
 def _wait(future: object, timeout: float) -> bool:
+    """Wait until an rclpy future is done (it is completed by the executor's threads)."""
+    if future.done():
+        return True
     done = threading.Event()
     future.add_done_callback(lambda _: done.set())
-    return done.wait(timeout)
+    return done.wait(timeout) or future.done()
 
 
 class RemoteModel(BalancingModel):

@@ -1,0 +1,212 @@
+"""The optimiser node under bad configurations, dying model nodes and signals (real processes)."""
+
+from __future__ import annotations
+
+import math
+import signal
+
+import numpy as np
+import pytest
+from conftest import call, spin_until, wait_for_service
+from test_optimizer_node import ros_args
+
+
+@pytest.fixture
+def optimizer(processes, make_node):
+    """A running optimiser node and a client node with its services and subscriptions."""
+    from balancing_interfaces.msg import GenerationReport, RunResult
+    from rcl_interfaces.srv import GetParameters, SetParameters
+    from std_srvs.srv import Trigger
+
+    from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS
+
+    def start(*params: str):
+        server = processes.start("balancing-optimizer-node", *ros_args(*params))
+        node = make_node(f"fault_client_{len(processes.started)}")
+        node.server = server
+        node.reports, node.results = [], []
+        node.create_subscription(
+            GenerationReport, "/balancing_optimizer/generation", node.reports.append, GENERATION_QOS
+        )
+        node.create_subscription(
+            RunResult, "/balancing_optimizer/result", node.results.append, RESULT_QOS
+        )
+        node.start = node.create_client(Trigger, "/balancing_optimizer/start")
+        node.cancel = node.create_client(Trigger, "/balancing_optimizer/cancel")
+        node.set_params = node.create_client(SetParameters, "/balancing_optimizer/set_parameters")
+        node.get_params = node.create_client(GetParameters, "/balancing_optimizer/get_parameters")
+        wait_for_service(node.start, server)
+        wait_for_service(node.set_params, server)
+        spin_until(node, lambda: False, 0.3)
+        return node
+
+    return start
+
+
+def trigger(node, client):
+    from std_srvs.srv import Trigger
+
+    return call(node, client, Trigger.Request())
+
+
+def set_parameters(node, **values):
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    request = SetParameters.Request(
+        parameters=[Parameter(n, value=v).to_parameter_msg() for n, v in values.items()]
+    )
+    return call(node, node.set_params, request).results
+
+
+def get_parameter(node, name):
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.parameter import parameter_value_to_python
+
+    reply = call(node, node.get_params, GetParameters.Request(names=[name]))
+    return parameter_value_to_python(reply.values[0])
+
+
+def result_of(node, run_id: str, timeout: float = 60.0):
+    assert spin_until(node, lambda: any(r.run_id == run_id for r in node.results), timeout), (
+        f"no result for {run_id}"
+    )
+    return next(r for r in node.results if r.run_id == run_id)
+
+
+BAD_PARAMETERS = [
+    ("algorithm", "simulated_annealing", "unknown method"),
+    ("population_size", 1, "population"),
+    ("generations", -5, ""),
+    ("model", "scara", "unknown model"),
+    ("case_id", 7, ""),
+    ("weights", [0.5, 0.5, 0.5, -0.5], "weights"),
+    ("weights", [math.nan, 0.25, 0.25, 0.25], "weights"),
+    ("weights", [0.1, 0.1, 0.1, 0.1], "sum to 1"),
+    ("criterion", "lexicographic", "criterion"),
+    ("evaluator", "cloud", "evaluator"),
+]
+
+
+def test_invalid_parameters_are_refused_with_a_reason_and_runs_use_the_old_values(
+    optimizer,
+) -> None:
+    node = optimizer("-p", "population_size:=6", "-p", "generations:=2")
+    for name, value, fragment in BAD_PARAMETERS:
+        before = get_parameter(node, name)
+        (result,) = set_parameters(node, **{name: value})
+        assert not result.successful, name
+        assert fragment in result.reason, (name, result.reason)
+        assert get_parameter(node, name) == before, name
+    # zero generations alone is fine with an evaluation budget, refused without one
+    (zero,) = set_parameters(node, generations=0)
+    assert not zero.successful and "budget" in zero.reason
+    ok = set_parameters(node, max_evaluations=30, generations=0)
+    assert all(r.successful for r in ok), [r.reason for r in ok]
+    reply = trigger(node, node.start)
+    assert reply.success, reply.message
+    result = result_of(node, reply.message)
+    assert result.status == "succeeded" and result.evaluations <= 30
+    assert node.server.poll() is None
+
+
+def test_bad_goals_are_rejected_at_goal_time(optimizer) -> None:
+    from balancing_interfaces.action import Optimize
+    from rclpy.action import ActionClient
+
+    node = optimizer()
+    client = ActionClient(node, Optimize, "/balancing_optimizer/optimize")
+    assert spin_until(node, client.server_is_ready, 20.0)
+    bad_goals = [
+        Optimize.Goal(model="apr20", case_id=1, algorithm="tlbo", population_size=1, generations=3),
+        Optimize.Goal(model="apr20", case_id=9, algorithm="tlbo", generations=3),
+        Optimize.Goal(model="nope", algorithm="tlbo", generations=3),
+        Optimize.Goal(model="puma560", algorithm="minmax_ga", generations=3, weights=[1.0, 1.0]),
+        Optimize.Goal(
+            model="puma560", algorithm="ga", generations=3, weights=[0.7, 0.7, -0.4, 0.0]
+        ),
+    ]
+    for goal in bad_goals:
+        future = client.send_goal_async(goal)
+        assert spin_until(node, future.done, 20.0)
+        assert not future.result().accepted, goal
+    good = client.send_goal_async(Optimize.Goal(population_size=6, generations=2, seed=5))
+    assert spin_until(node, good.done, 20.0)
+    assert good.result().accepted
+    done = good.result().get_result_async()
+    assert spin_until(node, done.done, 60.0)
+    assert done.result().result.result.status == "succeeded"
+    client.destroy()
+
+
+REMOTE_RUN = ("-p", "evaluator:=remote", "-p", "remote_timeout:=2.0", "-p", "population_size:=20")
+
+
+def test_a_killed_model_node_fails_the_run_clearly_and_the_next_start_is_served(
+    processes, optimizer
+) -> None:
+    model = processes.start("balancing-model-node")
+    node = optimizer(*REMOTE_RUN, "-p", "generations:=1000000")
+    reply = trigger(node, node.start)
+    assert reply.success, reply.message
+    assert spin_until(node, lambda: len(node.reports) >= 5, 30.0)
+    model.kill()
+    model.wait()
+    result = result_of(node, reply.message, timeout=30.0)
+    assert result.status == "failed"
+    assert "/balancing_model" in result.message and "answer" in result.message
+    assert node.server.poll() is None
+
+    processes.start("balancing-model-node")
+    (ok,) = set_parameters(node, generations=3)
+    assert ok.successful
+    for _ in range(40):  # the new model node takes a moment to be discovered
+        again = trigger(node, node.start)
+        assert again.success, again.message
+        result = result_of(node, again.message)
+        if result.status == "succeeded":
+            break
+        spin_until(node, lambda: False, 0.5)
+    assert result.status == "succeeded", result.message
+
+
+def test_a_run_survives_losing_one_of_two_model_nodes_with_the_same_result(
+    processes, optimizer
+) -> None:
+    from balancing_ros.models import get_model
+    from balancing_ros.optimizers import minimize
+
+    first = processes.start("balancing-model-node", *ros_args("-r", "__node:=model_a"))
+    processes.start("balancing-model-node", *ros_args("-r", "__node:=model_b"))
+    node = optimizer(
+        *REMOTE_RUN,
+        "-p",
+        'model_nodes:=["/model_a", "/model_b"]',
+        "-p",
+        "generations:=300",
+        "-p",
+        "seed:=21",
+    )
+    reply = trigger(node, node.start)
+    assert reply.success, reply.message
+    assert spin_until(node, lambda: len(node.reports) >= 10, 30.0)
+    first.kill()
+    first.wait()
+    result = result_of(node, reply.message, timeout=120.0)
+    assert result.status == "succeeded", result.message
+    assert result.generations == 300
+
+    local = minimize(
+        get_model("apr20", case=1), "tlbo", seed=21, population_size=20, generations=300
+    )
+    assert result.best_fitness == local.fun
+    np.testing.assert_array_equal(np.asarray(result.best_parameters), local.x)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_signals_during_a_run_shut_the_optimiser_down_cleanly(optimizer, processes, sig) -> None:
+    node = optimizer("-p", "generations:=1000000")
+    reply = trigger(node, node.start)
+    assert reply.success
+    assert spin_until(node, lambda: len(node.reports) >= 3, 30.0)
+    assert processes.stop(node.server, sig) == 0
