@@ -3,9 +3,9 @@
 :class:`RunBag` reserves the run's bag name inside the output folder (the run id made safe for a
 file name, with ``-1``, ``-2``... when the name is taken; nothing is ever overwritten) and appends
 every message to ``<name>.journal``. :func:`finalise` turns a journal into a standard rosbag2 bag
-``<name>/`` (built in a hidden folder, synced to disk, then renamed into place) and only then
-deletes the journal; the same function makes a killed recorder's journal a bag again, so a crash
-at any point loses at most what was never written to the journal.
+``<name>/`` (messages in time order; built in a hidden folder, synced to disk, then renamed into
+place) and only then deletes the journal; the same function makes a killed recorder's journal a
+bag again, so a crash at any point loses at most what was never written to the journal.
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ class JournalInUse(RuntimeError):
 def safe_name(run_id: str) -> str:
     """A file name for a run id that cannot leave its folder (no ``/``, no leading dots)."""
     name = re.sub(r"[^A-Za-z0-9._-]+", "_", run_id)
-    name = re.sub(r"\.{2,}", "_", name).strip("._-")
+    name = re.sub(r"_{2,}", "_", re.sub(r"\.{2,}", "_", name)).strip("._-")
     return name[:MAX_NAME].rstrip("._-") or "run"
 
 
@@ -190,7 +190,7 @@ def _build(folder: Path, contents: Contents) -> Path:
                 )
                 for c in contents.connections.values()
             }
-            for message in contents.messages:
+            for message in sorted(contents.messages, key=lambda m: m.timestamp):
                 writer.write(conns[message.connection], message.timestamp, message.data)
         for item in built.iterdir():
             _sync_file(item)

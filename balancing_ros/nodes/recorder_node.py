@@ -6,6 +6,10 @@ name (``-1``, ``-2``... when taken; never overwriting) inside ``output_dir``. Th
 when the run's RunResult has arrived together with its last GenerationReport (or ``close_timeout``
 seconds after the result), at SIGINT/SIGTERM, or after ``idle_timeout`` seconds without messages.
 
+Each message is stored with its publication time (the DDS source timestamp), so the bag keeps the
+optimiser's order across topics even when the recorder takes queued messages in another order, and
+replay reproduces the optimiser's timing.
+
 Crash safety: every message is appended to ``<name>.journal`` (see balancing_ros.bag.journal)
 before its callback returns, and the standard bag ``<name>/`` is built from the journal when the
 bag is closed. After SIGKILL, every message whose callback had returned is kept: the loss is at
@@ -200,18 +204,19 @@ class RecorderNode(Node):
             f"recording {', '.join(t for t, _ in kinds)} into {self._folder} ({self._storage})"
         )
 
-    def _callback(self, topic: str, kind: TopicKind) -> Callable[[bytes], None]:
+    def _callback(self, topic: str, kind: TopicKind) -> Callable[[bytes, dict], None]:
         qos = [bag_qos(kind.qos)]
 
-        def on_message(data: bytes) -> None:
+        def on_message(data: bytes, info: dict) -> None:
+            stamp = info.get("source_timestamp") or self.get_clock().now().nanoseconds
             try:
-                self._record(topic, kind, qos, data)
+                self._record(topic, kind, qos, data, stamp)
             except Exception as exc:  # a bad message or a full disk must not stop the recorder
                 self.get_logger().error(f"cannot record a message on {topic}: {exc}")
 
         return on_message
 
-    def _record(self, topic: str, kind: TopicKind, qos: list[Qos], data: bytes) -> None:
+    def _record(self, topic: str, kind: TopicKind, qos: list[Qos], data: bytes, stamp: int) -> None:
         msg = deserialize_message(data, kind.msg_type)
         now = time.monotonic()
         run = self._runs.get(msg.run_id)
@@ -219,7 +224,7 @@ class RecorderNode(Node):
             bag = RunBag(self._folder, msg.run_id, self._storage, self._sync)
             run = self._runs[msg.run_id] = OpenRun(bag, now)
             self.get_logger().info(f"run {msg.run_id!r}: recording to {bag.path}")
-        run.bag.write(topic, kind.type_name, qos, self.get_clock().now().nanoseconds, data)
+        run.bag.write(topic, kind.type_name, qos, stamp, data)
         run.last_seen = now
         if kind is GENERATION:
             run.last_generation = max(run.last_generation, msg.generation)

@@ -1,0 +1,425 @@
+"""The recorder as a process over real DDS: bags per run, storages, crash safety, bad settings."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import sqlite3
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from conftest import entry_point, log_of
+
+GENERATION_TOPIC = "/balancing_optimizer/generation"
+RESULT_TOPIC = "/balancing_optimizer/result"
+GENERATION_TYPE = "balancing_interfaces/msg/GenerationReport"
+RESULT_TYPE = "balancing_interfaces/msg/RunResult"
+# A killed recorder keeps every message its callback finished; a message published in the last
+# moments before the kill can still be in flight. Messages published at 100 Hz right up to the
+# kill lose at most this many (the recorder needs well under a millisecond per message).
+IN_FLIGHT_BOUND = 5
+
+
+def generation(run_id: str, number: int, model: str = "puma560") -> object:
+    from balancing_interfaces.msg import GenerationReport
+
+    n_obj = 4 if model == "puma560" else 1
+    return GenerationReport(
+        run_id=run_id,
+        model=model,
+        case_id=0 if model == "puma560" else 1,
+        algorithm="tlbo",
+        seed=12345678901,
+        generation=number,
+        evaluations=50 * number,
+        best_fitness=100.0 / number + 1e-9 * number,
+        mean_fitness=300.0 / number,
+        best_violation=0.0 if number > 2 else 0.5 / number,
+        best_parameters=[0.1 * number, -2.5, 1e-7, float(number) ** 2],
+        parameter_names=["x1", "x2", "x3", "x4"],
+        best_objectives=[10.0 / number + i for i in range(n_obj)],
+        objective_names=[f"f{i + 1}" for i in range(n_obj)],
+    )
+
+
+def result(run_id: str, generations: int, model: str = "puma560", status: str = "succeeded"):
+    from balancing_interfaces.msg import RunResult
+
+    last = generation(run_id, generations, model)
+    return RunResult(
+        run_id=run_id,
+        model=model,
+        case_id=last.case_id,
+        algorithm="tlbo",
+        seed=last.seed,
+        status=status,
+        message="budget used" if status == "succeeded" else "stopped",
+        best_fitness=last.best_fitness,
+        best_violation=last.best_violation,
+        best_parameters=last.best_parameters,
+        parameter_names=last.parameter_names,
+        best_objectives=last.best_objectives,
+        objective_names=last.objective_names,
+        evaluations=last.evaluations,
+        generations=generations,
+        wall_time=1.5 + generations,
+    )
+
+
+def run_messages(run_id: str, n: int, model: str = "puma560", with_result: bool = True):
+    """(topic, message) pairs of a run, in publishing order."""
+    out = [(GENERATION_TOPIC, generation(run_id, g, model)) for g in range(1, n + 1)]
+    if with_result:
+        out.append((RESULT_TOPIC, result(run_id, n, model)))
+    return out
+
+
+class OptimiserStandIn:
+    """Publishes the optimiser's topics with its QoS from a test node."""
+
+    def __init__(self, node: object) -> None:
+        from balancing_interfaces.msg import GenerationReport, RunResult
+
+        from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS
+
+        self.pubs = {
+            GENERATION_TOPIC: node.create_publisher(
+                GenerationReport, GENERATION_TOPIC, GENERATION_QOS
+            ),
+            RESULT_TOPIC: node.create_publisher(RunResult, RESULT_TOPIC, RESULT_QOS),
+        }
+
+    def wait_for_recorder(self, proc: subprocess.Popen, folder: Path, timeout: float = 15.0):
+        """Wait until the recorder records both topics, by recording a warm-up run and deleting it.
+
+        Seeing the recorder's subscriptions is not enough: until its readers have matched these
+        writers too, DDS holds samples back, and a later result can replace an earlier one.
+        """
+        wait_until(
+            lambda: all(p.get_subscription_count() for p in self.pubs.values()), timeout, proc
+        )
+        self.publish(run_messages("warm-up", 1))
+        wait_until(lambda: bag_done(folder / "warm-up"), timeout, proc)
+        shutil.rmtree(folder / "warm-up")
+
+    def publish(self, messages, period: float = 0.0) -> None:
+        """Publish in order; pause where the topic changes (DDS orders within a topic only)."""
+        previous = None
+        for topic, msg in messages:
+            if previous not in (None, topic):
+                time.sleep(0.05)
+            self.pubs[topic].publish(msg)
+            previous = topic
+            if period:
+                time.sleep(period)
+
+
+def wait_until(done, timeout: float, proc: subprocess.Popen | None = None) -> None:
+    deadline = time.monotonic() + timeout
+    while not done():
+        if proc is not None and proc.poll() is not None:
+            pytest.fail(f"recorder exited with {proc.returncode}:\n{log_of(proc)}")
+        if time.monotonic() > deadline:
+            pytest.fail("timed out" + (f"; recorder log:\n{log_of(proc)}" if proc else ""))
+        time.sleep(0.02)
+
+
+def journal_count(path: Path) -> int:
+    from balancing_ros.bag.journal import read_journal
+
+    try:
+        return len(read_journal(path).messages)
+    except (OSError, ValueError):
+        return 0
+
+
+def bag_done(path: Path) -> bool:
+    """The bag is complete and its journal gone (the recorder deletes it after the bag)."""
+    return (path / "metadata.yaml").is_file() and not path.with_name(
+        path.name + ".journal"
+    ).exists()
+
+
+def assert_bag_holds(bag: Path, sent: list) -> None:
+    """rosbags reads back exactly the sent messages, in order, with the same values."""
+    from rclpy.serialization import deserialize_message
+
+    from balancing_ros.bag import read_bag
+
+    got = read_bag(bag)
+    assert [m.topic for m in got] == [t for t, _ in sent]
+    for message, (_, original) in zip(got, sent, strict=True):
+        assert deserialize_message(message.data, type(original)) == original
+        decoded = message.msg
+        assert decoded.run_id == original.run_id
+        assert decoded.best_fitness == original.best_fitness
+        assert list(decoded.best_parameters) == list(original.best_parameters)
+        assert list(decoded.objective_names) == list(original.objective_names)
+
+
+@pytest.fixture
+def recorder(processes, tmp_path: Path):
+    """Start a recorder writing to a fresh folder; returns (process, folder)."""
+
+    def start(*params: str, folder: Path | None = None):
+        folder = folder or tmp_path / "bags"
+        folder.mkdir(exist_ok=True)
+        args = ["-p", f"output_dir:={folder}"]
+        for param in params:
+            args += ["-p", param]
+        return processes.start("balancing-recorder", "--ros-args", *args), folder
+
+    return start
+
+
+def test_journal_keeps_every_whole_record_before_a_tear(tmp_path: Path) -> None:
+    from balancing_ros.bag.journal import JournalWriter, read_journal
+
+    path = tmp_path / "run.journal"
+    writer = JournalWriter(path, {"run_id": "r", "name": "run"}, sync_every=0)
+    conn = writer.connection("/t", GENERATION_TYPE, [])
+    sizes = []
+    for index in range(20):
+        writer.write(conn, 1000 + index, bytes([index]) * (7 + index))
+        sizes.append(path.stat().st_size)
+    writer.close()
+    blob = path.read_bytes()
+    for cut in [*range(sizes[-2], sizes[-1]), sizes[5] + 3, sizes[0] - 1]:
+        path.write_bytes(blob[:cut])
+        contents = read_journal(path)
+        whole = sum(1 for size in sizes if size <= cut)
+        assert len(contents.messages) == whole, cut
+        assert [m.data for m in contents.messages] == [bytes([i]) * (7 + i) for i in range(whole)]
+        assert contents.torn_bytes == cut - (sizes[whole - 1] if whole else contents.valid_bytes)
+    flipped = bytearray(blob)
+    flipped[sizes[9] + 12] ^= 0xFF  # inside message 11: it and everything after it are dropped
+    path.write_bytes(bytes(flipped))
+    assert len(read_journal(path).messages) == 10
+
+
+@pytest.mark.parametrize(
+    ("run_id", "expected"),
+    [
+        ("../x", "x"),
+        ("a/b", "a_b"),
+        ("..", "run"),
+        ("", "run"),
+        ("/etc/passwd", "etc_passwd"),
+        ("..\\..\\win", "win"),
+        ("tlbo apr20 #1", "tlbo_apr20_1"),
+        ("a..b/../c", "a_b_c"),
+        (".hidden", "hidden"),
+        ("x" * 300, "x" * 96),
+    ],
+)
+def test_safe_names_stay_inside_the_folder(run_id: str, expected: str, tmp_path: Path) -> None:
+    from balancing_ros.bag import safe_name
+
+    name = safe_name(run_id)
+    assert name == expected
+    assert (tmp_path / name).resolve().parent == tmp_path.resolve()
+
+
+def test_typestore_hashes_equal_the_built_interfaces() -> None:
+    from balancing_ros.bag import typestore
+    from balancing_ros.bag.types import msg_dir
+
+    for type_name in (GENERATION_TYPE, RESULT_TYPE):
+        stem = type_name.rsplit("/", 1)[1]
+        built = msg_dir() / f"{stem}.json"
+        if not built.exists():
+            pytest.skip("no rosidl type description next to the .msg files")
+        hashes = {
+            h["type_name"]: h["hash_string"] for h in json.loads(built.read_text())["type_hashes"]
+        }
+        assert typestore().hash_rihs01(type_name) == hashes[type_name]
+
+
+def test_one_mcap_bag_per_run_read_by_rosbags_and_by_mcap(recorder, make_node) -> None:
+    from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message
+
+    proc, folder = recorder()
+    optimiser = OptimiserStandIn(make_node("optimiser_stand_in"))
+    optimiser.wait_for_recorder(proc, folder)
+    first = run_messages("run-a", 6, "apr20")
+    # The result overtakes the last report: the bag still waits for it.
+    second = run_messages("run-b", 4)
+    second[-2], second[-1] = second[-1], second[-2]
+    optimiser.publish(first)
+    optimiser.publish(second)
+    wait_until(lambda: bag_done(folder / "run-a") and bag_done(folder / "run-b"), 8, proc)
+    assert sorted(p.name for p in folder.iterdir()) == ["run-a", "run-b"]
+    for name, sent in (("run-a", first), ("run-b", second)):
+        bag = folder / name
+        assert_bag_holds(bag, sent)
+        with (bag / f"{name}.mcap").open("rb") as stream:
+            read = list(make_reader(stream).iter_messages())
+        assert [channel.topic for _, channel, _ in read] == [t for t, _ in sent]
+        for (schema, channel, message), (_, original) in zip(read, sent, strict=True):
+            assert channel.message_encoding == "cdr"
+            assert schema.encoding == "ros2msg"
+            assert schema.name == (
+                RESULT_TYPE if channel.topic == RESULT_TOPIC else GENERATION_TYPE
+            )
+            assert b"float64[] best_parameters" in schema.data
+            assert deserialize_message(message.data, type(original)) == original
+    assert "closed" in log_of(proc) and "(its last generation report" not in log_of(proc)
+
+
+def test_sqlite3_storage_read_by_rosbags_and_by_sqlite(recorder, make_node) -> None:
+    from rclpy.serialization import deserialize_message
+
+    proc, folder = recorder("storage:=sqlite3")
+    optimiser = OptimiserStandIn(make_node("optimiser_stand_in"))
+    optimiser.wait_for_recorder(proc, folder)
+    sent = run_messages("lite", 5)
+    optimiser.publish(sent)
+    wait_until(lambda: bag_done(folder / "lite"), 8, proc)
+    assert_bag_holds(folder / "lite", sent)
+    with sqlite3.connect(folder / "lite" / "lite.db3") as db:
+        rows = db.execute(
+            "SELECT topics.name, messages.data FROM messages JOIN topics"
+            " ON messages.topic_id = topics.id ORDER BY messages.timestamp, messages.id"
+        ).fetchall()
+    assert [name for name, _ in rows] == [t for t, _ in sent]
+    for (_, data), (_, original) in zip(rows, sent, strict=True):
+        assert deserialize_message(data, type(original)) == original
+
+
+def test_sigkill_mid_run_loses_nothing_written_and_recovery_rebuilds_the_bag(
+    recorder, make_node, ros_env
+) -> None:
+    proc, folder = recorder()
+    optimiser = OptimiserStandIn(make_node("optimiser_stand_in"))
+    optimiser.wait_for_recorder(proc, folder)
+    settled = run_messages("killed", 30, with_result=False)
+    optimiser.publish(settled, period=0.002)
+    journal = folder / "killed.journal"
+    wait_until(lambda: journal_count(journal) == len(settled), 5, proc)
+    burst = run_messages("burst", 40, with_result=False)
+    optimiser.publish(burst, period=0.01)
+    proc.send_signal(signal.SIGKILL)  # right after the last publish: some may be in flight
+    proc.wait(5)
+    assert not (folder / "killed").exists() and journal.exists()
+    done = subprocess.run(
+        [entry_point("balancing-recorder"), "--recover", str(folder)],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "killed: 30 messages" in done.stdout
+    assert not list(folder.glob("*.journal")) and not list(folder.glob(".*"))
+    assert_bag_holds(folder / "killed", settled)  # a quiet kill loses nothing
+    from balancing_ros.bag import read_bag
+
+    got = read_bag(folder / "burst")
+    assert len(got) >= len(burst) - IN_FLIGHT_BOUND
+    assert_bag_holds(folder / "burst", burst[: len(got)])  # an unbroken prefix of the run
+
+
+def test_restarted_recorder_recovers_leftovers_and_skips_live_journals(
+    recorder, make_node, ros_env
+) -> None:
+    proc, folder = recorder()
+    optimiser = OptimiserStandIn(make_node("optimiser_stand_in"))
+    optimiser.wait_for_recorder(proc, folder)
+    sent = run_messages("left", 3, with_result=False)
+    optimiser.publish(sent)
+    wait_until(lambda: journal_count(folder / "left.journal") == 3, 5, proc)
+    busy = subprocess.run(
+        [entry_point("balancing-recorder"), "--recover", str(folder / "left")],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert busy.returncode == 1 and "being written by a running recorder" in busy.stderr
+    assert (folder / "left.journal").exists()
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(5)
+    again, _ = recorder(folder=folder)
+    wait_until(lambda: "recovered" in log_of(again), 8, again)
+    assert_bag_holds(folder / "left", sent)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_signal_closes_open_bags_and_exits_0(recorder, make_node, processes, sig) -> None:
+    proc, folder = recorder()
+    optimiser = OptimiserStandIn(make_node("optimiser_stand_in"))
+    optimiser.wait_for_recorder(proc, folder)
+    sent = run_messages("open", 5, with_result=False)
+    optimiser.publish(sent)
+    wait_until(lambda: journal_count(folder / "open.journal") == 5, 5, proc)
+    assert processes.stop(proc, sig) == 0, log_of(proc)
+    assert not (folder / "open.journal").exists()
+    assert_bag_holds(folder / "open", sent)
+    assert "recorder stopped" in log_of(proc)
+
+
+def test_run_ids_are_sanitised_and_bags_never_overwritten(recorder, make_node, tmp_path) -> None:
+    from balancing_ros.bag.reader import list_bags, run_id_of
+
+    folder = tmp_path / "bags"
+    folder.mkdir()
+    (folder / "dup").mkdir()
+    (folder / "dup" / "keep.txt").write_text("not a bag")
+    proc, _ = recorder(folder=folder)
+    optimiser = OptimiserStandIn(make_node("optimiser_stand_in"))
+    optimiser.wait_for_recorder(proc, folder)
+    for run_id in ("../x", "a/b", "dup", "dup"):
+        optimiser.publish(run_messages(run_id, 2))
+    expected = {"x": "../x", "a_b": "a/b", "dup-1": "dup", "dup-2": "dup"}
+    wait_until(lambda: all(bag_done(folder / name) for name in expected), 8, proc)
+    assert not (tmp_path / "x").exists()
+    assert (folder / "dup" / "keep.txt").read_text() == "not a bag"
+    assert {p.name: run_id_of(p) for p in list_bags(folder)} == expected
+    for bag in list_bags(folder):
+        assert bag.resolve().parent == folder.resolve()
+
+
+@pytest.mark.parametrize("case", ["missing", "file", "unwritable", "storage", "topic"])
+def test_bad_settings_fail_at_start_up(case: str, processes, tmp_path: Path) -> None:
+    folder, extra = tmp_path / "bags", []
+    if case == "missing":
+        pass
+    elif case == "file":
+        folder.write_text("")
+    elif case == "unwritable":
+        if os.geteuid() == 0:
+            folder = Path("/proc")  # refuses new files even for root
+        else:
+            folder.mkdir()
+            folder.chmod(0o500)
+    else:
+        folder.mkdir()
+        extra = ["-p", "storage:=zip"] if case == "storage" else ["-p", "topics:=[/chatter]"]
+    proc = processes.start(
+        "balancing-recorder", "--ros-args", "-p", f"output_dir:={folder}", *extra
+    )
+    assert proc.wait(20) != 0
+    expected = {
+        "missing": "does not exist",
+        "file": "is not a folder",
+        "unwritable": "is not writable",
+        "storage": "storage must be mcap or sqlite3",
+        "topic": "cannot record '/chatter'",
+    }[case]
+    assert expected in log_of(proc)
+
+
+def test_recover_command_with_a_bad_path_exits_2(tmp_path: Path, ros_env) -> None:
+    done = subprocess.run(
+        [entry_point("balancing-recorder"), "--recover", str(tmp_path / "nothing")],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert done.returncode == 2 and "no journal" in done.stderr
