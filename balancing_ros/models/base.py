@@ -8,6 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+MAX_ABS_DESIGN = 1e9
+"""Largest magnitude accepted for any design variable (SI units); far beyond every bound."""
+
 
 class ModelInputError(ValueError):
     """Raised when designs or settings given to a model are malformed."""
@@ -80,6 +83,12 @@ class BalancingModel(ABC):
             bad = np.argwhere(~np.isfinite(array))[0]
             raise ModelInputError(
                 f"designs must be finite: design {bad[0]}, variable "
+                f"{self.variable_names[bad[1]]!r} is {array[bad[0], bad[1]]}"
+            )
+        if np.any(np.abs(array) > MAX_ABS_DESIGN):
+            bad = np.argwhere(np.abs(array) > MAX_ABS_DESIGN)[0]
+            raise ModelInputError(
+                f"design values must lie within +-{MAX_ABS_DESIGN:g}: design {bad[0]}, variable "
                 f"{self.variable_names[bad[1]]!r} is {array[bad[0], bad[1]]}"
             )
         return array
