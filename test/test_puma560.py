@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
+import sys
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -297,3 +300,17 @@ def test_bounds_violation_and_metadata():
     assert no_payload.fixed_parameters()["m3"] == 0.0
     bare = np.zeros((1, 4))
     assert np.all(no_payload.evaluate(bare).objectives < model.evaluate(bare).objectives)
+
+
+def test_committed_table1_docs_are_what_the_script_writes(monkeypatch):
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location(
+        "puma560_table1_compare", root / "bench" / "puma560_table1_compare.py"
+    )
+    script = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, spec.name, script)
+    spec.loader.exec_module(script)
+    comparison = script.compare()
+    assert comparison.phases_equal
+    assert (root / "docs" / script.TABLE_NAME).read_text() == script.render_table(comparison)
+    assert (root / "docs" / script.MODEL_NAME).read_text() == script.render_model(comparison)

@@ -51,6 +51,7 @@ WORLD_LOAD_NAMES = ("tau1", "tau2", "F1x", "F1y", "F2x", "F2y")
 _CHUNK_BYTES = 150e6
 _POINTS_PER_CHUNK = 50_000
 _ANGLE_TOL = 1e-9
+_MAX_GRID = 100_000
 
 
 @dataclass(frozen=True)
@@ -190,6 +191,8 @@ def joint_grid(lower_deg: float, upper_deg: float, step_deg: float) -> np.ndarra
     if not span >= 0:
         raise ModelInputError(f"joint range [{lower_deg}, {upper_deg}] is empty")
     count = int(np.floor(span / step_deg + _ANGLE_TOL))
+    if count > _MAX_GRID:
+        raise ModelInputError(f"step_deg {step_deg} gives more than {_MAX_GRID} grid angles")
     grid = lower_deg + step_deg * np.arange(count + 1)
     if span - step_deg * count > _ANGLE_TOL * max(1.0, span):
         grid = np.append(grid, upper_deg)
@@ -220,17 +223,10 @@ def equivalent_states(states: np.ndarray, mirror: bool) -> np.ndarray:
     dq1, dq2, a1, a2 = states.T
     keys = np.stack([dq1**2, dq2**2, dq1 * dq2, a1, a2], axis=1)
     if mirror:
-        flipped = keys * np.array([1, 1, 1, -1, -1])
-        keys = np.where(_lexicographic_less(flipped, keys)[:, None], flipped, keys)
+        leading = np.where(a1 != 0, a1, a2)
+        keys[:, 3:] *= np.where(leading < 0, -1.0, 1.0)[:, None]
     _, first = np.unique(np.round(keys, 12), axis=0, return_index=True)
     return states[np.sort(first)]
-
-
-def _lexicographic_less(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    differs = a != b
-    first = np.argmax(differs, axis=1)
-    rows = np.arange(len(a))
-    return differs.any(axis=1) & (a[rows, first] < b[rows, first])
 
 
 def _check_choice(name: str, value: object, choices: tuple[str, ...]) -> None:
@@ -250,9 +246,10 @@ def _grid_support(vx: np.ndarray, vy: np.ndarray, angles: np.ndarray) -> np.ndar
     n = len(angles)
     if n < 3:
         return best
+    lower = np.mod(angles[0] + np.pi, 2 * np.pi) - np.pi
     index = np.arctan2(vy, vx)
-    index -= angles[0]
-    np.mod(index, 2 * np.pi, out=index)
+    index -= lower
+    np.add(index, 2 * np.pi, out=index, where=index < 0)
     index *= (n - 2) / (angles[-2] - angles[0])
     np.rint(index, out=index)
     np.minimum(index, n - 1, out=index)
@@ -334,50 +331,50 @@ class PUMA560Model(BalancingModel):
         return parameters_as_dict(self.params)
 
     def _theta2_bases(self) -> tuple[np.ndarray, np.ndarray]:
-        """Bases of the theta1-free parts of the loads, each of shape (7, columns).
+        """Bases of the theta1-free parts of the loads.
 
-        Gravity torques G_c cos theta1 + G_s sin theta1 per theta2, columns (n2, 4) = (Gc1, Gs1,
-        Gc2, Gs2). Inertial loads per (theta2, reduced state), columns (n2, r, 6) = (K1, K2, H1u,
-        H1n, H2u, H2n): torques and forces in link-1 axes (along, normal) without gravity. At
-        theta1 = 0 the link-1 axes are the world axes.
+        Gravity torques G_c cos theta1 + G_s sin theta1 per theta2: (4, 7, n2) for (Gc1, Gs1,
+        Gc2, Gs2). Inertial loads per (theta2, reduced state): (6, 7, n2 * r), for
+        (K1, K2, H1u, H1n, H2u, H2n), the torques and the forces in link-1 axes (along, normal)
+        without gravity. At theta1 = 0 the link-1 axes are the world axes.
         """
         theta2, states = np.radians(self.theta2_deg), self.reduced_states
         zero, quarter = np.zeros_like(theta2), np.full_like(theta2, np.pi / 2)
         rest = np.zeros((len(theta2), 2))
         g_c = load_basis(zero, theta2, rest, rest, self.params)[:, :2]
         g_s = load_basis(quarter, theta2, rest, rest, self.params)[:, :2]
-        gravity = np.stack([g_c[:, 0], g_s[:, 0], g_c[:, 1], g_s[:, 1]], axis=1)
+        gravity = np.stack([g_c[:, 0], g_s[:, 0], g_c[:, 1], g_s[:, 1]]).transpose(0, 2, 1)
         t2 = np.repeat(theta2, len(states))
         st = np.tile(states, (len(theta2), 1))
         rest = np.zeros_like(st[:, :2])
         inertial = load_basis(0 * t2, t2, st[:, :2], st[:, 2:], self.params) - load_basis(
             0 * t2, t2, rest, rest, self.params
         )
-        shape = (len(theta2), len(states), 6, 7)
-        return gravity.reshape(-1, 7).T.copy(), inertial.reshape(shape).reshape(-1, 7).T.copy()
+        inertial = inertial.transpose(1, 2, 0).copy()
+        return gravity.copy(), inertial
 
     def _objectives(self, q: np.ndarray) -> np.ndarray:
         """Objectives of design quantities q (n, 7), max over theta1 in closed form, (n, 4)."""
-        n, n2, r = len(q), len(self.theta2_deg), len(self.reduced_states)
-        gravity = (q @ self._gravity_basis).reshape(n, n2, 4)
-        inertial = (q @ self._state_basis).reshape(n, n2, r, 6)
+        n, n2 = len(q), len(self.theta2_deg)
+        gravity = [q @ basis for basis in self._gravity_basis]  # each (n, n2)
+        inertial = [q @ basis for basis in self._state_basis]  # each (n, n2 * r)
         theta1, out = self._theta1, np.empty((n, 4))
         for j in range(2):
-            torque = inertial[..., j]
-            g_c, g_s = gravity[..., 2 * j], gravity[..., 2 * j + 1]
+            torque = inertial[j].reshape(n, n2, -1)
+            g_c, g_s = gravity[2 * j], gravity[2 * j + 1]
             high = torque.max(axis=2) + _grid_support(g_c, g_s, theta1)
             low = -torque.min(axis=2) + _grid_support(-g_c, -g_s, theta1)
             out[:, j] = np.maximum(high, low).max(axis=1)
         masses = (q[:, 2] + q[:, 5], q[:, 5])
         for j, mass in enumerate(masses):
-            hu, hn = inertial[..., 2 + 2 * j], inertial[..., 3 + 2 * j]
-            weight = self.params.g * mass[:, None, None]
-            # the weight in link-1 axes is weight (sin theta1, cos theta1), weight > 0
-            squared = 2 * weight * _grid_support(hn, hu, theta1)
+            hu, hn = inertial[2 + 2 * j], inertial[3 + 2 * j]
+            weight = self.params.g * mass[:, None]
+            # the weight in link-1 axes is weight (sin theta1, cos theta1)
+            squared = 2 * _grid_support(weight * hn, weight * hu, theta1)
             squared += hu**2
             squared += hn**2
             squared += weight**2
-            out[:, 2 + j] = np.sqrt(np.maximum(squared.max(axis=(1, 2)), 0.0))
+            out[:, 2 + j] = np.sqrt(np.maximum(squared.max(axis=1), 0.0))
         return out
 
     def _loads(self, q: np.ndarray) -> np.ndarray:
@@ -398,7 +395,7 @@ class PUMA560Model(BalancingModel):
 
     def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
         q = design_quantities(designs, self.params, self.variant)
-        per_design = 8 * (self._state_basis.shape[1] * 3 + self._gravity_basis.shape[1] * 4)
+        per_design = 8 * (self._state_basis.shape[2] * 10 + self._gravity_basis.shape[2] * 8)
         chunk = max(1, int(_CHUNK_BYTES // per_design))
         objectives = np.concatenate(
             [self._objectives(q[i : i + chunk]) for i in range(0, len(q), chunk)]
