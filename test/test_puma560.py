@@ -143,7 +143,8 @@ def test_loads_are_mirror_symmetric():
 @pytest.mark.parametrize("variant", ["exact", "koski1990"])
 def test_shortcuts_equal_brute_force_over_full_grid_and_states(step, variant):
     model = PUMA560Model(step, variant=variant)
-    x = np.vstack([random_designs(25, 6), designs()[:4]])
+    outside = np.random.default_rng(12).uniform(-40.0, 40.0, (6, 4))  # negative masses too
+    x = np.vstack([random_designs(25, 6), designs()[:4], outside])
     np.testing.assert_allclose(
         model.evaluate(x).objectives, brute_force_objectives(model, x), rtol=1e-12
     )

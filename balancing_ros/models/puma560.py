@@ -252,7 +252,7 @@ def _grid_support(vx: np.ndarray, vy: np.ndarray, angles: np.ndarray) -> np.ndar
     np.add(index, 2 * np.pi, out=index, where=index < 0)
     index *= (n - 2) / (angles[-2] - angles[0])
     np.rint(index, out=index)
-    np.minimum(index, n - 1, out=index)
+    np.fmin(index, n - 1, out=index)  # a NaN direction picks the last angle, stays NaN
     k = index.astype(np.intp)
     nearest = vx * cos[k]
     nearest += vy * sin[k]
