@@ -300,21 +300,22 @@ def render_model(c: Comparison) -> str:
 
 
 def timing(repeats: int = 5) -> list[str]:
-    """Designs per second for 1000 random designs (best of ``repeats``)."""
+    """Designs per second for 1000 random designs (best of ``repeats``, wall and CPU time)."""
     rng = np.random.default_rng(0)
     x = rng.uniform(PUMA560Model.lower_bounds, PUMA560Model.upper_bounds, (1000, 4))
     lines = []
     for step in (20.0, 1.0):
         model = PUMA560Model(step)
         model.evaluate(x)
-        best = np.inf
+        wall = cpu = np.inf
         for _ in range(repeats):
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             model.evaluate(x)
-            best = min(best, time.perf_counter() - start)
+            wall = min(wall, time.perf_counter() - start)
+            cpu = min(cpu, time.process_time() - start_cpu)
         lines.append(
-            f"PUMA-560 {step:g}-degree grid: {1000 * best:.1f} ms per 1000 designs, "
-            f"{1000 / best:,.0f} designs/s"
+            f"PUMA-560 {step:g}-degree grid, 1000 designs: {1000 * wall:.1f} ms wall "
+            f"({1000 / wall:,.0f} designs/s), {1000 * cpu:.1f} ms CPU"
         )
     return lines
 

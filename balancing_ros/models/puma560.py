@@ -8,8 +8,8 @@ at x2 behind joint 2 on link 2's extension. Per design the arm reduces to seven 
 (``design_quantities``), and every load is linear in them, so a population is evaluated as a
 matrix product against per-state bases (``load_basis``).
 
-With u1, n1 (u2, n2) the unit vectors along and normal to link 1 (2), c2 = cos theta2, c1 =
-cos theta1, c12 = cos(theta1 + theta2), w = (w1, w2) the joint rates, a = (a1, a2) the joint
+With u1, n1 (u2, n2) the unit vectors along and normal to link 1 (2), c2, s2 = cos, sin theta2,
+c1 = cos theta1, c12 = cos(theta1 + theta2), w = (w1, w2) the joint rates, a = (a1, a2) the joint
 accelerations, W = w1 + w2, A = a1 + a2:
 
   tau2 = I2 A + L1 S2 c2 a1 + L1 S2v s2 w1^2 + g S2 c12
@@ -25,10 +25,10 @@ counterweight's velocity-squared inertial force as if it sat at +x2 (see docs/pu
 
 Objectives: f1, f2 = max |tau1|, |tau2|; f3, f4 = max |F1|, |F2| over the joint grid and the
 velocity/acceleration states. The max over theta1 is taken in closed form: at fixed theta2 and
-state every load is K + G . (cos theta1, sin theta1) (forces: |F|^2 = |H|^2 + W^2 + 2 W H . v),
-and the max of a linear form over the grid's unit vectors is found at the grid angle nearest to
-the form's direction, so the work per design is O(n_theta2 x n_states), exactly equal to the
-brute-force max over the whole grid.
+state every load is K + G . (cos theta1, sin theta1) (a force, in link-1 axes: |F|^2 = |H|^2 +
+(g M)^2 + 2 g M H . (sin theta1, cos theta1)), and the max of a linear form over the grid's unit
+vectors is at the grid angle nearest to the form's direction. The work per design is
+O(n_theta2 x n_states) and the result equals the brute-force max over the grid to rounding.
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ PROFILES = ("trapezoidal", "trapezoidal_phases")
 VARIANTS = ("exact", "koski1990")
 QUANTITY_NAMES = ("I1", "S1", "M1", "I2", "S2", "M2", "S2v")
 WORLD_LOAD_NAMES = ("tau1", "tau2", "F1x", "F1y", "F2x", "F2y")
-_CHUNK_BYTES = 150e6
+_CHUNK_BYTES = 100e6  # per population chunk, keeps temporaries near 130 MB
 _POINTS_PER_CHUNK = 50_000
 _ANGLE_TOL = 1e-9
 _MAX_GRID = 100_000
