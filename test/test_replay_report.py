@@ -87,14 +87,15 @@ def replay(processes, bag: Path, *args: str) -> subprocess.Popen:
 def test_replay_delivers_the_same_messages_in_order(storage, processes, make_node, tmp_path):
     from conftest import log_of
 
-    sent = run_messages("replayed", 12)
-    bag = write_bag(tmp_path, sent, storage, spacing=1.0)  # 12 s recorded
+    # More reports than the subscriber's keep-last depth (50): replay must not flood it.
+    sent = run_messages("replayed", 120)
+    bag = write_bag(tmp_path, sent, storage, spacing=1.0)  # 121 s recorded
     listener = Listener(make_node("listener"))
     proc = replay(processes, bag, "--rate", "0", "--wait", "15")
     listener.wait(len(sent), proc)
     assert proc.wait(15) == 0, log_of(proc)
-    took = float(re.search(r"replayed 13 of 13 messages .* in ([0-9.]+) s", log_of(proc))[1])
-    assert took < 2.0  # --rate 0 ignores the 12 s the bag spans
+    took = float(re.search(r"replayed 121 of 121 messages .* in ([0-9.]+) s", log_of(proc))[1])
+    assert took < 10.0  # --rate 0 ignores the 121 s the bag spans
     for topic in (GENERATION_TOPIC, RESULT_TOPIC):
         assert listener.got[topic] == [m for t, m in sent if t == topic]
 

@@ -1,11 +1,15 @@
 """Replay: republish a recorded run on its topics, as other nodes would have seen it live.
 
-``balancing-replay BAG [--rate R] [--topics T ...] [--wait S] [--linger S]`` publishes the bag's
-messages unchanged (the recorded CDR bytes) on their recorded topics with the optimiser's QoS
-(balancing_ros.nodes.qos), spaced by their recorded times divided by ``R`` (``--rate 0``: as fast
-as possible). It first waits up to ``--wait`` seconds for a subscriber on every topic, waits for
-reliable delivery at the end, and exits 0. A path that is not a readable bag of the project's
-topics exits 2 with the reason, before anything is published.
+``balancing-replay BAG [--rate R] [--max-rate M] [--topics T ...] [--wait S] [--linger S]``
+publishes the bag's messages unchanged (the recorded CDR bytes) on their recorded topics with the
+optimiser's QoS (balancing_ros.nodes.qos), spaced by their recorded times divided by ``R``
+(``--rate 0``: no pauses), and never faster than ``M`` messages a second (default 500: DDS does
+not throttle a burst, and one would overflow a keep-last subscriber's queue).
+
+It first waits up to ``--wait`` seconds for a subscriber on every topic, at the end waits for
+every subscriber to acknowledge every message (DDS acknowledges on its heartbeat, so this can
+take a few seconds), and exits 0. A path that is not a readable bag of the project's topics
+exits 2 with the reason, before anything is published.
 """
 
 from __future__ import annotations
@@ -50,15 +54,20 @@ class ReplayNode(Node):
                 return lonely
             time.sleep(0.02)
 
-    def play(self, messages: list[BagMessage], rate: float) -> int:
-        """Publish the messages with their recorded spacing over ``rate``; returns how many."""
+    def play(self, messages: list[BagMessage], rate: float, max_rate: float) -> int:
+        """Publish with the recorded spacing over ``rate`` (0: none), at most ``max_rate`` a second.
+
+        Returns how many were published (fewer when ROS shut down meanwhile).
+        """
         start, first = time.monotonic(), messages[0].timestamp
+        gap = 1.0 / max_rate if max_rate > 0 else 0.0
+        allowed = start
         for count, message in enumerate(messages):
-            if rate > 0 and not self.sleep_until(start + (message.timestamp - first) / 1e9 / rate):
-                return count
-            if not self.context.ok():
+            due = start + (message.timestamp - first) / 1e9 / rate if rate > 0 else start
+            if not self.sleep_until(max(due, allowed)) or not self.context.ok():
                 return count
             self._by_topic[message.topic].publish(message.data)
+            allowed = time.monotonic() + gap
         return len(messages)
 
     def flush(self, timeout: float) -> bool:
@@ -85,6 +94,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--topics", nargs="+", metavar="TOPIC", help="replay only these topics")
     parser.add_argument(
+        "--max-rate",
+        type=float,
+        default=500.0,
+        help="messages per second at most (so keep-last subscribers keep up); 0: no limit",
+    )
+    parser.add_argument(
         "--wait", type=float, default=2.0, help="seconds to wait for subscribers first"
     )
     parser.add_argument(
@@ -98,8 +113,8 @@ def main(args: list[str] | None = None) -> int:
     argv = [sys.argv[0], *(sys.argv[1:] if args is None else args)]
     parser = _parser()
     options = parser.parse_args(remove_ros_args(argv)[1:])
-    if options.rate < 0 or options.wait < 0 or options.linger < 0:
-        parser.error("--rate, --wait and --linger must not be negative")
+    if min(options.rate, options.max_rate, options.wait, options.linger) < 0:
+        parser.error("--rate, --max-rate, --wait and --linger must not be negative")
     try:
         messages = read_bag(options.bag, options.topics)
     except BagError as exc:
@@ -115,13 +130,14 @@ def main(args: list[str] | None = None) -> int:
         if lonely:
             print(f"no subscriber on {', '.join(lonely)}; replaying anyway", file=sys.stderr)
         began = time.monotonic()
-        sent = node.play(messages, options.rate)
-        if node.context.ok() and not node.flush(5.0):
-            print("warning: not every subscriber acknowledged every message", file=sys.stderr)
+        sent = node.play(messages, options.rate, options.max_rate)
         print(
             f"replayed {sent} of {len(messages)} messages from {options.bag} "
-            f"in {time.monotonic() - began:.2f} s"
+            f"in {time.monotonic() - began:.2f} s",
+            flush=True,
         )
+        if node.context.ok() and not node.flush(5.0):
+            print("warning: not every subscriber acknowledged every message", file=sys.stderr)
         node.sleep_until(time.monotonic() + options.linger)
     finally:
         node.destroy_node()
