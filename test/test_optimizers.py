@@ -18,7 +18,6 @@ from balancing_ros.optimizers.feasibility import deb_best, deb_better, deb_order
 from balancing_ros.optimizers.nsga2 import pareto_front
 from balancing_ros.optimizers.problem import BudgetExhausted, Problem, Scalarisation
 
-FAST = {"ga": {}, "nsga2": {}, "minmax_ga": {}, "tlbo": {}, "de": {}, "nm": {}, "cg": {}}
 POPULATION = {"tlbo": 10, "ga": 10, "nsga2": 10, "minmax_ga": 10, "de": 10, "nm": 3, "cg": 3}
 EXACT_BUDGET = {"tlbo", "ga", "nsga2", "minmax_ga", "de", "nm"}
 
@@ -83,7 +82,7 @@ class TwoObjectives(BalancingModel):
 
 
 def run(method: str, model: BalancingModel | None = None, **kwargs: object) -> object:
-    kwargs.setdefault("population_size", POPULATION[method])
+    kwargs.setdefault("population_size", POPULATION.get(method, 10))
     return minimize(model or ConstrainedSphere(), method, **kwargs)
 
 
