@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import entry_point, log_of
+from conftest import call, entry_point, log_of, wait_for_service
 
 GENERATION_TOPIC = "/balancing_optimizer/generation"
 RESULT_TOPIC = "/balancing_optimizer/result"
@@ -250,9 +250,9 @@ def test_one_mcap_bag_per_run_read_by_rosbags_and_by_mcap(recorder, make_node) -
     # The result overtakes the last report: the bag still waits for it.
     second = run_messages("run-b", 4)
     second[-2], second[-1] = second[-1], second[-2]
-    optimiser.publish(first)
-    optimiser.publish(second)
-    wait_until(lambda: bag_done(folder / "run-a") and bag_done(folder / "run-b"), 8, proc)
+    for name, messages in (("run-a", first), ("run-b", second)):  # runs follow each other
+        optimiser.publish(messages)
+        wait_until(lambda name=name: bag_done(folder / name), 8, proc)
     assert sorted(p.name for p in folder.iterdir()) == ["run-a", "run-b"]
     for name, sent in (("run-a", first), ("run-b", second)):
         bag = folder / name
@@ -364,7 +364,7 @@ def test_signal_closes_open_bags_and_exits_0(recorder, make_node, processes, sig
 
 
 def test_run_ids_are_sanitised_and_bags_never_overwritten(recorder, make_node, tmp_path) -> None:
-    from balancing_ros.bag.reader import list_bags, run_id_of
+    from balancing_ros.bag.reader import list_bags, list_runs, run_id_of
 
     folder = tmp_path / "bags"
     folder.mkdir()
@@ -373,15 +373,49 @@ def test_run_ids_are_sanitised_and_bags_never_overwritten(recorder, make_node, t
     proc, _ = recorder(folder=folder)
     optimiser = OptimiserStandIn(make_node("optimiser_stand_in"))
     optimiser.wait_for_recorder(proc, folder)
-    for run_id in ("../x", "a/b", "dup", "dup"):
-        optimiser.publish(run_messages(run_id, 2))
     expected = {"x": "../x", "a_b": "a/b", "dup-1": "dup", "dup-2": "dup"}
-    wait_until(lambda: all(bag_done(folder / name) for name in expected), 8, proc)
+    for name, run_id in expected.items():  # one run after the other, as the optimiser runs them
+        optimiser.publish(run_messages(run_id, 2))
+        wait_until(lambda name=name: bag_done(folder / name), 8, proc)
     assert not (tmp_path / "x").exists()
     assert (folder / "dup" / "keep.txt").read_text() == "not a bag"
     assert {p.name: run_id_of(p) for p in list_bags(folder)} == expected
+    assert {p.name: run_id for p, run_id in list_runs(folder)} == expected
     for bag in list_bags(folder):
         assert bag.resolve().parent == folder.resolve()
+
+
+def test_parameter_updates_are_refused_and_timeouts_close_bags(
+    recorder, make_node, tmp_path
+) -> None:
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import GetParameters, SetParameters
+
+    from balancing_ros.bag import read_bag
+
+    proc, folder = recorder("idle_timeout:=1.0", "close_timeout:=0.3")
+    node = make_node("parameter_client")
+    optimiser = OptimiserStandIn(node)
+    optimiser.wait_for_recorder(proc, folder)
+    setter = node.create_client(SetParameters, "/balancing_recorder/set_parameters")
+    wait_for_service(setter, proc)
+    value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=str(tmp_path))
+    request = SetParameters.Request(parameters=[Parameter(name="output_dir", value=value)])
+    (outcome,) = call(node, setter, request).results
+    assert not outcome.successful and "read-only" in outcome.reason
+    getter = node.create_client(GetParameters, "/balancing_recorder/get_parameters")
+    (kept,) = call(node, getter, GetParameters.Request(names=["output_dir"])).values
+    assert kept.string_value == str(folder)
+    idle = run_messages("idle", 2, with_result=False)
+    short = run_messages("short", 2)
+    short[-1][1].generations = 3  # the result names a generation that never comes
+    optimiser.publish(idle)
+    optimiser.publish(short)
+    wait_until(lambda: bag_done(folder / "idle") and bag_done(folder / "short"), 8, proc)
+    assert len(read_bag(folder / "idle")) == 2 and len(read_bag(folder / "short")) == 3
+    log = log_of(proc)
+    assert "'short': closed" in log and "(its last generation report did not arrive)" in log
+    assert "'idle': closed" in log and "(no message for 1 s)" in log
 
 
 @pytest.mark.parametrize("case", ["missing", "file", "unwritable", "storage", "topic"])

@@ -5,7 +5,15 @@ recording (a journal per run, made a standard bag at the end of the run or by ``
 ``reader``: messages and runs of a bag.
 """
 
-from balancing_ros.bag.reader import BagError, BagMessage, Run, list_bags, read_bag, read_runs
+from balancing_ros.bag.reader import (
+    BagError,
+    BagMessage,
+    Run,
+    list_bags,
+    list_runs,
+    read_bag,
+    read_runs,
+)
 from balancing_ros.bag.recover import recover
 from balancing_ros.bag.types import GENERATION_TYPE, PROJECT_TYPES, RESULT_TYPE, typestore
 from balancing_ros.bag.writer import RunBag, finalise, safe_name
@@ -20,6 +28,7 @@ __all__ = [
     "RunBag",
     "finalise",
     "list_bags",
+    "list_runs",
     "read_bag",
     "read_runs",
     "recover",

@@ -102,3 +102,8 @@ def run_id_of(path: Path | str) -> str | None:
 def list_bags(folder: Path | str) -> list[Path]:
     """The bag folders (with a ``metadata.yaml``) directly inside a folder, by name."""
     return sorted(p for p in Path(folder).iterdir() if (p / "metadata.yaml").is_file())
+
+
+def list_runs(folder: Path | str) -> list[tuple[Path, str]]:
+    """The recorder's bags in a folder with their run ids (other bags are left out)."""
+    return [(bag, run_id) for bag in list_bags(folder) if (run_id := run_id_of(bag)) is not None]
