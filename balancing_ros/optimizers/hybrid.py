@@ -1,50 +1,52 @@
 """The project's hybrid method: a TLBO global phase, then local polishes of its best designs.
 
-1. Global phase: TLBO as published (``tlbo.run``) for ``global_fraction`` of the budget, i.e.
-   g = floor((global_fraction B - n) / 2n) generations of a class of n learners.
-2. Polish, from the best distinct designs of TLBO's final class (Deb's order; a design closer
-   than ``restart_distance`` in the unit cube to an earlier start or polish end is skipped), one
-   after the other until the budget is used or the starts run out:
+1. Global phase: TLBO as published (``tlbo.run``) on ``global_fraction`` of the budget B, i.e.
+   floor((global_fraction B - n) / 2n) generations of a class of n learners.
+2. Polishes, one after the other, from the designs of TLBO's final class in Deb's order (a
+   design closer than ``restart_distance`` in the unit cube to an earlier start or polish end
+   is skipped), until the budget is used or the starts run out. Each polish works in the unit
+   cube u = (x - lower) / (upper - lower) and lasts at most ``polish_iterations`` batches:
 
-   - ``"least_squares"`` (default for one-objective models, i.e. APR 20): bounded trust-region
-     least squares (``scipy.optimize.least_squares``, method "trf") in the unit cube
-     u = (x - lower) / (upper - lower) on the residuals r = (loads.ravel() / sqrt(p),
-     penalty * violation): the model's per-point load components (APR 20: Fx, Fy in N at the p
-     points) and the total constraint violation weighted by ``penalty`` (N per unit of
-     violation). ||r||^2 = mean |F|^2 + (penalty v)^2 >= fav^2, and fav = 0 with v = 0 is
-     attainable. The Jacobian is a forward difference with step ``fd_step`` (backward at the
-     upper bound): every residual request evaluates the design and its m shifted copies as one
-     batch of m + 1 designs, which also serves the Jacobian when the step is accepted. When the
-     end point is infeasible, a feasibility-restoring batch evaluates points on the segment from
-     the polish's start (feasible, or the better end under Deb's rules) to its end,
-     t = 1 - 2^-k, k = 1..m + 1.
-   - ``"nelder_mead"`` (default for several objectives, i.e. PUMA-560 with its max-type,
-     nonsmooth criteria): Nelder-Mead in the unit cube on the scalarised fitness with candidates
-     clipped to the cube, ordered by Deb's rules. Each iteration evaluates the reflection,
-     expansion and both contractions as one batch of 4; a shrink evaluates the m moved vertices
-     as one batch. It ends when the simplex is smaller than ``tol`` (in u) and its values
-     spread less than ``tol`` (relative); the same start is then polished once more from a
-     fresh simplex (smaller by 10 each time) while that improves the best value.
+   - ``"least_squares"`` (default for a one-objective model with per-point loads, i.e. APR 20):
+     bounded trust-region least squares (``scipy.optimize.least_squares``, "trf") on the
+     residuals r = (loads.ravel() / sqrt(p), penalty * violation): the model's load components
+     at its p points (APR 20: Fx, Fy in N) and the total constraint violation weighted by
+     ``penalty`` (N per unit of violation), so ||r||^2 = mean |F|^2 + (penalty v)^2 >= fav^2;
+     fav = 0 with v = 0 is attainable. The Jacobian is a forward difference of step ``fd_step``
+     in u (backward at the upper bound): every residual request evaluates the design and its m
+     shifted copies as one batch of m + 1 designs, which serves the Jacobian when the step is
+     accepted. If the end point is infeasible, one restoring batch evaluates the segment from
+     the polish's best feasible point (else its start) to the end at t = 1 - 2^-k,
+     k = 1..m + 1, so that a feasible design close to the end is found (Deb's rules keep it).
+   - ``"nelder_mead"`` (default otherwise, e.g. PUMA-560 with its max-type, nonsmooth
+     criteria): Nelder-Mead (coefficients 1, 2, 1/2, 1/2) on the fitness with vertices clipped
+     to the cube and ordered by Deb's rules. Each iteration evaluates the reflection,
+     expansion and both contractions as one batch of 4, a shrink the m moved vertices as one
+     batch. A simplex ends when its vertices lie within ``tol`` of the best (in u) and its
+     values within ``tol`` (relative); the polish then restarts at the best vertex with a
+     simplex 10 times smaller (edge 0.1 at first) as long as that improves.
 
-Every evaluation of both phases goes through the same ``Problem`` (counted, best kept under
-Deb's rules), and the budget is never exceeded: a batch the budget cannot cover is truncated to
-what is left and the run ends. The result is the best design evaluated. One "generation" of the
+Both phases evaluate through the same ``Problem`` (every design counted once, the best kept
+under Deb's rules) and the budget is never exceeded: a batch the budget cannot cover is cut to
+what is left and the run ends. The result is the best design evaluated. One generation of the
 callback is one TLBO generation, then one polish batch (numbering continues after TLBO's).
 
-Budget B: ``max_evaluations``; without it, as many evaluations as TLBO would use over
-``generations`` ((2 generations + 1) n). Deterministic: the seed drives TLBO only.
-Extra result fields: global_nfev (evaluations of the global phase), polish_starts (number of
-polishes run).
+Budget B: ``max_evaluations``; without it the evaluations TLBO would use in ``generations``,
+(2 generations + 1) n (with both, the smaller). The seed drives TLBO; the polishes are
+deterministic. Extra result fields: global_nfev (evaluations of the global phase),
+polish_starts (polishes run).
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares
 
-from balancing_ros.models.base import BalancingModel
+from balancing_ros.models.base import BalancingModel, Evaluation
 from balancing_ros.optimizers import tlbo
 from balancing_ros.optimizers.feasibility import deb_better, deb_order
 from balancing_ros.optimizers.problem import Batch, Problem
@@ -55,13 +57,50 @@ from balancing_ros.optimizers.settings import (
     RunSettings,
     as_choice,
     as_float,
+    as_int,
 )
 
 POLISHES = ("auto", "least_squares", "nelder_mead")
+_HUGE = 1e150
 
 
 class _Stop(Exception):
     """The budget is used up or the callback asked to stop."""
+
+
+class _PolishDone(Exception):
+    """A Nelder-Mead polish has used its ``polish_iterations`` batches."""
+
+
+class _LoadsKept:
+    """Stands in for a problem's model: evaluates with loads and keeps the last batch's loads.
+
+    ``Problem.evaluate`` asks its model for objectives and violations only; with this in place
+    the same single model call also yields the loads, so no design is evaluated twice.
+    """
+
+    def __init__(self, model: BalancingModel) -> None:
+        self.model = model
+        self.loads: np.ndarray | None = None
+
+    def evaluate(self, designs: np.ndarray, return_loads: bool = False) -> Evaluation:
+        evaluation = self.model.evaluate(designs, return_loads=True)
+        self.loads = evaluation.loads
+        return evaluation
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.model, name)
+
+
+@contextmanager
+def _loads_kept(problem: Problem) -> Iterator[_LoadsKept]:
+    """Within the block the problem's model also returns loads (``_LoadsKept``)."""
+    model = problem.model
+    problem.model = _LoadsKept(model)
+    try:
+        yield problem.model
+    finally:
+        problem.model = model
 
 
 class _Evaluator:
@@ -81,63 +120,49 @@ class _Evaluator:
     def to_x(self, U: np.ndarray) -> np.ndarray:
         return self.problem.lower + np.clip(U, 0.0, 1.0) * self.span
 
-    def evaluate(self, U: np.ndarray, *, loads: bool = False) -> tuple[Batch, np.ndarray | None]:
-        """Evaluate U (k, m) as one batch; raise _Stop if not all of it fits or on a stop.
-
-        With ``loads`` also return the model's loads of the designs, (k, n_points * n_comp).
-        """
-        U = np.atleast_2d(U)
+    def evaluate(self, U: np.ndarray) -> Batch:
+        """Evaluate U (k, m) as one batch; raise _Stop if not all of it fits or on a stop."""
         if self.remaining <= 0:
             raise _Stop
-        X = self.to_x(U[: self.remaining])
-        batch = self.problem.evaluate(X)
-        F = None
-        if loads:
-            # Problem.evaluate returns no loads: they are recomputed for the same designs,
-            # which are counted once
-            F = self.problem.model.evaluate(X, return_loads=True).loads.reshape(len(X), -1)
+        batch = self.problem.evaluate(self.to_x(U[: self.remaining]))
         self.generation += 1
         if self.progress.report(self.generation, batch.fitness) or len(batch) < len(U):
             raise _Stop
-        return batch, F
-
-
-_HUGE = 1e150
-
-
-def _key(fitness: np.ndarray, violation: np.ndarray) -> np.ndarray:
-    """Deb's rules as one sortable number: fitness if feasible, else 1e200 (1 + violation)."""
-    return np.where(violation > 0.0, 1e200 * (1.0 + violation), fitness)
+        return batch
 
 
 class _LeastSquares:
     """Residuals and their batched forward-difference Jacobian for ``least_squares``.
 
-    Keeps the best base point it evaluated (Deb's rules): end_u, end_fitness, end_violation.
+    Remembers (fitness, violation) of every base point (``seen``) and the best base point under
+    Deb's rules (``best_u``, its values ``best``).
     """
 
-    def __init__(self, ev: _Evaluator, penalty: float, step: float) -> None:
+    def __init__(self, ev: _Evaluator, kept: _LoadsKept, penalty: float, step: float) -> None:
         self.ev = ev
+        self.kept = kept
         self.penalty = penalty
         self.step = step
-        self.points = max(1, ev.problem.model.n_points)
+        self.scale = 1.0 / np.sqrt(max(1, ev.problem.model.n_points))
+        self.seen: dict[bytes, tuple[float, float]] = {}
+        self.best_u: np.ndarray | None = None
+        self.best = (np.inf, np.inf)
         self._u: np.ndarray | None = None
         self._jac: np.ndarray | None = None
-        self.end_u: np.ndarray | None = None
-        self.end_fitness = np.inf
-        self.end_violation = np.inf
 
     def fun(self, u: np.ndarray) -> np.ndarray:
-        """Residuals at u (n_points * n_components + 1,); caches the Jacobian at u."""
+        """Residuals at u, (n_points * n_components + 1,); caches the Jacobian at u."""
         h = np.where(u + self.step <= 1.0, self.step, -self.step)
-        batch, F = self.ev.evaluate(np.vstack([u, u + np.diag(h)]), loads=True)
-        R = np.hstack([F / np.sqrt(self.points), self.penalty * batch.violation[:, None]])
+        batch = self.ev.evaluate(np.vstack([u, u + np.diag(h)]))
+        loads = self.kept.loads.reshape(len(batch), -1)
+        R = np.hstack([loads * self.scale, self.penalty * batch.violation[:, None]])
         R = np.where(np.isfinite(R), R, _HUGE)
         J = (R[1:] - R[0]).T / h
         self._u, self._jac = u.copy(), np.where(np.abs(J) < _HUGE, J, 0.0)
-        f, v = batch.fitness[0], batch.violation[0]
-        if self.end_u is None or deb_better(f, v, self.end_fitness, self.end_violation):
-            self.end_u, self.end_fitness, self.end_violation = u.copy(), f, v
+        f, v = float(batch.fitness[0]), float(batch.violation[0])
+        self.seen[u.tobytes()] = (f, v)
+        if self.best_u is None or deb_better(f, v, *self.best):
+            self.best_u, self.best = u.copy(), (f, v)
         return R[0]
 
     def jac(self, u: np.ndarray, *_: Any) -> np.ndarray:
@@ -145,8 +170,9 @@ class _LeastSquares:
             self.fun(u)
         return self._jac
 
-    def polish(self, u0: np.ndarray, tol: float) -> None:
-        least_squares(
+    def polish(self, u0: np.ndarray, tol: float, iterations: int) -> np.ndarray:
+        """Run least_squares from u0; return its end point."""
+        result = least_squares(
             self.fun,
             u0,
             jac=self.jac,
@@ -155,56 +181,105 @@ class _LeastSquares:
             ftol=tol,
             xtol=tol,
             gtol=tol,
-            max_nfev=10**9,
+            max_nfev=iterations,
         )
+        return result.x
 
 
-def _restore(ev: _Evaluator, u_start: np.ndarray, u_end: np.ndarray) -> None:
-    """Evaluate points on the segment u_start -> u_end, t = 1 - 2^-k, k = 1..m + 1 (one batch)."""
-    t = 1.0 - 0.5 ** np.arange(1, ev.problem.n_variables + 2)
-    ev.evaluate(u_start + t[:, None] * (u_end - u_start))
+def _key(fitness: np.ndarray, violation: np.ndarray) -> np.ndarray:
+    """Deb's rules as one sortable number: fitness if feasible, else 1e200 (1 + violation)."""
+    return np.where(violation > 0.0, 1e200 * (1.0 + violation), fitness)
 
 
 class _NelderMead:
-    """Batched Nelder-Mead in the unit cube (coefficients 1, 2, 1/2, 1/2), Deb's order."""
+    """Batched Nelder-Mead in the unit cube, at most ``iterations`` batches in all."""
 
-    def __init__(self, ev: _Evaluator, tol: float) -> None:
+    def __init__(self, ev: _Evaluator, tol: float, iterations: int) -> None:
         self.ev = ev
         self.tol = tol
+        self.left = iterations
 
     def _values(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.left <= 0:
+            raise _PolishDone
+        self.left -= 1
         U = np.clip(U, 0.0, 1.0)
-        batch, _ = self.ev.evaluate(U)
+        batch = self.ev.evaluate(U)
         return U, _key(batch.fitness, batch.violation)
 
-    def polish(self, u0: np.ndarray, size: float) -> tuple[np.ndarray, float]:
-        """One simplex run from u0 with edge ``size``; returns its best vertex and value."""
-        u0 = np.clip(u0, 0.0, 1.0)
+    def simplex(self, u0: np.ndarray, size: float) -> tuple[np.ndarray, float]:
+        """One simplex run from u0 with edge ``size``; return its best vertex and value."""
         step = np.where(u0 + size <= 1.0, size, -size)
         S, f = self._values(np.vstack([u0, u0 + np.diag(step)]))
-        while True:
-            order = np.argsort(f, kind="stable")
-            S, f = S[order], f[order]
-            spread = abs(f[-1] - f[0]) <= self.tol * max(1.0, abs(f[0]))
-            if spread and np.abs(S[1:] - S[0]).max() <= self.tol:
-                return S[0], float(f[0])
-            c = S[:-1].mean(axis=0)
-            d = c - S[-1]
-            C, fc = self._values(np.vstack([c + d, c + 2.0 * d, c + 0.5 * d, c - 0.5 * d]))
-            fr, fe, foc, fic = fc
-            new = None
-            if fr < f[0]:
-                new = 1 if fe < fr else 0
-            elif fr < f[-2]:
-                new = 0
-            elif fr < f[-1]:
-                new = 2 if foc <= fr else None
-            else:
-                new = 3 if fic < f[-1] else None
-            if new is not None:
-                S[-1], f[-1] = C[new], fc[new]
-            else:
-                S[1:], f[1:] = self._values(S[0] + 0.5 * (S[1:] - S[0]))
+        try:
+            while True:
+                order = np.argsort(f, kind="stable")
+                S, f = S[order], f[order]
+                flat = abs(f[-1] - f[0]) <= self.tol * max(1.0, abs(f[0]))
+                if flat and np.abs(S[1:] - S[0]).max() <= self.tol:
+                    break
+                c = S[:-1].mean(axis=0)
+                d = c - S[-1]
+                C, fc = self._values(np.vstack([c + d, c + 2.0 * d, c + 0.5 * d, c - 0.5 * d]))
+                fr, fe, foc, fic = fc
+                if fr < f[0]:
+                    new = 1 if fe < fr else 0
+                elif fr < f[-2]:
+                    new = 0
+                elif fr < f[-1]:
+                    new = 2 if foc <= fr else None
+                else:
+                    new = 3 if fic < f[-1] else None
+                if new is None:
+                    S[1:], f[1:] = self._values(S[0] + 0.5 * (S[1:] - S[0]))
+                else:
+                    S[-1], f[-1] = C[new], fc[new]
+        except _PolishDone:
+            i = int(np.argmin(f))
+            return S[i], float(f[i])
+        return S[0], float(f[0])
+
+    def polish(self, u0: np.ndarray) -> np.ndarray:
+        """Simplex runs from u0, each 10 times smaller, while they improve; the end point."""
+        u, value, size = np.clip(u0, 0.0, 1.0), np.inf, 0.1
+        while self.left > 0:
+            u_new, value_new = self.simplex(u, size)
+            if value_new >= value:
+                break
+            u, value, size = u_new, value_new, size * 0.1
+        return u
+
+
+def _polish(ev: _Evaluator, method: str, u0: np.ndarray, o: dict[str, Any]) -> np.ndarray:
+    """One polish from u0 (unit cube); return its end point."""
+    if method == "nelder_mead":
+        return _NelderMead(ev, o["tol"], o["polish_iterations"]).polish(u0)
+    with _loads_kept(ev.problem) as kept:
+        lsq = _LeastSquares(ev, kept, o["penalty"], o["fd_step"])
+        end = lsq.polish(u0, o["tol"], o["polish_iterations"])
+    _, violation = lsq.seen.get(end.tobytes(), lsq.best)
+    if violation > 0.0:
+        start = lsq.best_u if lsq.best[1] <= 0.0 else u0
+        t = 1.0 - 0.5 ** np.arange(1, len(u0) + 2)
+        ev.evaluate(start + t[:, None] * (end - start))
+    return end
+
+
+def _polish_method(problem: Problem, polish: str) -> str:
+    if polish != "auto":
+        return polish
+    has_loads = problem.n_objectives == 1 and problem.model.n_points > 0
+    return "least_squares" if has_loads else "nelder_mead"
+
+
+def _budget(settings: RunSettings) -> int:
+    """B: max_evaluations and/or the evaluations of TLBO's ``generations``, the smaller."""
+    budgets = []
+    if settings.max_evaluations is not None:
+        budgets.append(settings.max_evaluations)
+    if settings.generations is not None:
+        budgets.append((2 * settings.generations + 1) * settings.population_size)
+    return min(budgets)
 
 
 def run(problem: Problem, settings: RunSettings, progress: Progress) -> OptimizeResult:
@@ -212,11 +287,10 @@ def run(problem: Problem, settings: RunSettings, progress: Progress) -> Optimize
     o = settings.options
     n = settings.population_size
     budget = _budget(settings)
-    generations = max(0, (int(o["global_fraction"] * budget) - n) // (2 * n))
     global_settings = RunSettings(
         method="tlbo",
         seed=settings.seed,
-        generations=generations,
+        generations=max(0, (int(o["global_fraction"] * budget) - n) // (2 * n)),
         population_size=n,
         max_evaluations=None,
         options=tlbo.check_options(dict(tlbo.SPEC.options), problem.model, n),
@@ -224,13 +298,10 @@ def run(problem: Problem, settings: RunSettings, progress: Progress) -> Optimize
     found = tlbo.run(problem, global_settings, progress)
     global_nfev = problem.nfev
     ev = _Evaluator(problem, progress, budget, progress.nit)
-    X, f, v = found.population, found.population_fitness, found.population_violation
-    U = np.clip((X - problem.lower) / ev.span, 0.0, 1.0)
-    polish = o["polish"]
-    if polish == "auto":
-        polish = "least_squares" if problem.n_objectives == 1 else "nelder_mead"
+    method = _polish_method(problem, o["polish"])
+    f, v = found.population_fitness, found.population_violation
+    U = np.clip((found.population - problem.lower) / ev.span, 0.0, 1.0)
     visited: list[np.ndarray] = []
-    starts = 0
     status = Status.BUDGET
     try:
         for i in deb_order(f, v):
@@ -238,41 +309,14 @@ def run(problem: Problem, settings: RunSettings, progress: Progress) -> Optimize
                 break
             if any(np.linalg.norm(U[i] - w) < o["restart_distance"] for w in visited):
                 continue
-            starts += 1
             visited.append(U[i])
-            end = _polish(ev, polish, U[i], o)
-            visited.append(end)
+            visited.append(_polish(ev, method, U[i], o))
         else:
             status = Status.CONVERGED
     except _Stop:
         pass
+    starts = (len(visited) + 1) // 2
     return progress.result(status, global_nfev=global_nfev, polish_starts=starts)
-
-
-def _polish(ev: _Evaluator, polish: str, u0: np.ndarray, o: dict[str, Any]) -> np.ndarray:
-    """Polish from u0 (unit cube); return the end point."""
-    if polish == "nelder_mead":
-        nm = _NelderMead(ev, o["tol"])
-        u, value, size = u0, np.inf, 0.1
-        while True:
-            u_new, value_new = nm.polish(u, size)
-            if value_new >= value:
-                return u_new
-            u, value, size = u_new, value_new, size * 0.1
-    lsq = _LeastSquares(ev, o["penalty"], o["fd_step"])
-    lsq.polish(u0, o["tol"])
-    if lsq.end_violation > 0.0:
-        _restore(ev, u0, lsq.end_u)
-    return lsq.end_u
-
-
-def _budget(settings: RunSettings) -> int:
-    if settings.max_evaluations is not None:
-        budget = settings.max_evaluations
-        if settings.generations is not None:
-            budget = min(budget, (2 * settings.generations + 1) * settings.population_size)
-        return budget
-    return (2 * settings.generations + 1) * settings.population_size
 
 
 def check_options(
@@ -282,22 +326,30 @@ def check_options(
     out = dict(options)
     out["global_fraction"] = as_float("global_fraction", out["global_fraction"], 0.0, 1.0)
     out["polish"] = as_choice("polish", out["polish"], POLISHES)
+    if out["polish"] == "least_squares" and (model.n_objectives != 1 or model.n_points == 0):
+        raise ValueError(
+            "polish='least_squares' needs a one-objective model with per-point loads; "
+            f"model {model.name!r} has {model.n_objectives} objective(s), "
+            f"{model.n_points} point(s)"
+        )
     out["penalty"] = as_float("penalty", out["penalty"], 0.0, np.inf)
     out["fd_step"] = as_float("fd_step", out["fd_step"], 0.0, 0.1, open_low=True)
     out["tol"] = as_float("tol", out["tol"], 0.0, 1.0, open_low=True)
+    out["polish_iterations"] = as_int("polish_iterations", out["polish_iterations"], 1)
     out["restart_distance"] = as_float("restart_distance", out["restart_distance"], 0.0, 2.0)
     return out
 
 
 SPEC = MethodSpec(
     run=run,
-    summary="TLBO global phase, then least-squares (loads) or Nelder-Mead polishes, restarts",
+    summary="TLBO, then least-squares polishes of the loads (or Nelder-Mead) with restarts",
     options={
         "global_fraction": 0.3,
         "polish": "auto",
         "penalty": 1e3,
         "fd_step": 1e-7,
         "tol": 1e-12,
+        "polish_iterations": 100,
         "restart_distance": 1e-3,
     },
     min_population=2,

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from balancing_ros.optimizers import de, minmax_ga, nsga2, pymoo_ga, scipy_local, tlbo
+from balancing_ros.optimizers import de, hybrid, minmax_ga, nsga2, pymoo_ga, scipy_local, tlbo
 from balancing_ros.optimizers.settings import MethodSpec
 
 REGISTRY: dict[str, MethodSpec] = {
@@ -13,4 +13,5 @@ REGISTRY: dict[str, MethodSpec] = {
     "nsga2": nsga2.SPEC,
     "de": de.SPEC,
     "minmax_ga": minmax_ga.SPEC,
+    "hybrid": hybrid.SPEC,
 }
