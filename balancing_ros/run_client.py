@@ -170,6 +170,9 @@ def run_through_ros(args: argparse.Namespace) -> int:
                 print("error: the optimiser node is not available", file=sys.stderr)
                 return 2
             values = overrides(args)
+            if args.launch:
+                # hold the run until this client (and the recorder) receive its messages
+                values["min_subscribers"] = 1 if args.no_recorder else 2
             if values:
                 reason = client.set_parameters(values)
                 if reason:

@@ -36,6 +36,14 @@ def optimizer_client(make_node):
     return node
 
 
+def run_complete(node, run_id: str) -> bool:
+    """The run's result and its last generation report (the topics arrive independently)."""
+    result = next((r for r in node.results if r.run_id == run_id), None)
+    return result is not None and any(
+        r.run_id == run_id and r.generation == result.generations for r in node.reports
+    )
+
+
 def run_once(node, server, timeout: float = 60.0):
     from std_srvs.srv import Trigger
 
@@ -44,7 +52,7 @@ def run_once(node, server, timeout: float = 60.0):
     reply = call(node, node.start, Trigger.Request())
     assert reply.success, reply.message
     run_id = reply.message
-    assert spin_until(node, lambda: any(r.run_id == run_id for r in node.results), timeout)
+    assert spin_until(node, lambda: run_complete(node, run_id), timeout)
     result = next(r for r in node.results if r.run_id == run_id)
     reports = [r for r in node.reports if r.run_id == run_id]
     return run_id, reports, result

@@ -129,9 +129,27 @@ class OptimizerClient:
             except queue.Empty:
                 continue
             if result.run_id == run_id:
-                while not self.reports.empty():
-                    report = self.reports.get_nowait()
-                    if report.run_id == run_id and on_report is not None:
-                        on_report(report)
+                self._drain_reports(run_id, result.generations, on_report, deadline)
                 return result
         return None
+
+    def _drain_reports(
+        self,
+        run_id: str,
+        last_generation: int,
+        on_report: Callable[[GenerationReport], None] | None,
+        deadline: float,
+    ) -> None:
+        """Pass on the run's reports still in flight (the topics arrive independently)."""
+        deadline = min(deadline, time.monotonic() + 2.0)
+        while time.monotonic() < deadline:
+            try:
+                report = self.reports.get(timeout=0.02)
+            except queue.Empty:
+                continue
+            if report.run_id != run_id:
+                continue
+            if on_report is not None:
+                on_report(report)
+            if report.generation >= last_generation:
+                return

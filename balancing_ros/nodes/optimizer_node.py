@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import sys
 import threading
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -132,6 +133,20 @@ class OptimizerNode(Node):
                 **integer_range(1, 10**6),
             ),
         )
+        self.declare_parameter(
+            "min_subscribers",
+            0,
+            descriptor(
+                "before a run starts, wait until ~/generation and ~/result each have this many "
+                "matched subscriptions (e.g. a recorder), up to subscriber_timeout seconds",
+                **integer_range(0, 1000),
+            ),
+        )
+        self.declare_parameter(
+            "subscriber_timeout",
+            10.0,
+            descriptor("seconds to wait for min_subscribers", **float_range(0.0, 3600.0)),
+        )
         declare_model_parameters(self)
         try:
             self._check(self._config_from({}), model_settings(self), self._evaluator_from({}))
@@ -249,6 +264,7 @@ class OptimizerNode(Node):
         feedback: object | None = None,
     ) -> RunResult:
         """Execute a reserved run, publishing reports; publish and return its RunResult."""
+        self._wait_for_subscribers()
         kind, model_nodes, timeout = self._evaluator_from({})
         remote: RemoteModel | None = None
         last: list[GenerationReport] = []
@@ -291,6 +307,17 @@ class OptimizerNode(Node):
             f"{result.evaluations} evaluations in {outcome.wall_time:.3f} s"
         )
         return result
+
+    def _wait_for_subscribers(self) -> None:
+        """Hold a run until its topics have min_subscribers matched subscriptions (or timeout)."""
+        wanted = int(self.get_parameter("min_subscribers").value)
+        deadline = time.monotonic() + float(self.get_parameter("subscriber_timeout").value)
+        publishers = (self._generation_pub, self._result_pub)
+        while any(p.get_subscription_count() < wanted for p in publishers):
+            if time.monotonic() > deadline:
+                self.get_logger().warning(f"starting with fewer than {wanted} subscribers")
+                return
+            time.sleep(0.02)
 
     def _publish(self, publisher: object, msg: object) -> None:
         """Publish unless the node is shutting down (a run cancelled by SIGINT ends quietly)."""

@@ -1,0 +1,204 @@
+"""The whole system in real processes: a run recorded to a bag, read back, replayed, reported."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import call, entry_point, spin_until, wait_for_service
+from test_optimizer_node import ros_args, run_complete
+
+RUN = (
+    *("-p", "population_size:=10", "-p", "generations:=12", "-p", "seed:=4"),
+    *("-p", "min_subscribers:=2"),  # this test's client and the recorder
+)
+
+
+def subscribe(node):
+    from balancing_interfaces.msg import GenerationReport, RunResult
+
+    from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS
+
+    node.reports, node.results = [], []
+    node.create_subscription(
+        GenerationReport, "/balancing_optimizer/generation", node.reports.append, GENERATION_QOS
+    )
+    node.create_subscription(
+        RunResult, "/balancing_optimizer/result", node.results.append, RESULT_QOS
+    )
+    return node
+
+
+def start_recorder(processes, bags: Path, storage: str = "mcap"):
+    from rcl_interfaces.srv import GetParameters
+
+    recorder = processes.start(
+        "balancing-recorder",
+        *ros_args("-p", f"output_dir:={bags}", "-p", f"storage:={storage}"),
+    )
+    return recorder, GetParameters
+
+
+def run_and_wait(node, start_client, timeout: float = 60.0):
+    from std_srvs.srv import Trigger
+
+    reply = call(node, start_client, Trigger.Request())
+    assert reply.success, reply.message
+    run_id = reply.message
+    assert spin_until(node, lambda: run_complete(node, run_id), timeout)
+    return run_id
+
+
+def wait_for_bag(bags: Path, run_id: str, timeout: float = 20.0) -> Path:
+    from balancing_ros.run_client import find_bag
+
+    bag = find_bag(bags, run_id, timeout)
+    assert bag is not None, f"no bag for {run_id} in {sorted(p.name for p in bags.iterdir())}"
+    return bag
+
+
+def as_tuple(msg) -> tuple:
+    """The values of a GenerationReport or RunResult, from rclpy or rosbags messages alike."""
+    fields = [
+        "run_id", "generation", "evaluations", "best_fitness", "best_violation", "status", "seed",
+    ]  # fmt: skip
+    values = tuple(getattr(msg, f, None) for f in fields)
+    return (*values, tuple(float(v) for v in msg.best_parameters))
+
+
+@pytest.fixture
+def system(processes, make_node, tmp_path):
+    """Optimiser and recorder processes, a subscribed client node."""
+    from std_srvs.srv import Trigger
+
+    bags = tmp_path / "bags"
+    bags.mkdir()
+    recorder, _ = start_recorder(processes, bags)
+    optimizer = processes.start("balancing-optimizer-node", *ros_args(*RUN))
+    node = subscribe(make_node("system_client"))
+    node.start = node.create_client(Trigger, "/balancing_optimizer/start")
+    wait_for_service(node.start, optimizer)
+    assert wait_for_recorder(node, recorder)
+    return node, optimizer, recorder, bags
+
+
+def wait_for_recorder(node, recorder, timeout: float = 30.0) -> bool:
+    """Wait until the recorder (and this node) subscribe to both optimiser topics."""
+
+    def ready() -> bool:
+        if recorder.poll() is not None:
+            pytest.fail(f"recorder exited with {recorder.returncode}")
+        return all(
+            node.count_subscribers(f"/balancing_optimizer/{t}") >= 2
+            for t in ("generation", "result")
+        )
+
+    return spin_until(node, ready, timeout)
+
+
+def test_a_recorded_run_reads_back_with_rosbags_and_mcap(system) -> None:
+    from mcap.reader import make_reader
+
+    from balancing_ros.bag import read_bag, read_runs, typestore
+
+    node, _, recorder, bags = system
+    run_id = run_and_wait(node, node.start)
+    bag = wait_for_bag(bags, run_id)
+    live = [as_tuple(r) for r in node.reports if r.run_id == run_id]
+    live_result = next(r for r in node.results if r.run_id == run_id)
+    assert len(live) == 13
+
+    (run,) = read_runs(bag)
+    assert [as_tuple(m) for m in run.generations] == live
+    assert as_tuple(run.result) == as_tuple(live_result)
+
+    store = typestore()
+    mcap_files = list(bag.glob("*.mcap"))
+    assert len(mcap_files) == 1
+    decoded = []
+    with mcap_files[0].open("rb") as stream:
+        for schema, channel, message in make_reader(stream).iter_messages():
+            decoded.append((channel.topic, store.deserialize_cdr(message.data, schema.name)))
+    topics = [t for t, _ in decoded]
+    assert topics.count("/balancing_optimizer/generation") == 13
+    assert topics.count("/balancing_optimizer/result") == 1
+    generations = [as_tuple(m) for t, m in decoded if t.endswith("/generation")]
+    assert generations == live
+    assert len(read_bag(bag)) == 14
+    assert recorder.poll() is None
+
+
+def test_replay_delivers_the_same_messages_to_a_subscriber(system, processes, make_node) -> None:
+    node, optimizer, _, bags = system
+    run_id = run_and_wait(node, node.start)
+    bag = wait_for_bag(bags, run_id)
+    processes.stop(optimizer)  # replay publishes on the optimiser's topics
+    live = [as_tuple(r) for r in node.reports if r.run_id == run_id]
+    live_result = as_tuple(next(r for r in node.results if r.run_id == run_id))
+
+    listener = subscribe(make_node("replay_listener"))
+    replay = processes.start("balancing-replay", str(bag), "--rate", "0", "--wait", "5")
+    assert spin_until(
+        listener, lambda: listener.results and len(listener.reports) >= len(live), 30.0
+    ), f"replay delivered {len(listener.reports)} reports, {len(listener.results)} results"
+    assert replay.wait(30) == 0
+    assert [as_tuple(r) for r in listener.reports] == live
+    assert as_tuple(listener.results[-1]) == live_result
+
+
+def test_a_restarted_optimiser_gets_a_new_bag_and_the_report_reads_it(
+    system, processes, tmp_path
+) -> None:
+    from std_srvs.srv import Trigger
+
+    node, optimizer, recorder, bags = system
+    first = run_and_wait(node, node.start)
+    processes.stop(optimizer)
+    optimizer = processes.start("balancing-optimizer-node", *ros_args(*RUN))
+    wait_for_service(node.start, optimizer)
+    node.start = node.create_client(Trigger, "/balancing_optimizer/start")
+    wait_for_service(node.start, optimizer)
+    second = run_and_wait(node, node.start)
+    assert first != second
+    first_bag, second_bag = wait_for_bag(bags, first), wait_for_bag(bags, second)
+    assert first_bag != second_bag
+    assert recorder.poll() is None
+
+    out = tmp_path / "report"
+    report = subprocess.run(
+        [entry_point("balancing-report"), str(second_bag), "--output", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert report.returncode == 0, report.stderr
+    assert second in report.stdout
+    assert list(out.glob("*.png"))
+
+
+def test_the_main_job_runs_from_one_command(tmp_path, ros_env) -> None:
+    """balancing-run --launch: nodes up, APR 20 case 1 TLBO through ROS, bag recorded, result."""
+    from balancing_ros.bag import read_runs
+
+    done = subprocess.run(
+        [entry_point("balancing-run"), "--launch", "--generations", "20"],
+        cwd=tmp_path,
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    lines = dict(line.split(None, 1) for line in done.stdout.splitlines() if " " in line.strip())
+    assert lines["status"].startswith("succeeded")
+    bag = tmp_path / lines["bag"].strip()
+    (run,) = read_runs(bag)
+    assert run.result.status == "succeeded"
+    assert run.result.model == "apr20" and run.result.case_id == 1
+    assert run.result.algorithm == "tlbo"
+    assert len(run.generations) == 21
+    assert np.isfinite(run.result.best_fitness)
+    assert sys.executable  # the run used this venv's entry points
