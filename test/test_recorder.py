@@ -448,12 +448,19 @@ def test_bad_settings_fail_at_start_up(case: str, processes, tmp_path: Path) -> 
     assert expected in log_of(proc)
 
 
-def test_recover_command_with_a_bad_path_exits_2(tmp_path: Path, ros_env) -> None:
-    done = subprocess.run(
-        [entry_point("balancing-recorder"), "--recover", str(tmp_path / "nothing")],
-        env=ros_env,
-        capture_output=True,
-        text=True,
-        timeout=30,
-    )
+def test_recover_command_on_bad_paths_and_foreign_or_empty_journals(tmp_path, ros_env) -> None:
+    from balancing_ros.bag.journal import MAGIC
+
+    def recover(path: Path) -> subprocess.CompletedProcess:
+        command = [entry_point("balancing-recorder"), "--recover", str(path)]
+        return subprocess.run(command, env=ros_env, capture_output=True, text=True, timeout=30)
+
+    done = recover(tmp_path / "nothing")
     assert done.returncode == 2 and "no journal" in done.stderr
+    (tmp_path / "empty.journal").write_bytes(b"")  # killed right after creating it
+    (tmp_path / "magic.journal").write_bytes(MAGIC[:5])
+    (tmp_path / "notes.journal").write_text("someone else's file\n")
+    done = recover(tmp_path)
+    assert done.returncode == 1 and "notes.journal is not a recorder journal" in done.stderr
+    assert "empty.journal: no messages, removed" in done.stdout
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.journal"]

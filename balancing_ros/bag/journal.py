@@ -27,7 +27,11 @@ HEADER, CONNECTION, MESSAGE = 1, 2, 3
 
 
 class JournalError(Exception):
-    """A journal cannot be read at all (no valid magic or header)."""
+    """A file is not a readable journal."""
+
+
+class HeaderlessJournal(JournalError):
+    """A journal killed before its header was complete: it holds no messages."""
 
 
 @dataclass(frozen=True)
@@ -115,6 +119,8 @@ def read_journal(path: Path) -> Contents:
     """Read a journal up to its first torn record; raises JournalError without a valid header."""
     blob = path.read_bytes()
     if not blob.startswith(MAGIC):
+        if MAGIC.startswith(blob):
+            raise HeaderlessJournal(f"{path} ends before its header")
         raise JournalError(f"{path} is not a recorder journal (bad magic)")
     contents: Contents | None = None
     pos = len(MAGIC)
@@ -140,7 +146,7 @@ def read_journal(path: Path) -> Contents:
         pos += _RECORD.size + length
         contents.valid_bytes = pos
     if contents is None:
-        raise JournalError(f"{path} has no complete header record")
+        raise HeaderlessJournal(f"{path} has no complete header record")
     contents.total_bytes = len(blob)
     return contents
 

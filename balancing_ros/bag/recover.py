@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,3 +41,28 @@ def recover(path: Path) -> list[Outcome]:
         except (JournalInUse, JournalError, OSError, ValueError) as exc:
             outcomes.append(Outcome(journal, error=str(exc)))
     return outcomes
+
+
+def recover_command(paths: list[Path]) -> int:
+    """The ``--recover`` command: 0 when every journal became a bag, 1 on errors, 2 on bad paths."""
+    code = 0
+    for path in paths:
+        try:
+            outcomes = recover(path)
+        except FileNotFoundError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            code = 2
+            continue
+        if not outcomes:
+            print(f"{path}: nothing to recover")
+        for outcome in outcomes:
+            done = outcome.finalised
+            if outcome.error:
+                print(f"error: {outcome.error}", file=sys.stderr)
+                code = max(code, 1)
+            elif done is not None and done.path is not None:
+                torn = f", {done.torn_bytes} torn bytes dropped" if done.torn_bytes else ""
+                print(f"{done.path}: {done.messages} messages{torn}")
+            else:
+                print(f"{outcome.journal}: no messages, removed")
+    return code

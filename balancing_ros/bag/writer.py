@@ -33,7 +33,14 @@ from rosbags.interfaces import (
 )
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from balancing_ros.bag.journal import SUFFIX, Contents, JournalWriter, read_journal, try_lock
+from balancing_ros.bag.journal import (
+    SUFFIX,
+    Contents,
+    HeaderlessJournal,
+    JournalWriter,
+    read_journal,
+    try_lock,
+)
 from balancing_ros.bag.types import trim_cdr, typestore
 
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
@@ -142,14 +149,20 @@ class Finalised:
 def finalise(journal: Path) -> Finalised:
     """Build the bag a journal stands for, then delete the journal.
 
-    Raises JournalInUse while a recorder still writes it, JournalError when it is unreadable.
-    A journal without messages is deleted and yields no bag.
+    Raises JournalInUse while a recorder still writes it, JournalError when it is not a journal.
+    A journal without messages (even one killed before its header was whole) is deleted and
+    yields no bag.
     """
     fd = try_lock(journal)
     if fd is None:
         raise JournalInUse(f"{journal} is being written by a running recorder")
     try:
-        contents = read_journal(journal)
+        try:
+            contents = read_journal(journal)
+        except HeaderlessJournal:
+            size = journal.stat().st_size
+            journal.unlink()
+            return Finalised(journal, None, 0, size)
         folder, header = journal.parent, contents.header
         existing = folder / header["name"]
         path: Path | None
@@ -160,7 +173,7 @@ def finalise(journal: Path) -> Finalised:
         else:
             path = None
         journal.unlink()
-        _sync_dir(folder)
+        _sync(folder)
     finally:
         os.close(fd)
     return Finalised(journal, path, len(contents.messages), contents.torn_bytes)
@@ -193,8 +206,8 @@ def _build(folder: Path, contents: Contents) -> Path:
             for message in sorted(contents.messages, key=lambda m: m.timestamp):
                 writer.write(conns[message.connection], message.timestamp, message.data)
         for item in built.iterdir():
-            _sync_file(item)
-        _sync_dir(built)
+            _sync(item)
+        _sync(built)
         for name in _free_names(folder, header["name"], own_journal=True):
             try:
                 os.rename(built, folder / name)
@@ -202,7 +215,7 @@ def _build(folder: Path, contents: Contents) -> Path:
                 if exc.errno not in (errno.EEXIST, errno.ENOTEMPTY):
                     raise
                 continue
-            _sync_dir(folder)
+            _sync(folder)
             return folder / name
         raise AssertionError("unreachable: the free names never end")
     finally:
@@ -218,13 +231,10 @@ def custom_data(bag: Path) -> dict:
         return {}
 
 
-def _sync_file(path: Path) -> None:
+def _sync(path: Path) -> None:
+    """fsync a file or a folder (a folder's entries: renames and deletions)."""
     fd = os.open(path, os.O_RDONLY)
     try:
         os.fsync(fd)
     finally:
         os.close(fd)
-
-
-def _sync_dir(path: Path) -> None:
-    _sync_file(path)

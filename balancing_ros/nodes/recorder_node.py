@@ -44,6 +44,7 @@ from rosbags.interfaces import (
 )
 
 from balancing_ros.bag import RunBag, recover, typestore
+from balancing_ros.bag.recover import recover_command
 from balancing_ros.bag.writer import STORAGES
 from balancing_ros.nodes.qos import (
     GENERATION,
@@ -280,31 +281,6 @@ class RecorderNode(Node):
             self._close_run(run_id, "recorder stopped")
 
 
-def recover_paths(paths: list[Path]) -> int:
-    """The ``--recover`` command: 0 when every journal became a bag, 1 on errors, 2 on bad paths."""
-    code = 0
-    for path in paths:
-        try:
-            outcomes = recover(path)
-        except FileNotFoundError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            code = 2
-            continue
-        if not outcomes:
-            print(f"{path}: nothing to recover")
-        for outcome in outcomes:
-            done = outcome.finalised
-            if outcome.error:
-                print(f"error: {outcome.journal}: {outcome.error}", file=sys.stderr)
-                code = max(code, 1)
-            elif done is not None and done.path is not None:
-                torn = f", {done.torn_bytes} torn bytes dropped" if done.torn_bytes else ""
-                print(f"{done.path}: {done.messages} messages{torn}")
-            else:
-                print(f"{outcome.journal}: no messages, removed")
-    return code
-
-
 def main(args: list[str] | None = None) -> int:
     """Entry point; ``args`` are the command-line arguments after the program name."""
     argv = [sys.argv[0], *(sys.argv[1:] if args is None else args)]
@@ -321,7 +297,7 @@ def main(args: list[str] | None = None) -> int:
     )
     options = parser.parse_args(remove_ros_args(argv)[1:])
     if options.recover:
-        return recover_paths(options.recover)
+        return recover_command(options.recover)
     return run_node(RecorderNode, argv)
 
 
