@@ -8,33 +8,17 @@ import signal
 import numpy as np
 import pytest
 from conftest import call, spin_until, wait_for_service
-from test_optimizer_node import ros_args
+from test_optimizer_node import optimizer_client_node, ros_args
 
 
 @pytest.fixture
 def optimizer(processes, make_node):
     """A running optimiser node and a client node with its services and subscriptions."""
-    from balancing_interfaces.msg import GenerationReport, RunResult
-    from rcl_interfaces.srv import GetParameters, SetParameters
-    from std_srvs.srv import Trigger
-
-    from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS
 
     def start(*params: str):
         server = processes.start("balancing-optimizer-node", *ros_args(*params))
-        node = make_node(f"fault_client_{len(processes.started)}")
+        node = optimizer_client_node(make_node, f"fault_client_{len(processes.started)}")
         node.server = server
-        node.reports, node.results = [], []
-        node.create_subscription(
-            GenerationReport, "/balancing_optimizer/generation", node.reports.append, GENERATION_QOS
-        )
-        node.create_subscription(
-            RunResult, "/balancing_optimizer/result", node.results.append, RESULT_QOS
-        )
-        node.start = node.create_client(Trigger, "/balancing_optimizer/start")
-        node.cancel = node.create_client(Trigger, "/balancing_optimizer/cancel")
-        node.set_params = node.create_client(SetParameters, "/balancing_optimizer/set_parameters")
-        node.get_params = node.create_client(GetParameters, "/balancing_optimizer/get_parameters")
         wait_for_service(node.start, server)
         wait_for_service(node.set_params, server)
         spin_until(node, lambda: False, 0.3)

@@ -15,15 +15,16 @@ def ros_args(*params: str) -> list[str]:
     return ["--ros-args", *params]
 
 
-@pytest.fixture
-def optimizer_client(make_node):
-    """A client node subscribed to the optimiser's topics, with its service clients."""
+def optimizer_client_node(make_node, name: str):
+    """A client node subscribed to the optimiser's topics (reports, results), with clients of
+    its services (start, cancel, set_params, get_params)."""
     from balancing_interfaces.msg import GenerationReport, RunResult
+    from rcl_interfaces.srv import GetParameters, SetParameters
     from std_srvs.srv import Trigger
 
     from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS
 
-    node = make_node("optimizer_test_client")
+    node = make_node(name)
     node.reports, node.results = [], []
     node.create_subscription(
         GenerationReport, "/balancing_optimizer/generation", node.reports.append, GENERATION_QOS
@@ -33,7 +34,14 @@ def optimizer_client(make_node):
     )
     node.start = node.create_client(Trigger, "/balancing_optimizer/start")
     node.cancel = node.create_client(Trigger, "/balancing_optimizer/cancel")
+    node.set_params = node.create_client(SetParameters, "/balancing_optimizer/set_parameters")
+    node.get_params = node.create_client(GetParameters, "/balancing_optimizer/get_parameters")
     return node
+
+
+@pytest.fixture
+def optimizer_client(make_node):
+    return optimizer_client_node(make_node, "optimizer_test_client")
 
 
 def run_complete(node, run_id: str) -> bool:

@@ -9,37 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import call, entry_point, spin_until, wait_for_service
-from test_optimizer_node import ros_args, run_complete
+from test_optimizer_node import optimizer_client_node, ros_args, run_complete
 
 RUN = (
     *("-p", "population_size:=10", "-p", "generations:=12", "-p", "seed:=4"),
     *("-p", "min_subscribers:=2"),  # this test's client and the recorder
 )
-
-
-def subscribe(node):
-    from balancing_interfaces.msg import GenerationReport, RunResult
-
-    from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS
-
-    node.reports, node.results = [], []
-    node.create_subscription(
-        GenerationReport, "/balancing_optimizer/generation", node.reports.append, GENERATION_QOS
-    )
-    node.create_subscription(
-        RunResult, "/balancing_optimizer/result", node.results.append, RESULT_QOS
-    )
-    return node
-
-
-def start_recorder(processes, bags: Path, storage: str = "mcap"):
-    from rcl_interfaces.srv import GetParameters
-
-    recorder = processes.start(
-        "balancing-recorder",
-        *ros_args("-p", f"output_dir:={bags}", "-p", f"storage:={storage}"),
-    )
-    return recorder, GetParameters
 
 
 def run_and_wait(node, start_client, timeout: float = 60.0):
@@ -72,14 +47,11 @@ def as_tuple(msg) -> tuple:
 @pytest.fixture
 def system(processes, make_node, tmp_path):
     """Optimiser and recorder processes, a subscribed client node."""
-    from std_srvs.srv import Trigger
-
     bags = tmp_path / "bags"
     bags.mkdir()
-    recorder, _ = start_recorder(processes, bags)
+    recorder = processes.start("balancing-recorder", *ros_args("-p", f"output_dir:={bags}"))
     optimizer = processes.start("balancing-optimizer-node", *ros_args(*RUN))
-    node = subscribe(make_node("system_client"))
-    node.start = node.create_client(Trigger, "/balancing_optimizer/start")
+    node = optimizer_client_node(make_node, "system_client")
     wait_for_service(node.start, optimizer)
     assert wait_for_recorder(node, recorder)
     return node, optimizer, recorder, bags
@@ -139,7 +111,7 @@ def test_replay_delivers_the_same_messages_to_a_subscriber(system, processes, ma
     live = [as_tuple(r) for r in node.reports if r.run_id == run_id]
     live_result = as_tuple(next(r for r in node.results if r.run_id == run_id))
 
-    listener = subscribe(make_node("replay_listener"))
+    listener = optimizer_client_node(make_node, "replay_listener")
     replay = processes.start("balancing-replay", str(bag), "--rate", "0", "--wait", "5")
     assert spin_until(
         listener, lambda: listener.results and len(listener.reports) >= len(live), 30.0
