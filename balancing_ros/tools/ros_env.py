@@ -1,0 +1,77 @@
+"""Isolated ROS environments and node processes for benchmarks (real processes, real DDS)."""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+BIN = Path(sys.executable).parent
+
+
+def isolated_env(domain: int, **extra: str) -> dict[str, str]:
+    """The environment of a process on its own ROS domain, discovering on localhost only."""
+    env = dict(os.environ)
+    env.update(
+        ROS_DOMAIN_ID=str(domain),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        PYTHONUNBUFFERED="1",
+        **extra,
+    )
+    return env
+
+
+def domain_is_empty(domain: int, wait: float = 1.0) -> bool:
+    """True when no other ROS node is seen on a domain during ``wait`` seconds."""
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        node = rclpy.create_node(f"domain_probe_{os.getpid()}", context=context)
+        deadline = time.monotonic() + wait
+        while time.monotonic() < deadline:
+            if len(node.get_node_names()) > 1:
+                return False
+            time.sleep(0.05)
+        node.destroy_node()
+        return True
+    finally:
+        context.try_shutdown()
+
+
+def free_domain(tries: int = 10, low: int = 1, high: int = 100) -> int:
+    """A random ROS domain on which no node is running (so benchmarks meet no other system)."""
+    rng = random.Random()
+    for _ in range(tries):
+        domain = rng.randint(low, high)
+        if domain_is_empty(domain):
+            return domain
+    raise RuntimeError(f"no empty ROS domain found in {tries} tries")
+
+
+def start_script(
+    name: str, args: list[str], env: dict[str, str], log: Path | None = None
+) -> subprocess.Popen:
+    """Start one of the package's console scripts with its output to log (or discarded)."""
+    output = log.open("w") if log is not None else subprocess.DEVNULL
+    return subprocess.Popen(
+        [str(BIN / name), *args], env=env, stdout=output, stderr=subprocess.STDOUT
+    )
+
+
+def stop(proc: subprocess.Popen, timeout: float = 10.0) -> int:
+    """SIGINT a process and wait for it (SIGKILL after timeout); its exit code."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
