@@ -103,7 +103,7 @@ def test_a_recorded_run_reads_back_with_rosbags_and_mcap(system) -> None:
     assert recorder.poll() is None
 
 
-def test_replay_delivers_the_same_messages_to_a_subscriber(system, processes, make_node) -> None:
+def test_replay_delivers_the_same_messages_to_a_subscriber(system, processes) -> None:
     node, optimizer, _, bags = system
     run_id = run_and_wait(node, node.start)
     bag = wait_for_bag(bags, run_id)
@@ -111,7 +111,10 @@ def test_replay_delivers_the_same_messages_to_a_subscriber(system, processes, ma
     live = [as_tuple(r) for r in node.reports if r.run_id == run_id]
     live_result = as_tuple(next(r for r in node.results if r.run_id == run_id))
 
-    listener = optimizer_client_node(make_node, "replay_listener")
+    # the replay starts once every topic has a subscriber: this node is the only one
+    listener = node
+    listener.reports.clear()
+    listener.results.clear()
     replay = processes.start("balancing-replay", str(bag), "--rate", "0", "--wait", "5")
     assert spin_until(
         listener, lambda: listener.results and len(listener.reports) >= len(live), 30.0
