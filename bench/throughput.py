@@ -1,7 +1,7 @@
 """Throughput: the models in-process, the model node over ROS, a full run through ROS, two nodes.
 
-All figures are measured side by side in one run (timings are the median of interleaved
-repeats; the machine may be noisy, so compare the ratios):
+All figures are measured side by side in one run (timings are medians of repeats, interleaved
+where two figures are compared; the machine may be noisy, so compare the ratios):
 
 1. designs/s of both models on a population of 1000 (APR 20 at 4 corners and 21 x 21,
    PUMA-560 at 20 and 1 degrees);
@@ -48,6 +48,7 @@ MODEL_CASES = (
     ("PUMA-560, 1 deg", "puma560", {"step_deg": 1.0}),
 )
 SINGLE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+CPU_WORK = 3_000_000  # loop iterations of the CPU-bound reference (about 0.1 s)
 SETTLE = 1.0  # seconds of quiet before each timed run (the recorder closes the last bag)
 REMOTE_BATCHES = {1: 500, 50: 200, 1000: 40}  # designs per request: requests
 
@@ -87,7 +88,8 @@ def model_rates(repeats: int) -> list[str]:
             [label, f"{model.n_points:,}", f"{1e3 * seconds:.2f}", f"{POPULATION / seconds:,.0f}"]
         )
     header = ["model", "load points", f"ms per {POPULATION} designs", "designs/s"]
-    return ["### Models in-process (population of 1000)", "", *table(header, rows)]
+    title = f"### Models in-process (population of {POPULATION}, median of {repeats})"
+    return [title, "", *table(header, rows)]
 
 
 # 2. The model node over ROS ------------------------------------------------------------------
@@ -303,21 +305,23 @@ def _worker_evaluate(designs: np.ndarray) -> np.ndarray:
     return _WORKER_MODEL.evaluate(designs).objectives
 
 
+def _worker_count(n: int) -> int:
+    """CPU-bound work that needs no memory: a reference for the cores that are free."""
+    total = 0
+    for i in range(n):
+        total += i
+    return total
+
+
 @contextmanager
 def worker_pool(step_deg: float):
-    """Two worker processes (one BLAS thread each) holding the PUMA-560 model, warmed up."""
+    """Two worker processes (one BLAS thread each) holding the PUMA-560 model."""
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
 
     saved = {k: os.environ.get(k) for k in SINGLE_THREAD}
-    os.environ.update(SINGLE_THREAD)
+    os.environ.update(SINGLE_THREAD)  # the workers start now, with this environment
     try:
-        pool = ProcessPoolExecutor(
-            2,
-            mp_context=multiprocessing.get_context("spawn"),
-            initializer=_worker_start,
-            initargs=(step_deg,),
-        )
+        pool = multiprocessing.get_context("spawn").Pool(2, _worker_start, (step_deg,))
     finally:
         for key, value in saved.items():
             if value is None:
@@ -351,14 +355,16 @@ def two_nodes(env: dict[str, str], logs: Path, repeats: int, pin: bool) -> tuple
         for core, proc in enumerate(procs):
             os.sched_setaffinity(proc.pid, {core % os.cpu_count()})
     designs = population(get_model("puma560", step_deg=1.0), POPULATION, seed=5)
-    times: dict[str, list[float]] = {"local 1": [], "local 2": [], "ros 1": [], "ros 2": []}
+    times: dict[str, list[float]] = {
+        key: [] for key in ("cpu 1", "cpu 2", "local 1", "local 2", "ros 1", "ros 2")
+    }
     try:
         with spinning_node("throughput_client") as node, worker_pool(1.0) as pool:
             one = RemoteModel(node, names[:1], "puma560", 0, timeout=300.0)
             two = RemoteModel(node, names, "puma560", 0, timeout=300.0)
 
             def local(parts: list[np.ndarray]) -> np.ndarray:
-                return np.concatenate(list(pool.map(_worker_evaluate, parts)))
+                return np.concatenate(pool.map(_worker_evaluate, parts, chunksize=1))
 
             expected = local([designs])
             correct = all(
@@ -366,6 +372,8 @@ def two_nodes(env: dict[str, str], logs: Path, repeats: int, pin: bool) -> tuple
             )
             correct &= np.array_equal(local(np.array_split(designs, 2)), expected)
             for _ in range(repeats):
+                times["cpu 1"].append(timed(lambda: pool.map(_worker_count, [2 * CPU_WORK])))
+                times["cpu 2"].append(timed(lambda: pool.map(_worker_count, [CPU_WORK] * 2)))
                 times["local 1"].append(timed(lambda: local([designs])))
                 times["local 2"].append(timed(lambda: local(np.array_split(designs, 2))))
                 times["ros 1"].append(timed(lambda: one.evaluate(designs)))
@@ -389,6 +397,7 @@ def two_nodes(env: dict[str, str], logs: Path, repeats: int, pin: bool) -> tuple
             f"{median[base] / seconds:.2f}",
         ]
 
+    cpu_speedup = median["cpu 1"] / median["cpu 2"]
     rows = [
         row("one worker process, no ROS", "local 1", "local 1"),
         row("two worker processes, no ROS (halves)", "local 2", "local 1"),
@@ -404,8 +413,9 @@ def two_nodes(env: dict[str, str], logs: Path, repeats: int, pin: bool) -> tuple
         + (", the model nodes pinned to one core each" if pin else "")
         + f"; median of {repeats} interleaved repeats. Target >= 1.6x: "
         f"**{'met' if met else 'missed'}** ({speedup:.2f}x with two model nodes; the same split "
-        f"over two plain processes without ROS reaches {local_speedup:.2f}x on this machine "
-        f"now, so ROS keeps {speedup / local_speedup:.0%} of the parallel speed-up that is there). "
+        f"over two plain processes without ROS reaches {local_speedup:.2f}x, and a CPU-bound "
+        f"loop that needs no memory {cpu_speedup:.2f}x, on this machine during this run: the "
+        f"two nodes keep {speedup / local_speedup:.0%} of the speed-up the machine gave). "
         f"Replies equal to in-process: {'yes' if correct else 'NO'}.",
     ]
     return lines, met and correct

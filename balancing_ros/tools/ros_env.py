@@ -32,16 +32,16 @@ def domain_is_empty(domain: int, wait: float = 1.0) -> bool:
 
     context = Context()
     rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node(f"domain_probe_{os.getpid()}", context=context)
     try:
-        node = rclpy.create_node(f"domain_probe_{os.getpid()}", context=context)
         deadline = time.monotonic() + wait
         while time.monotonic() < deadline:
             if len(node.get_node_names()) > 1:
                 return False
             time.sleep(0.05)
-        node.destroy_node()
         return True
     finally:
+        node.destroy_node()
         context.try_shutdown()
 
 
