@@ -14,6 +14,7 @@ from balancing_interfaces.srv import DescribeModel, EvaluateDesigns
 from rcl_interfaces.msg import ParameterType, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from balancing_ros.model_service import EvaluationReply, ModelService
 from balancing_ros.models import ModelInputError
@@ -22,6 +23,12 @@ from balancing_ros.nodes.model_parameters import declare_model_parameters, model
 from balancing_ros.nodes.runner import StartupError, run_node
 
 NODE_NAME = "balancing_model"
+
+# Requests queued while one is evaluated: the default service depth (10) drops requests when
+# many clients send at once.
+SERVICE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
+)
 
 
 class ModelNode(Node):
@@ -36,8 +43,10 @@ class ModelNode(Node):
         except ModelInputError as exc:
             raise StartupError(f"invalid model parameters: {exc}") from None
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.create_service(EvaluateDesigns, "~/evaluate", self._on_evaluate)
-        self.create_service(DescribeModel, "~/describe", self._on_describe)
+        self.create_service(
+            EvaluateDesigns, "~/evaluate", self._on_evaluate, qos_profile=SERVICE_QOS
+        )
+        self.create_service(DescribeModel, "~/describe", self._on_describe, qos_profile=SERVICE_QOS)
         self.get_logger().info("serving ~/evaluate and ~/describe")
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
