@@ -14,6 +14,7 @@ import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -122,14 +123,54 @@ def find_bag(output_dir: Path, run_id: str, timeout: float) -> Path | None:
         time.sleep(0.1)
 
 
+def params_file_config(path: Path) -> dict[str, object]:
+    """The optimiser's run settings from a params file (the fields RunConfig knows)."""
+    import yaml
+
+    from balancing_ros.runs import RunConfig
+
+    with path.open() as stream:
+        document = yaml.safe_load(stream) or {}
+    params = document.get("balancing_optimizer", {}).get("ros__parameters", {})
+    known = set(RunConfig.__dataclass_fields__)
+    values = {k: v for k, v in params.items() if k in known}
+    if "weights" in values:
+        values["weights"] = tuple(float(w) for w in values["weights"])
+    return values
+
+
+def outcome_summary(outcome: object) -> SimpleNamespace:
+    """An in-process RunOutcome with the fields of a RunResult, for format_result."""
+    result = outcome.result
+    config = outcome.config
+    return SimpleNamespace(
+        run_id=outcome.run_id,
+        status=outcome.status,
+        message=outcome.message,
+        model=config.model,
+        case_id=config.effective_case,
+        algorithm=config.algorithm,
+        seed=outcome.seed,
+        best_fitness=float("nan") if result is None else float(result.fun),
+        best_violation=float("nan") if result is None else float(result.violation),
+        evaluations=0 if result is None else int(result.nfev),
+        generations=0 if result is None else int(result.nit),
+        wall_time=outcome.wall_time,
+        objective_names=list(outcome.objective_names),
+        best_objectives=[] if result is None else list(np.atleast_1d(result.objectives)),
+        parameter_names=list(outcome.parameter_names),
+        best_parameters=[] if result is None else list(result.x),
+    )
+
+
 def run_in_process(args: argparse.Namespace) -> int:
     from balancing_ros.model_service import ModelSettings
     from balancing_ros.runs import RunConfig, check_config, execute_run, new_run_id, resolve_seed
 
-    config = RunConfig(**overrides(args))
     try:
+        config = RunConfig(**{**params_file_config(args.params_file), **overrides(args)})
         model = check_config(config, ModelSettings())
-    except ValueError as exc:
+    except (OSError, ValueError, TypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     seed = resolve_seed(config.seed)
@@ -142,12 +183,7 @@ def run_in_process(args: argparse.Namespace) -> int:
         on_generation=lambda i: progress.update(i.generation, i.nfev, i.fun),
     )
     progress.finish()
-    result = outcome.result
-    print(f"run        {outcome.run_id}\nstatus     {outcome.status} ({outcome.message})")
-    if result is not None:
-        print(f"best       {result.fun:.6g} after {result.nfev} evaluations")
-        print(f"wall time  {outcome.wall_time:.3f} s")
-        print("design     " + np.array2string(np.asarray(result.x), precision=6))
+    print(format_result(outcome_summary(outcome), None))
     return 0 if outcome.status == "succeeded" else 1
 
 

@@ -6,7 +6,6 @@ through ``execute_run``, so a run through ROS and a run in a script do the same 
 
 from __future__ import annotations
 
-import dataclasses
 import re
 import secrets
 import threading
@@ -157,8 +156,3 @@ def execute_run(
         outcome.status = STATUS_SUCCEEDED
         outcome.message = str(result.message)
     return outcome
-
-
-def config_with(config: RunConfig, **changes: object) -> RunConfig:
-    """A copy of a config with some fields replaced."""
-    return dataclasses.replace(config, **changes)
