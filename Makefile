@@ -27,10 +27,13 @@ format:
 	@tools/bootstrap.sh test
 	@$(BIN)/ruff format . && $(BIN)/ruff check --fix .
 
-## bench: every benchmark; results in docs/ (see README)
+BENCHES := apr20_published_designs puma560_table1_compare reproduce_table2 reproduce_table1 \
+	peers throughput load_model_node
+
+## bench: every benchmark (about an hour on 2 cores); results in docs/ (see README)
 bench:
 	@tools/bootstrap.sh bench
-	@for script in bench/*.py; do echo "== $$script"; $(PY) $$script || exit 1; done
+	@for name in $(BENCHES); do echo "== bench/$$name.py"; $(PY) bench/$$name.py || exit 1; done
 
 bootstrap:
 	@tools/bootstrap.sh test
