@@ -7,12 +7,13 @@ counts, the throughput (designs/s) and the p50/p99 latency beside the in-process
 writes them as the ``load`` section of docs/results.md. Exit code 1 when a reply was lost,
 duplicated or wrong.
 
-    python bench/load_model_node.py [--clients 16] [--requests 100] [--batch 50] [--window 1]
+    python bench/load_model_node.py [--clients 16] [--requests 100] [--batch 50] [--runs 3]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import tempfile
 import time
@@ -49,29 +50,52 @@ def in_process_rate(spec: LoadSpec, repeats: int = 5) -> float:
     return len(batches) * spec.batch / best
 
 
-def markdown(spec: LoadSpec, result: LoadResult, local_rate: float) -> str:
+def markdown(spec: LoadSpec, results: list[LoadResult], local_rate: float) -> str:
     depth = spec.depth or "10 (ROS default)"
+    header = [
+        "run",
+        "requests",
+        "correct replies",
+        "wrong",
+        "lost",
+        "duplicated",
+        "late",
+        "designs/s",
+        "requests/s",
+        "p50 latency (ms)",
+        "p99 latency (ms)",
+    ]
     lines = [
         "## Load on one model node",
         "",
         f"`python bench/load_model_node.py --clients {spec.clients} --requests {spec.requests} "
-        f"--batch {spec.batch} --window {spec.window} --depth {spec.depth}`: {spec.clients} "
-        f"client processes, each {spec.requests} `~/evaluate` requests of {spec.batch} "
-        f"{spec.model} designs ({spec.window} in flight per client, reply QoS depth {depth}), "
-        "every reply compared with the in-process evaluation of the same designs.",
+        f"--batch {spec.batch} --window {spec.window} --depth {spec.depth} --runs {len(results)}"
+        f"`: {spec.clients} client processes, each {spec.requests} `~/evaluate` requests of "
+        f"{spec.batch} {spec.model} designs ({spec.window} in flight per client, reply QoS "
+        f"depth {depth}) to one model node, every reply compared with the in-process evaluation "
+        f"of the same designs. Lost: no reply within {spec.timeout:g} s (the throughput includes "
+        f"that wait); late: a reply after that. In-process rate of the same requests: "
+        f"{local_rate:,.0f} designs/s.",
         "",
-        "| requests | correct replies | wrong | lost | duplicated | late |",
-        "|---:|---:|---:|---:|---:|---:|",
-        f"| {result.requests} | {result.correct} | {len(result.wrong)} | {result.lost} "
-        f"| {result.duplicates} | {result.unmatched} |",
-        "",
-        "| throughput (designs/s) | requests/s | p50 latency (ms) | p99 latency (ms) "
-        "| in-process (designs/s) |",
-        "|---:|---:|---:|---:|---:|",
-        f"| {result.designs_per_second:,.0f} | {result.designs_per_second / spec.batch:,.0f} "
-        f"| {1e3 * result.latency(50):.1f} | {1e3 * result.latency(99):.1f} "
-        f"| {local_rate:,.0f} |",
+        "| " + " | ".join(header) + " |",
+        "|" + "---:|" * len(header),
     ]
+    for run, result in enumerate(results, 1):
+        rate = result.designs_per_second
+        cells = [
+            run,
+            result.requests,
+            result.correct,
+            len(result.wrong),
+            result.lost,
+            result.duplicates,
+            result.unmatched,
+            f"{rate:,.0f}",
+            f"{rate / spec.batch:,.0f}",
+            f"{1e3 * result.latency(50):.1f}",
+            f"{1e3 * result.latency(99):.1f}",
+        ]
+        lines.append("| " + " | ".join(str(c) for c in cells) + " |")
     return "\n".join(lines)
 
 
@@ -87,6 +111,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         default=DEFAULT_DEPTH,
         help="history depth of the clients' QoS (0: the ROS services default, 10)",
     )
+    parser.add_argument("--runs", type=int, default=3, help="loads run one after the other")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--timeout", type=float, default=10.0, help="seconds until a reply is lost")
     parser.add_argument("--domain", type=int, help="ROS domain (default: a free one)")
@@ -110,17 +135,21 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as logs:
         node = start_script("balancing-model-node", [], env, Path(logs) / "model_node.log")
         try:
-            result = run_load(env, spec)
+            results = [
+                run_load(env, dataclasses.replace(spec, seed=spec.seed + run))
+                for run in range(args.runs)
+            ]
         finally:
             code = stop(node)
-    text = markdown(spec, result, in_process_rate(spec))
+    text = markdown(spec, results, in_process_rate(spec))
     print(text)
-    for problem in result.wrong[:10]:
-        print("wrong:", problem)
+    for result in results:
+        for problem in result.wrong[:10]:
+            print("wrong:", problem)
     print(f"model node exit code {code}")
     if not args.no_write:
         write_section("load", text, args.results)
-    return 0 if result.all_correct() else 1
+    return 0 if all(r.all_correct() for r in results) else 1
 
 
 if __name__ == "__main__":

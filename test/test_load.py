@@ -8,7 +8,6 @@ import threading
 import time
 from collections.abc import Iterator
 
-import pytest
 from conftest import call, rclpy_context, spin_until, wait_for_service
 
 from balancing_ros.tools.load import LoadSpec, run_load
@@ -35,14 +34,10 @@ def test_concurrent_client_processes_each_get_exactly_one_correct_reply(processe
     assert server.poll() is None
 
 
-@pytest.mark.xfail(
-    reason="the model node serves ~/evaluate with the default service QoS (keep-last 10): "
-    "requests beyond 10 queued at once are dropped",
-    strict=False,
-)
 def test_pipelined_requests_beyond_the_default_queue_depth_all_get_replies(processes, ros_env):
+    """32 requests in flight at once: more than the ROS default service queue (10) holds."""
     processes.start("balancing-model-node")
-    spec = LoadSpec(clients=4, requests=12, batch=50, seed=12, window=4, timeout=5.0)
+    spec = LoadSpec(clients=4, requests=16, batch=50, seed=12, window=8, timeout=5.0)
     assert_exactly_one_correct_reply_each(run_load(ros_env, spec))
 
 

@@ -91,7 +91,10 @@ class _TakeCounter:
 
 
 def run_client(args: argparse.Namespace) -> ClientReport:
-    """Wait for the service, wait for ``go`` on stdin, send the requests, check every reply."""
+    """Wait for the service, wait for ``go`` on stdin, send the requests, check every reply.
+
+    Prints the report on stdout (a ``LOAD-REPORT`` line) before shutting ROS down.
+    """
     import rclpy
     from balancing_interfaces.srv import EvaluateDesigns
     from rclpy.executors import SingleThreadedExecutor
@@ -159,6 +162,9 @@ def run_client(args: argparse.Namespace) -> ClientReport:
         report.taken = sum(counter.takes.values())
         report.duplicates = counter.duplicates()
         report.unmatched = counter.unmatched()
+        # Report before the teardown: Fast DDS can hang destroying a participant while
+        # discovery callbacks run (many participants leaving at once); the driver kills us then.
+        print(REPORT + json.dumps(asdict(report)), flush=True)
         return report
     finally:
         executor.shutdown()
@@ -323,11 +329,15 @@ def run_load(env: dict[str, str], spec: LoadSpec, startup_timeout: float = 120.0
         return LoadResult(sorted(reports.values(), key=lambda r: r.client), spec.batch)
 
 
-def _kill_all(procs: dict[subprocess.Popen, object]) -> None:
+def _kill_all(procs: dict[subprocess.Popen, object], grace: float = 5.0) -> None:
+    """Let the clients exit for a few seconds, then kill those still shutting down."""
+    deadline = time.monotonic() + grace
     for proc in procs:
-        if proc.poll() is None:
+        try:
+            proc.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
             proc.kill()
-        proc.wait()
+            proc.wait()
 
 
 def _next_line(lines: queue.Queue, deadline: float, what: str) -> tuple[subprocess.Popen, object]:
@@ -366,8 +376,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    report = run_client(parse_args(argv))
-    print(REPORT + json.dumps(asdict(report)), flush=True)
+    run_client(parse_args(argv))
     return 0
 
 
