@@ -39,14 +39,12 @@ polish_starts (polishes run).
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares
 
-from balancing_ros.models.base import BalancingModel, Evaluation
+from balancing_ros.models.base import BalancingModel
 from balancing_ros.optimizers import tlbo
 from balancing_ros.optimizers.feasibility import deb_better, deb_order
 from balancing_ros.optimizers.problem import Batch, Problem
@@ -72,37 +70,6 @@ class _PolishDone(Exception):
     """A Nelder-Mead polish has used its ``polish_iterations`` batches."""
 
 
-class _LoadsKept:
-    """Stands in for a problem's model: evaluates with loads and keeps the last batch's loads.
-
-    ``Problem.evaluate`` asks its model for objectives and violations only; with this in place
-    the same single model call also yields the loads, so no design is evaluated twice.
-    """
-
-    def __init__(self, model: BalancingModel) -> None:
-        self.model = model
-        self.loads: np.ndarray | None = None
-
-    def evaluate(self, designs: np.ndarray, return_loads: bool = False) -> Evaluation:
-        evaluation = self.model.evaluate(designs, return_loads=True)
-        self.loads = evaluation.loads
-        return evaluation
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self.model, name)
-
-
-@contextmanager
-def _loads_kept(problem: Problem) -> Iterator[_LoadsKept]:
-    """Within the block the problem's model also returns loads (``_LoadsKept``)."""
-    model = problem.model
-    problem.model = _LoadsKept(model)
-    try:
-        yield problem.model
-    finally:
-        problem.model = model
-
-
 class _Evaluator:
     """Evaluates unit-cube designs through the problem within budget B, one report per batch."""
 
@@ -120,11 +87,11 @@ class _Evaluator:
     def to_x(self, U: np.ndarray) -> np.ndarray:
         return self.problem.lower + np.clip(U, 0.0, 1.0) * self.span
 
-    def evaluate(self, U: np.ndarray) -> Batch:
+    def evaluate(self, U: np.ndarray, return_loads: bool = False) -> Batch:
         """Evaluate U (k, m) as one batch; raise _Stop if not all of it fits or on a stop."""
         if self.remaining <= 0:
             raise _Stop
-        batch = self.problem.evaluate(self.to_x(U[: self.remaining]))
+        batch = self.problem.evaluate(self.to_x(U[: self.remaining]), return_loads=return_loads)
         self.generation += 1
         if self.progress.report(self.generation, batch.fitness) or len(batch) < len(U):
             raise _Stop
@@ -138,9 +105,8 @@ class _LeastSquares:
     Deb's rules (``best_u``, its values ``best``).
     """
 
-    def __init__(self, ev: _Evaluator, kept: _LoadsKept, penalty: float, step: float) -> None:
+    def __init__(self, ev: _Evaluator, penalty: float, step: float) -> None:
         self.ev = ev
-        self.kept = kept
         self.penalty = penalty
         self.step = step
         self.scale = 1.0 / np.sqrt(max(1, ev.problem.model.n_points))
@@ -153,8 +119,8 @@ class _LeastSquares:
     def fun(self, u: np.ndarray) -> np.ndarray:
         """Residuals at u, (n_points * n_components + 1,); caches the Jacobian at u."""
         h = np.where(u + self.step <= 1.0, self.step, -self.step)
-        batch = self.ev.evaluate(np.vstack([u, u + np.diag(h)]))
-        loads = self.kept.loads.reshape(len(batch), -1)
+        batch = self.ev.evaluate(np.vstack([u, u + np.diag(h)]), return_loads=True)
+        loads = batch.loads.reshape(len(batch), -1)
         R = np.hstack([loads * self.scale, self.penalty * batch.violation[:, None]])
         R = np.where(np.isfinite(R), R, _HUGE)
         J = (R[1:] - R[0]).T / h
@@ -254,9 +220,8 @@ def _polish(ev: _Evaluator, method: str, u0: np.ndarray, o: dict[str, Any]) -> n
     """One polish from u0 (unit cube); return its end point."""
     if method == "nelder_mead":
         return _NelderMead(ev, o["tol"], o["polish_iterations"]).polish(u0)
-    with _loads_kept(ev.problem) as kept:
-        lsq = _LeastSquares(ev, kept, o["penalty"], o["fd_step"])
-        end = lsq.polish(u0, o["tol"], o["polish_iterations"])
+    lsq = _LeastSquares(ev, o["penalty"], o["fd_step"])
+    end = lsq.polish(u0, o["tol"], o["polish_iterations"])
     _, violation = lsq.seen.get(end.tobytes(), lsq.best)
     if violation > 0.0:
         start = lsq.best_u if lsq.best[1] <= 0.0 else u0

@@ -22,7 +22,8 @@ class BudgetExhausted(Exception):
 
 @dataclass(frozen=True)
 class Batch:
-    """Evaluated designs: designs (n, n_variables), fitness (n,), violation (n,), objectives (n, k).
+    """Evaluated designs: designs (n, n_variables), fitness (n,), violation (n,), objectives (n, k),
+    and loads (n, n_points, n_components) when they were asked for.
 
     A design whose objectives, fitness or violation is not finite gets fitness = violation = inf.
     """
@@ -31,6 +32,7 @@ class Batch:
     fitness: np.ndarray
     violation: np.ndarray
     objectives: np.ndarray
+    loads: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.fitness)
@@ -95,8 +97,10 @@ class Problem:
     def exhausted(self) -> bool:
         return self.remaining == 0
 
-    def evaluate(self, designs: np.ndarray, *, partial: bool = False) -> Batch:
-        """Evaluate designs (n, n_variables) as one batch.
+    def evaluate(
+        self, designs: np.ndarray, *, partial: bool = False, return_loads: bool = False
+    ) -> Batch:
+        """Evaluate designs (n, n_variables) as one batch (with the model's loads if asked).
 
         If the budget left is smaller than n: with ``partial`` only the first ``remaining``
         designs are evaluated (the batch is shorter than the request); otherwise, or when no
@@ -111,7 +115,7 @@ class Problem:
                     f"{self.max_evaluations}"
                 )
             designs = designs[:remaining]
-        evaluation = self.model.evaluate(designs)
+        evaluation = self.model.evaluate(designs, return_loads=return_loads)
         self.nfev += len(designs)
         objectives = np.asarray(evaluation.objectives, dtype=np.float64)
         violation = np.asarray(evaluation.violations, dtype=np.float64).copy()
@@ -120,7 +124,7 @@ class Problem:
         broken = ~(np.isfinite(fitness) & np.isfinite(violation) & np.isfinite(objectives).all(1))
         fitness[broken] = np.inf
         violation[broken] = np.inf
-        batch = Batch(designs.copy(), fitness, violation, objectives)
+        batch = Batch(designs.copy(), fitness, violation, objectives, evaluation.loads)
         self._keep_best(batch)
         return batch
 
