@@ -129,11 +129,11 @@ def wait_until(done, timeout: float, proc: subprocess.Popen | None = None) -> No
 
 
 def journal_count(path: Path) -> int:
-    from balancing_ros.bag.journal import read_journal
+    from balancing_ros.bag.journal import JournalError, read_journal
 
     try:
         return len(read_journal(path).messages)
-    except (OSError, ValueError):
+    except (OSError, ValueError, JournalError):  # not there yet, or its header being written
         return 0
 
 
