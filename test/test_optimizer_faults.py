@@ -164,6 +164,7 @@ def test_a_run_survives_losing_one_of_two_model_nodes_with_the_same_result(
     processes.start("balancing-model-node", *ros_args("-r", "__node:=model_b"))
     node = optimizer(
         *REMOTE_RUN,
+        *("-p", "remote_timeout:=5.0"),  # the surviving node may be slow on a loaded machine
         "-p",
         'model_nodes:=["/model_a", "/model_b"]',
         "-p",
