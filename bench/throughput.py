@@ -144,13 +144,18 @@ def remote_rates(env: dict[str, str], logs: Path, scale: float) -> tuple[list[st
 
 @dataclass
 class RunTimes:
-    """Seconds per run: in-process, and through ROS split into its phases."""
+    """Seconds per run: in-process, and through ROS split into its phases.
+
+    ros: ``~/start`` called until the RunResult arrived in this process; returned: until
+    ``OptimizerClient.wait_result`` returned it.
+    """
 
     local: list[float] = field(default_factory=list)
     ros: list[float] = field(default_factory=list)
     start_call: list[float] = field(default_factory=list)
     in_node: list[float] = field(default_factory=list)
     delivery: list[float] = field(default_factory=list)
+    returned: list[float] = field(default_factory=list)
     same_result: bool = True
     bags: int = 0
     evaluations: int = 0
@@ -180,6 +185,21 @@ def wait_for_recorder(node: object, timeout: float) -> None:
     raise RuntimeError(f"the recorder did not subscribe within {timeout} s")
 
 
+def watch_results(node: object) -> dict[str, tuple[float, float]]:
+    """Arrival times (perf_counter, wall clock) of every RunResult in node's process, by run."""
+    from balancing_interfaces.msg import RunResult
+
+    from balancing_ros.nodes.qos import RESULT_QOS, RESULT_TOPIC
+
+    arrivals: dict[str, tuple[float, float]] = {}
+
+    def on_result(msg: RunResult) -> None:
+        arrivals.setdefault(msg.run_id, (time.perf_counter(), time.time()))
+
+    node.create_subscription(RunResult, RESULT_TOPIC, on_result, RESULT_QOS)
+    return arrivals
+
+
 def full_runs(logs: Path, repeats: int) -> RunTimes:
     from balancing_ros.launch import System, default_params_file
     from balancing_ros.nodes.client import OptimizerClient
@@ -200,6 +220,7 @@ def full_runs(logs: Path, repeats: int) -> RunTimes:
         if reason:
             raise RuntimeError(f"parameters refused: {reason}")
         wait_for_recorder(client.node, 60.0)
+        arrivals = watch_results(client.node)
         run_ids = []
         for i in range(repeats + 1):  # the first of each is a warm-up
             time.sleep(SETTLE)
@@ -211,9 +232,13 @@ def full_runs(logs: Path, repeats: int) -> RunTimes:
             if not ok:
                 raise RuntimeError(f"~/start refused: {run_id}")
             result = client.wait_result(run_id, timeout=120.0)
-            elapsed, received = time.perf_counter() - began, time.time()
+            returned = time.perf_counter() - began
             if result is None or result.status != "succeeded":
                 raise RuntimeError(f"run {run_id} did not succeed: {result}")
+            deadline = time.monotonic() + 5.0
+            while run_id not in arrivals and time.monotonic() < deadline:
+                time.sleep(0.001)  # the client's other subscription may be served a moment later
+            arrived, received = arrivals[run_id]
             times.same_result &= (result.best_fitness, result.evaluations) == (
                 local.result.fun,
                 local.result.nfev,
@@ -223,10 +248,11 @@ def full_runs(logs: Path, repeats: int) -> RunTimes:
             if i:
                 stamp = result.header.stamp.sec + 1e-9 * result.header.stamp.nanosec
                 times.local.append(local.wall_time)
-                times.ros.append(elapsed)
+                times.ros.append(arrived - began)
                 times.start_call.append(started - began)
                 times.in_node.append(result.wall_time)
                 times.delivery.append(received - stamp)
+                times.returned.append(returned)
         times.bags = sum(find_bag(bags_dir, r, timeout=10.0) is not None for r in run_ids)
     return times
 
@@ -251,6 +277,7 @@ def full_run_lines(times: RunTimes) -> tuple[list[str], bool]:
         row("  of which the `~/start` call", times.start_call, ratio=False),
         row("  of which the run inside the optimiser node", times.in_node),
         row("  of which the RunResult's delivery", times.delivery, ratio=False),
+        row("`OptimizerClient.wait_result` returned", times.returned),
     ]
     header = ["run", "median (ms)", "max (ms)", "median / in-process"]
     lines = [
@@ -260,7 +287,8 @@ def full_run_lines(times: RunTimes) -> tuple[list[str], bool]:
         "",
         f"{len(times.ros)} interleaved runs each (after one warm-up). Target: ROS within 2x "
         f"in-process + 100 ms = {1e3 * bound:.0f} ms: **{'met' if met else 'missed'}** "
-        f"(median {1e3 * ros:.0f} ms, ROS / in-process = {ros / local:.2f}). Same best fitness "
+        f"(median {1e3 * ros:.0f} ms, ROS / in-process = {ros / local:.2f}; slowest run "
+        f"{1e3 * max(times.ros):.0f} ms). Same best fitness "
         f"and evaluations as in-process: {'yes' if times.same_result else 'NO'}; bags recorded: "
         f"{times.bags} of {len(times.ros) + 1}.",
     ]
