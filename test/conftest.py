@@ -18,6 +18,8 @@ from pathlib import Path
 
 import pytest
 
+from balancing_ros.tools.ros_env import isolated_env
+
 BIN = Path(sys.executable).parent
 _domains = itertools.cycle(range(1 + os.getpid() % 50, 101))
 
@@ -28,15 +30,6 @@ def entry_point(name: str) -> str:
     if not path.exists():
         raise FileNotFoundError(f"console script {name} not installed next to {sys.executable}")
     return str(path)
-
-
-def isolated_env(domain: int) -> dict[str, str]:
-    """The environment of a process on its own ROS domain, discovering on localhost only."""
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(domain)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
 
 
 @contextlib.contextmanager

@@ -117,39 +117,35 @@ class OptimizerClient:
         timeout: float,
         on_report: Callable[[GenerationReport], None] | None = None,
     ) -> RunResult | None:
-        """Wait for the RunResult of a run, passing its generation reports to on_report."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            while not self.reports.empty():
-                report = self.reports.get_nowait()
-                if report.run_id == run_id and on_report is not None:
-                    on_report(report)
-            try:
-                result = self.results.get(timeout=0.02)
-            except queue.Empty:
-                continue
-            if result.run_id == run_id:
-                self._drain_reports(run_id, result.generations, on_report, deadline)
-                return result
-        return None
+        """Wait for the RunResult of a run, passing its generation reports to on_report.
 
-    def _drain_reports(
-        self,
-        run_id: str,
-        last_generation: int,
-        on_report: Callable[[GenerationReport], None] | None,
-        deadline: float,
-    ) -> None:
-        """Pass on the run's reports still in flight (the topics arrive independently)."""
-        deadline = min(deadline, time.monotonic() + 2.0)
+        The two topics arrive independently: after the result, the reports up to the one of
+        the result's last generation are still passed on (for at most 2 s).
+        """
+        deadline = drain_deadline = time.monotonic() + timeout
+        last_seen = -1
+        result = None
         while time.monotonic() < deadline:
             try:
-                report = self.reports.get(timeout=0.02)
+                report = self.reports.get_nowait()
+            except queue.Empty:
+                report = None
+            if report is not None:
+                if report.run_id == run_id:
+                    last_seen = max(last_seen, report.generation)
+                    if on_report is not None:
+                        on_report(report)
+                continue
+            if result is not None:
+                if last_seen >= result.generations or time.monotonic() > drain_deadline:
+                    return result
+                time.sleep(0.01)
+                continue
+            try:
+                candidate = self.results.get(timeout=0.02)
             except queue.Empty:
                 continue
-            if report.run_id != run_id:
-                continue
-            if on_report is not None:
-                on_report(report)
-            if report.generation >= last_generation:
-                return
+            if candidate.run_id == run_id:
+                result = candidate
+                drain_deadline = min(deadline, time.monotonic() + 2.0)
+        return result
