@@ -152,6 +152,13 @@ class _LeastSquares:
         return result.x
 
 
+def _default_population(n_variables: int) -> int:
+    """50 learners (the paper's TLBO) for APR 20; 100 for a problem as small as PUMA-560's,
+    whose 50-learner global phase can collapse onto the x4 = 0 face and miss the valley at
+    x2 = 0.2 on some seeds."""
+    return 100 if n_variables <= 4 else 50
+
+
 def _key(fitness: np.ndarray, violation: np.ndarray) -> np.ndarray:
     """Deb's rules as one sortable number: fitness if feasible, else 1e200 (1 + violation)."""
     return np.where(violation > 0.0, 1e200 * (1.0 + violation), fitness)
@@ -318,7 +325,7 @@ SPEC = MethodSpec(
         "restart_distance": 1e-3,
     },
     min_population=2,
-    default_population=lambda n_variables: 50,
+    default_population=_default_population,
     default_generations=100,
     check_options=check_options,
 )
