@@ -168,6 +168,7 @@ def get_parameter(node, name: str) -> object:
         ("puma560.variant", "guess"),
         ("puma560.step_deg", 0.0),
         ("apr20.params.m5", -3.0),
+        ("puma560.params.m1", -1.0),
         ("max_designs", 0),
     ],
 )

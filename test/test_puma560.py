@@ -271,12 +271,14 @@ def test_grid_includes_both_limits():
         {"variant": "koski"},
         {"params": {"m1": 17.0}},
         {"params": dataclasses.replace(PARAMS, theta1_max_deg=400.0)},
-        {"params": dataclasses.replace(PARAMS, e2=float("inf"))},
+        lambda: {"params": dataclasses.replace(PARAMS, e2=float("inf"))},
+        lambda: {"params": dataclasses.replace(PARAMS, m3=-2.0)},
+        lambda: {"params": dataclasses.replace(PARAMS, l2=0.0)},
     ],
 )
 def test_invalid_settings_are_rejected(settings):
     with pytest.raises(ModelInputError):
-        PUMA560Model(**settings)
+        PUMA560Model(**(settings() if callable(settings) else settings))
 
 
 @pytest.mark.parametrize(

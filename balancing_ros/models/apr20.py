@@ -22,7 +22,6 @@ laid out (points, designs), with the population on the contiguous axis.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +30,7 @@ from balancing_ros.models.base import (
     BalancingModel,
     Evaluation,
     ModelInputError,
+    check_parameters,
     parameters_as_dict,
 )
 
@@ -100,21 +100,12 @@ class APR20Params:
     y_max: float = 0.155
 
     def __post_init__(self) -> None:
-        for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if value is None and field.name in ("d", "m7"):
-                continue
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ModelInputError(f"APR20Params.{field.name} must be a number, got {value!r}")
-            if not math.isfinite(value):
-                raise ModelInputError(f"APR20Params.{field.name} must be finite, got {value}")
-        for name in ("m5", "m6", "m7", "m8", "g"):
-            value = getattr(self, name)
-            if value is not None and value < 0:
-                raise ModelInputError(f"APR20Params.{name} must be >= 0, got {value}")
-        for name in ("a", "b", "l5", "l6", "l8", "tm1", "tm2"):
-            if getattr(self, name) <= 0:
-                raise ModelInputError(f"APR20Params.{name} must be > 0, got {getattr(self, name)}")
+        check_parameters(
+            self,
+            optional=("d", "m7"),
+            non_negative=("m5", "m6", "m7", "m8", "g"),
+            positive=("a", "b", "l5", "l6", "l8", "tm1", "tm2"),
+        )
         if not (self.x_min < self.x_max and self.y_min < self.y_max):
             raise ModelInputError(
                 "APR20Params workspace must have x_min < x_max and y_min < y_max, got "

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
@@ -106,6 +107,34 @@ class BalancingModel(ABC):
         below = np.maximum(self.lower_bounds - designs, 0.0)
         above = np.maximum(designs - self.upper_bounds, 0.0)
         return (below + above).sum(axis=1)
+
+
+def check_parameters(
+    params: object,
+    *,
+    non_negative: tuple[str, ...] = (),
+    positive: tuple[str, ...] = (),
+    optional: tuple[str, ...] = (),
+) -> None:
+    """Raise ModelInputError unless every field of a parameters dataclass is a finite number
+    (None allowed for the ``optional`` ones), the ``non_negative`` ones >= 0 and the
+    ``positive`` ones > 0."""
+    kind = type(params).__name__
+    for field in dataclasses.fields(params):
+        value = getattr(params, field.name)
+        if value is None and field.name in optional:
+            continue
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ModelInputError(f"{kind}.{field.name} must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ModelInputError(f"{kind}.{field.name} must be finite, got {value}")
+    for name in non_negative:
+        value = getattr(params, name)
+        if value is not None and value < 0:
+            raise ModelInputError(f"{kind}.{name} must be >= 0, got {value}")
+    for name in positive:
+        if getattr(params, name) <= 0:
+            raise ModelInputError(f"{kind}.{name} must be > 0, got {getattr(params, name)}")
 
 
 def parameters_as_dict(params: object) -> dict[str, float]:

@@ -41,6 +41,7 @@ from balancing_ros.models.base import (
     BalancingModel,
     Evaluation,
     ModelInputError,
+    check_parameters,
     parameters_as_dict,
 )
 
@@ -79,6 +80,13 @@ class PUMA560Params:
     dq2_max: float = 4.0
     ddq1_max: float = 10.0
     ddq2_max: float = 20.0
+
+    def __post_init__(self) -> None:
+        check_parameters(
+            self,
+            non_negative=("m1", "m2", "m3", "j1", "j2", "g"),
+            positive=("l1", "l2", "dq1_max", "dq2_max", "ddq1_max", "ddq2_max"),
+        )
 
 
 def design_quantities(
@@ -299,8 +307,6 @@ class PUMA560Model(BalancingModel):
         if params is not None and not isinstance(params, PUMA560Params):
             raise ModelInputError(f"params must be a PUMA560Params, got {type(params).__name__}")
         self.params = params or PUMA560Params()
-        if not all(np.isfinite(v) for v in parameters_as_dict(self.params).values()):
-            raise ModelInputError("every PUMA560Params value must be finite")
         p = self.params
         if not p.theta1_max_deg - p.theta1_min_deg < 360.0:
             raise ModelInputError("the theta1 range must span less than 360 degrees")
