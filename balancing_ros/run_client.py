@@ -16,8 +16,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from types import SimpleNamespace
 
-import numpy as np
-
 from balancing_ros.launch import System, default_params_file
 
 OPTIMIZER = "/balancing_optimizer"
@@ -139,30 +137,6 @@ def params_file_config(path: Path) -> dict[str, object]:
     return values
 
 
-def outcome_summary(outcome: object) -> SimpleNamespace:
-    """An in-process RunOutcome with the fields of a RunResult, for format_result."""
-    result = outcome.result
-    config = outcome.config
-    return SimpleNamespace(
-        run_id=outcome.run_id,
-        status=outcome.status,
-        message=outcome.message,
-        model=config.model,
-        case_id=config.effective_case,
-        algorithm=config.algorithm,
-        seed=outcome.seed,
-        best_fitness=float("nan") if result is None else float(result.fun),
-        best_violation=float("nan") if result is None else float(result.violation),
-        evaluations=0 if result is None else int(result.nfev),
-        generations=0 if result is None else int(result.nit),
-        wall_time=outcome.wall_time,
-        objective_names=list(outcome.objective_names),
-        best_objectives=[] if result is None else list(np.atleast_1d(result.objectives)),
-        parameter_names=list(outcome.parameter_names),
-        best_parameters=[] if result is None else list(result.x),
-    )
-
-
 def run_in_process(args: argparse.Namespace) -> int:
     from balancing_ros.model_service import ModelSettings
     from balancing_ros.runs import RunConfig, check_config, execute_run, new_run_id, resolve_seed
@@ -183,7 +157,7 @@ def run_in_process(args: argparse.Namespace) -> int:
         on_generation=lambda i: progress.update(i.generation, i.nfev, i.fun),
     )
     progress.finish()
-    print(format_result(outcome_summary(outcome), None))
+    print(format_result(SimpleNamespace(**outcome.summary()), None))
     return 0 if outcome.status == "succeeded" else 1
 
 

@@ -80,6 +80,30 @@ class RunOutcome:
     parameter_names: tuple[str, ...] = ()
     objective_names: tuple[str, ...] = ()
 
+    def summary(self) -> dict[str, object]:
+        """The outcome as the fields of a RunResult message (plain Python values)."""
+        result = self.result
+        return {
+            "run_id": self.run_id,
+            "model": self.config.model,
+            "case_id": self.config.effective_case,
+            "algorithm": self.config.algorithm,
+            "seed": self.seed,
+            "status": self.status,
+            "message": self.message,
+            "wall_time": float(self.wall_time),
+            "parameter_names": list(self.parameter_names),
+            "objective_names": list(self.objective_names),
+            "best_fitness": float("nan") if result is None else float(result.fun),
+            "best_violation": float("nan") if result is None else float(result.violation),
+            "best_parameters": [] if result is None else [float(v) for v in result.x],
+            "best_objectives": []
+            if result is None
+            else [float(v) for v in np.atleast_1d(result.objectives)],
+            "evaluations": 0 if result is None else int(result.nfev),
+            "generations": 0 if result is None else int(result.nit),
+        }
+
 
 def check_config(config: RunConfig, settings: ModelSettings) -> BalancingModel:
     """Build the run's model and validate the optimiser options; raise ValueError with a reason."""

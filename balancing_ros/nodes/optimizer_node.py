@@ -15,7 +15,6 @@ import threading
 import time
 from dataclasses import dataclass, field
 
-import numpy as np
 from balancing_interfaces.action import Optimize
 from balancing_interfaces.msg import GenerationReport, RunResult
 from rcl_interfaces.msg import ParameterType, SetParametersResult
@@ -354,29 +353,8 @@ class OptimizerNode(Node):
         return msg
 
     def _result_message(self, outcome: RunOutcome) -> RunResult:
-        msg = RunResult()
+        msg = RunResult(**outcome.summary())
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.run_id = outcome.run_id
-        msg.model = outcome.config.model
-        msg.case_id = outcome.config.effective_case
-        msg.algorithm = outcome.config.algorithm
-        msg.seed = outcome.seed
-        msg.status = outcome.status
-        msg.message = outcome.message
-        msg.wall_time = float(outcome.wall_time)
-        msg.parameter_names = list(outcome.parameter_names)
-        msg.objective_names = list(outcome.objective_names)
-        result = outcome.result
-        if result is None:
-            msg.best_fitness = float("nan")
-            msg.best_violation = float("nan")
-            return msg
-        msg.best_fitness = float(result.fun)
-        msg.best_violation = float(result.violation)
-        msg.best_parameters = float_array(result.x)
-        msg.best_objectives = float_array(np.atleast_1d(result.objectives))
-        msg.evaluations = int(result.nfev)
-        msg.generations = int(result.nit)
         return msg
 
     # Services and action ---------------------------------------------------------------------
