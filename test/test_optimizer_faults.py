@@ -123,6 +123,14 @@ def test_bad_goals_are_rejected_at_goal_time(optimizer) -> None:
     client.destroy()
 
 
+def wait_for_model_nodes(node, servers: dict) -> None:
+    """Wait until the model nodes serve (a run gives them only remote_timeout to answer)."""
+    from balancing_interfaces.srv import EvaluateDesigns
+
+    for name, proc in servers.items():
+        wait_for_service(node.create_client(EvaluateDesigns, f"{name}/evaluate"), proc)
+
+
 REMOTE_RUN = ("-p", "evaluator:=remote", "-p", "remote_timeout:=2.0", "-p", "population_size:=20")
 
 
@@ -131,6 +139,7 @@ def test_a_killed_model_node_fails_the_run_clearly_and_the_next_start_is_served(
 ) -> None:
     model = processes.start("balancing-model-node")
     node = optimizer(*REMOTE_RUN, "-p", "generations:=1000000")
+    wait_for_model_nodes(node, {"/balancing_model": model})
     reply = trigger(node, node.start)
     assert reply.success, reply.message
     assert spin_until(node, lambda: len(node.reports) >= 5, 30.0)
@@ -161,7 +170,7 @@ def test_a_run_survives_losing_one_of_two_model_nodes_with_the_same_result(
     from balancing_ros.optimizers import minimize
 
     first = processes.start("balancing-model-node", *ros_args("-r", "__node:=model_a"))
-    processes.start("balancing-model-node", *ros_args("-r", "__node:=model_b"))
+    second = processes.start("balancing-model-node", *ros_args("-r", "__node:=model_b"))
     node = optimizer(
         *REMOTE_RUN,
         *("-p", "remote_timeout:=5.0"),  # the surviving node may be slow on a loaded machine
@@ -172,6 +181,7 @@ def test_a_run_survives_losing_one_of_two_model_nodes_with_the_same_result(
         "-p",
         "seed:=21",
     )
+    wait_for_model_nodes(node, {"/model_a": first, "/model_b": second})
     reply = trigger(node, node.start)
     assert reply.success, reply.message
     assert spin_until(node, lambda: len(node.reports) >= 10, 30.0)
