@@ -121,7 +121,7 @@ def test_a_subscriber_that_falls_behind_does_not_slow_the_optimiser(processes, m
 
     with slow_subscriber(ros_env, SLEEP) as handled:
         assert spin_until(node, lambda: node.count_subscribers(GENERATION_TOPIC) >= 2, 20.0)
-        spin_until(node, lambda: False, 1.0)  # let the optimiser's publisher match it
+        spin_until(node, lambda: False, 3.0)  # let the optimiser's publisher match it
         elapsed, slowed, slowed_reports = timed_run(node, start)
         behind = len(handled)
         deadline = time.monotonic() + 10 * SLEEP + 5.0
