@@ -100,9 +100,10 @@ def timed_run(node, start_client) -> tuple[float, object, list]:
 
 def test_a_subscriber_that_falls_behind_does_not_slow_the_optimiser(processes, make_node, ros_env):
     from balancing_interfaces.msg import GenerationReport, RunResult
+    from rclpy.qos import QoSProfile
     from std_srvs.srv import Trigger
 
-    from balancing_ros.nodes.qos import GENERATION_QOS, GENERATION_TOPIC, RESULT_QOS, RESULT_TOPIC
+    from balancing_ros.nodes.qos import GENERATION_TOPIC, RESULT_QOS, RESULT_TOPIC
 
     params = ["population_size:=50", f"generations:={GENERATIONS}", "seed:=5"]
     server = processes.start(
@@ -110,8 +111,9 @@ def test_a_subscriber_that_falls_behind_does_not_slow_the_optimiser(processes, m
     )
     node = make_node("load_test_client")
     node.reports, node.results = [], []
+    # a deep queue: this process shares two cores with the optimiser and the slow reader
     node.create_subscription(
-        GenerationReport, GENERATION_TOPIC, node.reports.append, GENERATION_QOS
+        GenerationReport, GENERATION_TOPIC, node.reports.append, QoSProfile(depth=1000)
     )
     node.create_subscription(RunResult, RESULT_TOPIC, node.results.append, RESULT_QOS)
     start = node.create_client(Trigger, "/balancing_optimizer/start")
