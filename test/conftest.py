@@ -7,7 +7,6 @@ other or other machines.
 from __future__ import annotations
 
 import contextlib
-import itertools
 import os
 import signal
 import subprocess
@@ -18,10 +17,9 @@ from pathlib import Path
 
 import pytest
 
-from balancing_ros.tools.ros_env import isolated_env
+from balancing_ros.tools.ros_env import isolated_env, reserve_domain
 
 BIN = Path(sys.executable).parent
-_domains = itertools.cycle(range(1 + os.getpid() % 50, 101))
 
 
 def entry_point(name: str) -> str:
@@ -72,9 +70,10 @@ def node_factory(context: object) -> Iterator[Callable[[str], object]]:
 
 
 @pytest.fixture
-def ros_env() -> dict[str, str]:
-    """A fresh ROS domain for the test."""
-    return isolated_env(next(_domains))
+def ros_env() -> Iterator[dict[str, str]]:
+    """A ROS domain of the test's own: reserved, and unused by any other participant."""
+    with reserve_domain() as reservation:
+        yield isolated_env(reservation.domain)
 
 
 @pytest.fixture
@@ -91,9 +90,10 @@ def make_node(ros_context: object) -> Iterator[Callable[[str], object]]:
 
 
 @pytest.fixture(scope="module")
-def module_ros_env() -> dict[str, str]:
+def module_ros_env() -> Iterator[dict[str, str]]:
     """A ROS domain shared by the tests of one module (for a server they all use)."""
-    return isolated_env(next(_domains))
+    with reserve_domain() as reservation:
+        yield isolated_env(reservation.domain)
 
 
 @pytest.fixture(scope="module")
