@@ -1,17 +1,18 @@
-"""Balancing models (no ROS): APR 20 spring balancing and PUMA-560 counterweight balancing."""
+"""Balancing models (no ROS): APR 20 spring balancing, PUMA-560 and URDF counterweight balancing."""
 
 from __future__ import annotations
 
 from balancing_ros.models.base import BalancingModel, Evaluation, ModelInputError
 
-MODELS = ("apr20", "puma560")
+MODELS = ("apr20", "puma560", "urdf")
 
 
 def get_model(name: str, **settings: object) -> BalancingModel:
     """Build a model by name.
 
     name: "apr20" (settings: case 1-3, grid, constraints, params) or "puma560"
-    (settings: step_deg, profile, variant, params). Raises ModelInputError for an unknown
+    (settings: step_deg, profile, variant, params) or "urdf" (settings: see
+    ``balancing_ros.models.urdf.UrdfModel``). Raises ModelInputError for an unknown
     name or invalid settings.
     """
     if name == "apr20":
@@ -22,6 +23,10 @@ def get_model(name: str, **settings: object) -> BalancingModel:
         from balancing_ros.models.puma560 import PUMA560Model
 
         return PUMA560Model(**settings)
+    if name == "urdf":
+        from balancing_ros.models.urdf import UrdfModel
+
+        return UrdfModel(**settings)
     raise ModelInputError(f"unknown model {name!r}; known models: {', '.join(MODELS)}")
 
 

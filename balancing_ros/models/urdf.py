@@ -1,0 +1,675 @@
+"""Counterweight balancing of any serial arm described in URDF, vectorised over populations.
+
+Pinocchio parses the URDF and runs the rigid-body algorithms. The balanced joints (revolute) move
+over a grid (step in degrees, both limits included); every other joint is held at a given value
+(0 by default) at rest. Each counterweight is a point mass m on a named link at s along a line of
+that link's frame (origin o, unit direction d), so it adds to its body's inertial parameters
+m phi(o) + m s phi1 + m s^2 phi2 (phi of a unit point mass, quadratic in its position). Joint
+torques (Pinocchio's joint torque regressor) and joint reaction forces (the body regressor
+carried to each joint's frame) are linear in the body parameters, hence linear in the design
+quantities (1, m_c, m_c s_c, m_c s_c^2 per counterweight c): a population is a matrix product.
+
+Design variables: the positions s_1..s_C (m) of the counterweights in their given order, then
+their masses m_1..m_C (kg): for PUMA-560's two counterweights that is (x1, x2, x3, x4).
+
+Work saved, all exact (tests compare with Pinocchio's RNEA and with brute force):
+
+- the first balanced joint along the chain (the root, which must support every other balanced
+  joint and every counterweight) only turns gravity in the frames of the bodies it carries: every
+  load is K + G_c cos(q_root) + G_s sin(q_root), and the max over the root's grid is the grid
+  angle nearest to (G_c, G_s) (as in ``models/puma560.py``). The joint force's gravity part is
+  -M g rotated, so |F|^2 is linear in (cos, sin) too. The regressors are built per grid point of
+  the other balanced joints only;
+- the loads are even in the joint rates and affine in the accelerations, so per grid point they
+  are K_gravity + sum_k ddq_k A_k + sum_{k<=l} dq_k dq_l C_kl (one regressor evaluation per term),
+  states (dq, ddq) and (-dq, ddq) give the same loads, and the max over accelerations in
+  {-a, 0, a} is at -a or a (|.| is convex in ddq).
+
+Objectives: per balanced joint max |torque| (N m), then, with ``reaction_forces``, per balanced
+joint max |force of the parent body on the joint's body| (N), over the grid and the states of the
+profile: "trapezoidal" (every sign combination of the maximum speeds and accelerations, 4^n
+states for n balanced joints) or "trapezoidal_phases" (each in {-max, 0, max}, 9^n states), as
+the second seed's profile generalised in ``models/puma560.py``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import xml.etree.ElementTree as ElementTree
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from balancing_ros.models.base import BalancingModel, Evaluation, ModelInputError
+from balancing_ros.models.puma560 import PROFILES, _grid_support, joint_grid
+
+_CHUNK_BYTES = 4e6
+_MAX_REST_POINTS = 100_000
+_MAX_BASIS_VALUES = 40_000_000
+_MIN_DIRECTION = 1e-9
+_FULL_TURN_TOL = 1e-9
+
+
+class UrdfInputError(ModelInputError):
+    """A URDF or a setting of the ``urdf`` model that cannot be used (says what and where)."""
+
+
+@dataclass(frozen=True)
+class Counterweight:
+    """A point mass on ``link`` at origin + s * direction (link frame, m), s and mass bounded.
+
+    position_bounds: (min, max) of s in m; mass_bounds: (min, max) in kg, min >= 0. The
+    direction is normalised, so s is a distance in m.
+    """
+
+    link: str
+    origin: tuple[float, float, float]
+    direction: tuple[float, float, float]
+    position_bounds: tuple[float, float]
+    mass_bounds: tuple[float, float]
+    name: str = ""
+
+
+def settings_from_parameters(params: Mapping[str, object]) -> dict[str, object]:
+    """``UrdfModel`` keyword arguments from flat parameters (the ROS ``urdf.*`` names, unprefixed).
+
+    Counterweight c is given by the c-th entry of ``counterweight_links`` (and of
+    ``counterweight_names``, optional) and entries 3c..3c+2 of ``counterweight_origins`` and
+    ``counterweight_directions``, 2c..2c+1 of ``counterweight_position_bounds`` and
+    ``counterweight_mass_bounds``; ``held_joints`` pairs with ``held_positions``. Other keys are
+    passed on unchanged; empty lists mean "not given".
+    """
+    rest = dict(params)
+    links = list(rest.pop("counterweight_links", None) or [])
+    names = list(rest.pop("counterweight_names", None) or [])
+    flat = {
+        key: _numbers(key, rest.pop(f"counterweight_{key}", None) or [])
+        for key in ("origins", "directions", "position_bounds", "mass_bounds")
+    }
+    if names and len(names) != len(links):
+        raise UrdfInputError(
+            f"counterweight_names has {len(names)} entries for {len(links)} counterweight_links"
+        )
+    widths = {"origins": 3, "directions": 3, "position_bounds": 2, "mass_bounds": 2}
+    for key, width in widths.items():
+        if len(flat[key]) != width * len(links):
+            raise UrdfInputError(
+                f"counterweight_{key} needs {width} numbers per counterweight "
+                f"({width * len(links)} for {len(links)}), got {len(flat[key])}"
+            )
+    rest["counterweights"] = [
+        Counterweight(
+            link=str(link),
+            origin=tuple(flat["origins"][3 * c : 3 * c + 3]),
+            direction=tuple(flat["directions"][3 * c : 3 * c + 3]),
+            position_bounds=tuple(flat["position_bounds"][2 * c : 2 * c + 2]),
+            mass_bounds=tuple(flat["mass_bounds"][2 * c : 2 * c + 2]),
+            name=str(names[c]) if names else "",
+        )
+        for c, link in enumerate(links)
+    ]
+    joints = list(rest.pop("held_joints", None) or [])
+    positions = _numbers("held_positions", rest.pop("held_positions", None) or [])
+    if len(joints) != len(positions):
+        raise UrdfInputError(
+            f"held_joints has {len(joints)} entries, held_positions {len(positions)}"
+        )
+    rest["held"] = dict(zip(joints, positions, strict=True))
+    for key in ("lower_deg", "upper_deg", "max_speed", "max_acceleration"):
+        if key in rest and not rest[key]:
+            rest[key] = None
+    return rest
+
+
+def _numbers(name: str, values: object) -> list[float]:
+    try:
+        out = [float(v) for v in values]  # type: ignore[union-attr]
+    except (TypeError, ValueError):
+        raise UrdfInputError(f"{name} must be a list of numbers, got {values!r}") from None
+    if not all(math.isfinite(v) for v in out):
+        raise UrdfInputError(f"{name} must be finite, got {out}")
+    return out
+
+
+def _vector(name: str, values: object, length: int) -> np.ndarray:
+    out = np.array(_numbers(name, values))
+    if out.shape != (length,):
+        raise UrdfInputError(f"{name} must be {length} numbers, got {len(out)}")
+    return out
+
+
+def read_urdf(file: str | None, description: str | None) -> str:
+    """The URDF text from a file path or from the XML itself; exactly one must be given."""
+    if bool(file) == bool(description):
+        raise UrdfInputError("give exactly one of file (a URDF path) and description (URDF XML)")
+    if description:
+        return str(description)
+    path = Path(str(file))
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise UrdfInputError(f"URDF file {str(path)!r} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UrdfInputError(f"URDF file {str(path)!r} cannot be read: {exc}") from None
+
+
+def urdf_joint_types(xml: str) -> dict[str, str]:
+    """Joint name -> URDF joint type; raises UrdfInputError for malformed XML or no <robot>."""
+    try:
+        root = ElementTree.fromstring(xml)
+    except ElementTree.ParseError as exc:
+        raise UrdfInputError(f"the URDF is not well-formed XML: {exc}") from None
+    if root.tag != "robot":
+        raise UrdfInputError(f"the URDF's root element must be <robot>, got <{root.tag}>")
+    return {j.get("name", ""): j.get("type", "") for j in root.iter("joint") if j.get("name")}
+
+
+def point_mass_parameters(origin: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """(10, 3): the inertial parameters of a unit point mass at origin + s direction are
+    column 0 + s column 1 + s^2 column 2 (Pinocchio's dynamic-parameter order)."""
+
+    def phi(p: np.ndarray) -> np.ndarray:
+        return pin.Inertia(1.0, p, np.zeros((3, 3))).toDynamicParameters()
+
+    at, ahead, behind = phi(origin), phi(origin + direction), phi(origin - direction)
+    return np.stack([at, (ahead - behind) / 2, (ahead + behind) / 2 - at], axis=1)
+
+
+def profile_states(profile: str, max_speed: np.ndarray, max_acceleration: np.ndarray) -> np.ndarray:
+    """States (dq_1..dq_n, ddq_1..ddq_n) of a profile, (s, 2n), in the order of ``puma560``'s
+    ``velocity_states`` (product over dq_1, ..., ddq_n, last fastest)."""
+    if profile not in PROFILES:
+        raise UrdfInputError(f"unknown profile {profile!r}; choose one of {', '.join(PROFILES)}")
+    levels = (-1.0, 1.0) if profile == "trapezoidal" else (-1.0, 0.0, 1.0)
+    signs = np.array(list(itertools.product(levels, repeat=2 * len(max_speed))))
+    return signs * np.concatenate([max_speed, max_acceleration])
+
+
+def extreme_states(states: np.ndarray, max_acceleration: np.ndarray) -> np.ndarray:
+    """The states that can hold a maximum of |load|, (r, 2n): accelerations at +-max only, one
+    of (dq, ddq) and (-dq, ddq) (the loads are even in dq)."""
+    n = states.shape[1] // 2
+    dq, ddq = states[:, :n], states[:, n:]
+    at_vertex = np.all(np.abs(ddq) == max_acceleration, axis=1)
+    upper = np.triu_indices(n)
+    keys = np.hstack([(dq[:, :, None] * dq[:, None, :])[:, upper[0], upper[1]], ddq])
+    _, first = np.unique(np.round(keys[at_vertex], 12), axis=0, return_index=True)
+    return states[at_vertex][np.sort(first)]
+
+
+def term_weights(states: np.ndarray) -> np.ndarray:
+    """(s, n_terms): each state's weight of the terms (ddq_k for k, then dq_k dq_l for k <= l)."""
+    n = states.shape[1] // 2
+    dq, ddq = states[:, :n], states[:, n:]
+    pairs = [dq[:, k] * dq[:, m] for k in range(n) for m in range(k, n)]
+    return np.column_stack([ddq, *pairs]) if pairs else ddq
+
+
+class UrdfModel(BalancingModel):
+    """Counterweight balancing of an arm given as URDF (``file`` path or ``description`` XML).
+
+    balanced_joints: revolute joint names (objective order); held: other joints' values (rad or
+    m, default 0); counterweights: ``Counterweight``s (design variables: their positions, then
+    their masses); payload_mass (kg) at the frame payload_frame; step_deg: grid step of the
+    balanced joints; lower_deg, upper_deg: per balanced joint, default the URDF's limits;
+    max_speed (rad/s), max_acceleration (rad/s^2): per balanced joint, default 0 (statics);
+    profile: "trapezoidal" or "trapezoidal_phases"; reaction_forces: add max |joint force|
+    objectives; gravity: (3,) in the URDF's root frame, m/s^2.
+    Loads, when asked: (n, n_points, n_b or 2 n_b) = torques (N m, signed), then |force| (N),
+    point-major in the order of ``points``.
+    """
+
+    name = "urdf"
+
+    def __init__(
+        self,
+        file: str | None = None,
+        description: str | None = None,
+        balanced_joints: Sequence[str] = (),
+        counterweights: Sequence[Counterweight] = (),
+        held: Mapping[str, float] | None = None,
+        payload_mass: float = 0.0,
+        payload_frame: str = "",
+        step_deg: float = 20.0,
+        lower_deg: Sequence[float] | None = None,
+        upper_deg: Sequence[float] | None = None,
+        max_speed: Sequence[float] | None = None,
+        max_acceleration: Sequence[float] | None = None,
+        profile: str = "trapezoidal",
+        reaction_forces: bool = False,
+        gravity: Sequence[float] = (0.0, 0.0, -9.81),
+    ) -> None:
+        xml = read_urdf(file, description)
+        joint_types = urdf_joint_types(xml)
+        try:
+            model = pin.buildModelFromXML(xml)
+        except (ValueError, RuntimeError) as exc:
+            raise UrdfInputError(f"Pinocchio cannot build a model from the URDF: {exc}") from None
+        if sum(inertia.mass for inertia in model.inertias) <= 0:
+            raise UrdfInputError("the URDF has no inertials: every link's mass is zero")
+        model.gravity = pin.Motion(_vector("gravity", gravity, 3), np.zeros(3))
+        self.balanced_joints = tuple(str(j) for j in balanced_joints)
+        self._joint_ids = self._balanced_ids(model, joint_types)
+        n_b = len(self._joint_ids)
+        self.counterweights = self._checked_counterweights(model, counterweights)
+        self.reaction_forces = bool(reaction_forces)
+        self.payload_mass = float(payload_mass)
+        self.payload_frame = str(payload_frame)
+        self.held = self._checked_held(model, joint_types, held or {})
+        self._add_payload(model, str(payload_frame))
+        self.step_deg = _positive("step_deg", step_deg)
+        self.lower_deg, self.upper_deg = self._limits(model, lower_deg, upper_deg)
+        self.max_speed = self._per_joint("max_speed", max_speed)
+        self.max_acceleration = self._per_joint("max_acceleration", max_acceleration)
+        self.profile = str(profile)
+        self.states = profile_states(self.profile, self.max_speed, self.max_acceleration)
+        self.reduced_states = extreme_states(self.states, self.max_acceleration)
+        self.gravity = model.gravity.linear.copy()
+        self.grids_deg = [
+            joint_grid(lo, hi, self.step_deg)
+            for lo, hi in zip(self.lower_deg, self.upper_deg, strict=True)
+        ]
+        self._root = self._root_index(model)
+        self._model, self._data = model, model.createData()
+        self._inertial = pin.Model(model)
+        self._inertial.gravity = pin.Motion.Zero()
+        self._inertial_data = self._inertial.createData()
+        self._q_held = self._held_configuration(model)
+        c = len(self.counterweights)
+        self.variable_names = tuple(
+            [f"{w.name}_position" for w in self.counterweights]
+            + [f"{w.name}_mass" for w in self.counterweights]
+        )
+        self.units = ("m",) * c + ("kg",) * c
+        self.lower_bounds = np.array(
+            [w.position_bounds[0] for w in self.counterweights]
+            + [w.mass_bounds[0] for w in self.counterweights]
+        )
+        self.upper_bounds = np.array(
+            [w.position_bounds[1] for w in self.counterweights]
+            + [w.mass_bounds[1] for w in self.counterweights]
+        )
+        self.objective_names = tuple(f"max_torque_{j}_Nm" for j in self.balanced_joints) + (
+            tuple(f"max_force_{j}_N" for j in self.balanced_joints) if self.reaction_forces else ()
+        )
+        self.load_names = tuple(f"tau_{j}" for j in self.balanced_joints) + (
+            tuple(f"R_{j}" for j in self.balanced_joints) if self.reaction_forces else ()
+        )
+        self._n_out = 4 * n_b
+        self._build_bases()
+
+    # --- input checks ---------------------------------------------------------------------
+
+    def _balanced_ids(self, model: pin.Model, joint_types: dict[str, str]) -> list[int]:
+        if not self.balanced_joints:
+            raise UrdfInputError("balanced_joints is empty: name at least one revolute joint")
+        if len(set(self.balanced_joints)) != len(self.balanced_joints):
+            raise UrdfInputError(f"balanced_joints has duplicates: {list(self.balanced_joints)}")
+        ids = []
+        for joint in self.balanced_joints:
+            if joint not in joint_types:
+                raise UrdfInputError(
+                    f"unknown joint {joint!r} in balanced_joints; the URDF's joints: "
+                    f"{', '.join(joint_types)}"
+                )
+            if joint_types[joint] != "revolute":
+                raise UrdfInputError(
+                    f"balanced joint {joint!r} is {joint_types[joint]!r}; only revolute joints "
+                    "(with limits) can be balanced"
+                )
+            ids.append(int(model.getJointId(joint)))
+        return ids
+
+    def _checked_counterweights(
+        self, model: pin.Model, counterweights: Sequence[Counterweight]
+    ) -> tuple[Counterweight, ...]:
+        if not counterweights:
+            raise UrdfInputError("no counterweights: give at least one")
+        out = []
+        for c, w in enumerate(counterweights):
+            if not isinstance(w, Counterweight):
+                raise UrdfInputError(f"counterweight {c} must be a Counterweight, got {w!r}")
+            name = w.name or f"cw{c + 1}"
+            if not model.existFrame(w.link, pin.FrameType.BODY):
+                raise UrdfInputError(f"counterweight {name!r}: unknown link {w.link!r}")
+            origin = _vector(f"counterweight {name!r} origin", w.origin, 3)
+            direction = _vector(f"counterweight {name!r} direction", w.direction, 3)
+            length = float(np.linalg.norm(direction))
+            if length < _MIN_DIRECTION:
+                raise UrdfInputError(
+                    f"counterweight {name!r}: the direction of its line has zero length"
+                )
+            for kind, unit in (("position_bounds", "m"), ("mass_bounds", "kg")):
+                lo, hi = _vector(f"counterweight {name!r} {kind}", getattr(w, kind), 2)
+                if lo > hi:
+                    raise UrdfInputError(
+                        f"counterweight {name!r}: {kind} upside down, min {lo} {unit} > max "
+                        f"{hi} {unit}"
+                    )
+            if w.mass_bounds[0] < 0:
+                raise UrdfInputError(f"counterweight {name!r}: mass_bounds must be >= 0 kg")
+            out.append(
+                Counterweight(
+                    w.link,
+                    tuple(origin),
+                    tuple(direction / length),
+                    tuple(map(float, w.position_bounds)),
+                    tuple(map(float, w.mass_bounds)),
+                    name,
+                )
+            )
+        names = [w.name for w in out]
+        if len(set(names)) != len(names):
+            raise UrdfInputError(f"counterweight names must differ, got {names}")
+        return tuple(out)
+
+    def _checked_held(
+        self, model: pin.Model, joint_types: dict[str, str], held: Mapping[str, float]
+    ) -> dict[str, float]:
+        out = {}
+        for joint, value in held.items():
+            if joint not in joint_types:
+                raise UrdfInputError(f"unknown joint {joint!r} in held joints")
+            if joint in self.balanced_joints:
+                raise UrdfInputError(f"joint {joint!r} is balanced; it cannot also be held")
+            if joint_types[joint] not in ("revolute", "continuous", "prismatic"):
+                raise UrdfInputError(
+                    f"held joint {joint!r} is {joint_types[joint]!r}; only revolute, continuous "
+                    "and prismatic joints take a held position"
+                )
+            out[joint] = _vector(f"held position of {joint!r}", [value], 1)[0]
+        return out
+
+    def _add_payload(self, model: pin.Model, frame: str) -> None:
+        if not math.isfinite(self.payload_mass) or self.payload_mass < 0:
+            raise UrdfInputError(f"payload_mass must be >= 0 kg, got {self.payload_mass}")
+        if self.payload_mass == 0:
+            return
+        if not model.existFrame(frame):
+            raise UrdfInputError(f"unknown payload_frame {frame!r}")
+        f = model.frames[model.getFrameId(frame)]
+        point = pin.Inertia(self.payload_mass, f.placement.translation, np.zeros((3, 3)))
+        model.inertias[f.parentJoint] = model.inertias[f.parentJoint] + point
+
+    def _limits(
+        self, model: pin.Model, lower: Sequence[float] | None, upper: Sequence[float] | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        n_b = len(self._joint_ids)
+        urdf_q = [model.idx_qs[j] for j in self._joint_ids]
+        lo = np.degrees(model.lowerPositionLimit[urdf_q]) if lower is None else None
+        hi = np.degrees(model.upperPositionLimit[urdf_q]) if upper is None else None
+        lo = _vector("lower_deg", lower, n_b) if lo is None else lo
+        hi = _vector("upper_deg", upper, n_b) if hi is None else hi
+        for joint, a, b in zip(self.balanced_joints, lo, hi, strict=True):
+            if not (math.isfinite(a) and math.isfinite(b)) or a > b:
+                raise UrdfInputError(
+                    f"joint {joint!r}: limits upside down or missing, lower {a} deg > upper {b} deg"
+                )
+        return lo, hi
+
+    def _per_joint(self, name: str, values: Sequence[float] | None) -> np.ndarray:
+        n_b = len(self._joint_ids)
+        out = np.zeros(n_b) if values is None else _vector(name, values, n_b)
+        if np.any(out < 0):
+            raise UrdfInputError(f"{name} must be >= 0 for every balanced joint, got {out}")
+        return out
+
+    def _root_index(self, model: pin.Model) -> int:
+        """Index in balanced_joints of the joint carrying every balanced joint and counterweight."""
+        parents = [model.frames[model.getFrameId(w.link)].parentJoint for w in self.counterweights]
+        roots = [
+            k
+            for k, j in enumerate(self._joint_ids)
+            if set(self._joint_ids) <= set(model.subtrees[j])
+        ]
+        if not roots:
+            raise UrdfInputError(
+                "the balanced joints must lie on one chain: none of them carries all the others"
+            )
+        k = roots[0]
+        subtree = set(model.subtrees[self._joint_ids[k]])
+        for w, parent in zip(self.counterweights, parents, strict=True):
+            if parent not in subtree:
+                raise UrdfInputError(
+                    f"counterweight {w.name!r} on link {w.link!r} is not moved by balanced joint "
+                    f"{self.balanced_joints[k]!r}, so it changes none of the balanced loads"
+                )
+        if self.upper_deg[k] - self.lower_deg[k] >= 360.0 - _FULL_TURN_TOL:
+            raise UrdfInputError(
+                f"the range of joint {self.balanced_joints[k]!r} must span less than 360 degrees, "
+                f"got [{self.lower_deg[k]}, {self.upper_deg[k]}]; set lower_deg and upper_deg"
+            )
+        return k
+
+    def _held_configuration(self, model: pin.Model) -> np.ndarray:
+        q = pin.neutral(model)
+        for joint, value in self.held.items():
+            j = model.getJointId(joint)
+            start, size = model.idx_qs[j], model.nqs[j]
+            q[start : start + size] = [value] if size == 1 else [math.cos(value), math.sin(value)]
+        return q
+
+    # --- regressors -------------------------------------------------------------------------
+
+    def _loads(
+        self, model: pin.Model, data: pin.Data, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray
+    ) -> np.ndarray:
+        """(D, 4 n_b): torques and joint forces (in each joint's frame) per design quantity
+        (1, m_c, m_c s_c, m_c s_c^2 per counterweight) at one state; dq, ddq: (n_b,)."""
+        v, a = np.zeros(model.nv), np.zeros(model.nv)
+        idx_v = [model.idx_vs[j] for j in self._joint_ids]
+        v[idx_v], a[idx_v] = dq, ddq
+        tau = pin.rnea(model, data, q, v, a)
+        out = np.zeros((1 + 3 * len(self.counterweights), self._n_out))
+        n_b = len(self._joint_ids)
+        out[0, :n_b] = tau[idx_v]
+        out[0, n_b:] = np.concatenate([data.f[j].linear for j in self._joint_ids])
+        bodies = [pin.bodyRegressor(data.v[j], data.a_gf[j]) for j in self._cw_joints]
+        regressor = pin.computeJointTorqueRegressor(model, data, q, v, a)
+        pin.forwardKinematics(model, data, q)
+        for c, (j, phi) in enumerate(zip(self._cw_joints, self._cw_params, strict=True)):
+            rows = slice(1 + 3 * c, 4 + 3 * c)
+            out[rows, :n_b] = (regressor[idx_v, 10 * (j - 1) : 10 * j] @ phi).T
+            force = bodies[c][:3] @ phi  # (3, 3): linear force in joint j's frame
+            for b, i in enumerate(self._joint_ids):
+                if j in self._subtrees[b]:
+                    rotation = data.oMi[i].rotation.T @ data.oMi[j].rotation
+                    out[rows, n_b + 3 * b : n_b + 3 * b + 3] = (rotation @ force).T
+        return out
+
+    def _point_terms(self, rest_deg: np.ndarray) -> tuple[np.ndarray, ...]:
+        """At one grid point of the non-root balanced joints (deg, (n_b - 1,)): K0, Gc, Gs
+        (D, 4 n_b), the gravity loads K0 + Gc cos q_root + Gs sin q_root, and the inertial terms
+        (n_terms, D, 4 n_b) of ``term_weights``."""
+        n_b, root = len(self._joint_ids), self._root
+        others = [j for k, j in enumerate(self._joint_ids) if k != root]
+        q = self._q_held.copy()
+        for j, angle in zip(others, np.radians(rest_deg), strict=True):
+            q[self._model.idx_qs[j]] = angle
+        zero = np.zeros(n_b)
+        gravity = []
+        for angle in (0.0, math.pi / 2, math.pi):
+            q[self._model.idx_qs[self._joint_ids[root]]] = angle
+            gravity.append(self._loads(self._model, self._data, q, zero, zero))
+        k0 = (gravity[0] + gravity[2]) / 2
+        g_c, g_s = (gravity[0] - gravity[2]) / 2, gravity[1] - k0
+        q[self._model.idx_qs[self._joint_ids[root]]] = 0.0
+        model, data, unit = self._inertial, self._inertial_data, np.eye(n_b)
+        accelerations = [self._loads(model, data, q, zero, unit[k]) for k in range(n_b)]
+        squares = [self._loads(model, data, q, unit[k], zero) for k in range(n_b)]
+        pairs = []
+        for k in range(n_b):
+            for m in range(k, n_b):
+                if m == k:
+                    pairs.append(squares[k])
+                else:
+                    both = self._loads(model, data, q, unit[k] + unit[m], zero)
+                    pairs.append(both - squares[k] - squares[m])
+        return k0, g_c, g_s, np.stack(accelerations + pairs)
+
+    def _build_bases(self) -> None:
+        model = self._model
+        self._cw_joints, self._cw_params = [], []
+        for w in self.counterweights:
+            frame = model.frames[model.getFrameId(w.link)]
+            placement = frame.placement
+            origin = placement.act(np.array(w.origin))
+            direction = placement.rotation @ np.array(w.direction)
+            self._cw_joints.append(int(frame.parentJoint))
+            self._cw_params.append(point_mass_parameters(origin, direction))
+        self._subtrees = [set(model.subtrees[j]) for j in self._joint_ids]
+        rest_grids = [g for k, g in enumerate(self.grids_deg) if k != self._root]
+        self.rest_deg = (
+            np.array(np.meshgrid(*rest_grids, indexing="ij")).reshape(len(rest_grids), -1).T
+            if rest_grids
+            else np.zeros((1, 0))
+        )
+        n_rest, n_states = len(self.rest_deg), len(self.reduced_states)
+        d = 1 + 3 * len(self.counterweights)
+        if n_rest > _MAX_REST_POINTS or n_rest * n_states * self._n_out * d > _MAX_BASIS_VALUES:
+            raise UrdfInputError(
+                f"{n_rest} grid points of the non-root balanced joints x {n_states} states is too "
+                f"many; use a larger step_deg, narrower limits or fewer balanced joints"
+            )
+        terms = [self._point_terms(rest) for rest in self.rest_deg]
+        self._k0 = np.stack([t[0] for t in terms])  # (R, D, out)
+        self._gc = np.stack([t[1] for t in terms])
+        self._gs = np.stack([t[2] for t in terms])
+        self._terms = np.stack([t[3] for t in terms])  # (R, T, D, out)
+        self._root_angles = np.radians(self.grids_deg[self._root])
+        weights = term_weights(self.reduced_states)
+        state_loads = np.einsum("st,rtdo->dors", weights, self._terms)
+        state_loads += self._k0.transpose(1, 2, 0)[:, :, :, None]
+        self._state_basis = state_loads.reshape(d, -1)  # (D, out * R * S)
+        gravity = np.stack([self._gc, self._gs]).transpose(2, 0, 3, 1)  # (D, 2, out, R)
+        self._gravity_basis = gravity.reshape(d, -1)
+
+    # --- evaluation -------------------------------------------------------------------------
+
+    @property
+    def n_points(self) -> int:
+        return int(np.prod([len(g) for g in self.grids_deg])) * len(self.states)
+
+    @property
+    def points(self) -> np.ndarray:
+        """(n_points, 3 n_b) = (angles [deg], dq [rad/s], ddq [rad/s^2]) of each load row."""
+        grid = np.array(np.meshgrid(*self.grids_deg, indexing="ij"))
+        angles = grid.reshape(len(self.grids_deg), -1).T
+        repeated = np.repeat(angles, len(self.states), axis=0)
+        return np.hstack([repeated, np.tile(self.states, (len(angles), 1))])
+
+    def fixed_parameters(self) -> dict[str, float]:
+        out = {"step_deg": self.step_deg, "payload_mass": self.payload_mass}
+        out |= {f"gravity_{axis}": float(g) for axis, g in zip("xyz", self.gravity, strict=True)}
+        for k, joint in enumerate(self.balanced_joints):
+            out[f"{joint}.lower_deg"] = float(self.lower_deg[k])
+            out[f"{joint}.upper_deg"] = float(self.upper_deg[k])
+            out[f"{joint}.max_speed"] = float(self.max_speed[k])
+            out[f"{joint}.max_acceleration"] = float(self.max_acceleration[k])
+        out |= {f"{joint}.held": value for joint, value in self.held.items()}
+        return out
+
+    def design_quantities(self, designs: np.ndarray) -> np.ndarray:
+        """(n, 1 + 3 C): 1, then m_c, m_c s_c, m_c s_c^2 per counterweight (kg, kg m, kg m^2)."""
+        c = len(self.counterweights)
+        s, m = designs[:, :c], designs[:, c:]
+        columns = np.stack([m, m * s, m * s * s], axis=2).reshape(len(designs), 3 * c)
+        return np.hstack([np.ones((len(designs), 1)), columns])
+
+    def joint_loads(
+        self, designs: object, angles_deg: object, dq: object, ddq: object
+    ) -> np.ndarray:
+        """Torques (N m) and joint forces (N, in each balanced joint's frame) of each design at
+        each state, (n, m, 4 n_b): tau_1..tau_n_b, then F_1 (3), ..., F_n_b (3).
+
+        angles_deg, dq, ddq: (m, n_b) of the balanced joints (the others held).
+        """
+        q = self.design_quantities(self.validate(designs))
+        angles, rates, accelerations = (
+            np.atleast_2d(np.asarray(x, dtype=np.float64)) for x in (angles_deg, dq, ddq)
+        )
+        rest = np.delete(angles, self._root, axis=1)
+        root = np.radians(angles[:, self._root])
+        weights = term_weights(np.hstack([rates, accelerations]))
+        out = np.empty((len(q), len(angles), self._n_out))
+        for p in range(len(angles)):
+            k0, g_c, g_s, terms = self._point_terms(rest[p])
+            basis = k0 + g_c * math.cos(root[p]) + g_s * math.sin(root[p])
+            basis = basis + np.tensordot(weights[p], terms, axes=1)
+            out[:, p] = q @ basis
+        return out
+
+    def _objectives(self, q: np.ndarray) -> np.ndarray:
+        """Objectives of design quantities q (n, D), max over the root's grid in closed form."""
+        n, n_b = len(q), len(self._joint_ids)
+        n_rest, n_states = len(self.rest_deg), len(self.reduced_states)
+        loads = (q @ self._state_basis).reshape(n, self._n_out, n_rest, n_states)
+        gravity = (q @ self._gravity_basis).reshape(n, 2, self._n_out, n_rest, 1)
+        g_c, g_s, angles = gravity[:, 0], gravity[:, 1], self._root_angles
+        out = np.empty((n, self.n_objectives))
+        for b in range(n_b):
+            torque = loads[:, b]
+            high = torque.max(axis=2) + _grid_support(g_c[:, b, :, 0], g_s[:, b, :, 0], angles)
+            low = _grid_support(-g_c[:, b, :, 0], -g_s[:, b, :, 0], angles) - torque.min(axis=2)
+            out[:, b] = np.maximum(high, low).max(axis=1)
+        if not self.reaction_forces:
+            return out
+        for b in range(n_b):
+            axes = range(n_b + 3 * b, n_b + 3 * b + 3)
+            linear_c = sum(loads[:, i] * g_c[:, i] for i in axes)
+            linear_s = sum(loads[:, i] * g_s[:, i] for i in axes)
+            squared = _grid_support(linear_c, linear_s, angles)
+            squared *= 2
+            squared += sum(loads[:, i] ** 2 + g_c[:, i] ** 2 for i in axes)
+            out[:, n_b + b] = np.sqrt(np.maximum(squared.reshape(n, -1).max(axis=1), 0.0))
+        return out
+
+    def _point_loads(self, q: np.ndarray) -> np.ndarray:
+        """Per-point torques and |forces| of design quantities q (n, D), (n, n_points, k)."""
+        n, n_b = len(q), len(self._joint_ids)
+        full = np.einsum("st,rtdo->rsdo", term_weights(self.states), self._terms)
+        full += self._k0[:, None]
+        inertial = np.einsum("nd,rsdo->nrso", q, full)[:, None]
+        g_c = np.einsum("nd,rdo->nro", q, self._gc)[:, None, :, None]
+        g_s = np.einsum("nd,rdo->nro", q, self._gs)[:, None, :, None]
+        shape = (1, -1, 1, 1, 1)
+        cos, sin = np.cos(self._root_angles), np.sin(self._root_angles)
+        loads = inertial + cos.reshape(shape) * g_c + sin.reshape(shape) * g_s
+        rest_shape = [len(g) for k, g in enumerate(self.grids_deg) if k != self._root]
+        loads = loads.reshape(n, len(cos), *rest_shape, len(self.states), self._n_out)
+        loads = np.moveaxis(loads, 1, 1 + self._root).reshape(n, -1, self._n_out)
+        parts = [loads[..., :n_b]]
+        if self.reaction_forces:
+            forces = loads[..., n_b:].reshape(n, -1, n_b, 3)
+            parts.append(np.linalg.norm(forces, axis=-1))
+        return np.concatenate(parts, axis=-1)
+
+    def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
+        q = self.design_quantities(designs)
+        per_design = 8 * (self._state_basis.shape[1] * 3 + self._gravity_basis.shape[1] * 4)
+        chunk = max(1, int(_CHUNK_BYTES // per_design))
+        objectives = np.concatenate(
+            [self._objectives(q[i : i + chunk]) for i in range(0, len(q), chunk)]
+        )
+        loads = None
+        if return_loads:
+            per_point = 8 * self.n_points * self._n_out * 4
+            step = max(1, int(_CHUNK_BYTES // per_point))
+            loads = np.concatenate(
+                [self._point_loads(q[i : i + step]) for i in range(0, len(q), step)]
+            )
+        return Evaluation(objectives, self.bounds_violation(designs), loads)
+
+
+def _positive(name: str, value: object) -> float:
+    try:
+        out = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise UrdfInputError(f"{name} must be a number, got {value!r}") from None
+    if not (math.isfinite(out) and out > 0):
+        raise UrdfInputError(f"{name} must be a finite positive number, got {value!r}")
+    return out
