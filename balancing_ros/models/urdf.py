@@ -165,7 +165,7 @@ def urdf_joint_types(xml: str) -> dict[str, str]:
         raise UrdfInputError(f"the URDF is not well-formed XML: {exc}") from None
     if root.tag != "robot":
         raise UrdfInputError(f"the URDF's root element must be <robot>, got <{root.tag}>")
-    return {j.get("name", ""): j.get("type", "") for j in root.iter("joint") if j.get("name")}
+    return {j.get("name", ""): j.get("type", "") for j in root.findall("joint") if j.get("name")}
 
 
 def point_mass_parameters(origin: np.ndarray, direction: np.ndarray) -> np.ndarray:
@@ -244,6 +244,7 @@ class UrdfModel(BalancingModel):
         gravity: Sequence[float] = (0.0, 0.0, -9.81),
     ) -> None:
         xml = read_urdf(file, description)
+        self.description = xml
         joint_types = urdf_joint_types(xml)
         try:
             model = pin.buildModelFromXML(xml)
