@@ -110,6 +110,18 @@ def test_puma560_urdf_gives_the_builtin_objectives(step_deg):
     np.testing.assert_array_equal(ours.violations, theirs.violations)
 
 
+def test_puma560_urdf_with_all_phases_and_from_xml_text():
+    """The 81-state profile, and the URDF given as text (as /robot_description carries it)."""
+    settings = puma_settings(10.0) | {"profile": "trapezoidal_phases"}
+    settings |= {"file": None, "description": PUMA_URDF.read_text()}
+    urdf = get_model("urdf", **settings)
+    builtin = get_model("puma560", step_deg=10.0, profile="trapezoidal_phases")
+    x = np.random.default_rng(4).uniform(builtin.lower_bounds, builtin.upper_bounds, (200, 4))
+    np.testing.assert_allclose(
+        urdf.evaluate(x).objectives, builtin.evaluate(x).objectives, rtol=1e-9
+    )
+
+
 def test_puma560_urdf_per_point_loads_equal_the_builtin_ones():
     urdf = get_model("urdf", **puma_settings(20.0))
     builtin = get_model("puma560", step_deg=20.0)
@@ -123,10 +135,23 @@ def test_puma560_urdf_per_point_loads_equal_the_builtin_ones():
 # --- dynamics against Pinocchio's RNEA ----------------------------------------------------------
 
 
-@pytest.mark.parametrize("arm", ["puma560", "ur5"])
+@pytest.mark.parametrize("arm", ["puma560", "ur5", "panda"])
 def test_joint_loads_match_rnea_with_counterweights_as_bodies(arm):
     if arm == "puma560":
         model = get_model("urdf", **puma_settings(20.0))
+    elif arm == "panda":
+        model = UrdfModel(
+            file=example_robot_urdf("panda.urdf"),
+            balanced_joints=["panda_joint2", "panda_joint4"],
+            counterweights=[
+                Counterweight("panda_link2", (0.0, 0.0, 0.02), (0, 1, 0), (0, 0.3), (0, 20)),
+                Counterweight("panda_link4", (0, 0, 0), (0.0825, -0.384, 0), (0, 0.25), (0, 10)),
+            ],
+            held={"panda_joint1": 0.3, "panda_joint3": -0.5, "panda_finger_joint1": 0.02},
+            payload_mass=3.0,
+            payload_frame="panda_hand_tcp",
+            gravity=(0.5, -0.3, -9.7),
+        )
     else:
         model = ur5_model(
             balanced_joints=["shoulder_lift_joint", "elbow_joint", "wrist_1_joint"],

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from balancing_ros.models.base import BalancingModel, Evaluation, ModelInputError
 
-MODELS = ("apr20", "puma560", "urdf")
+MODELS = ("apr20", "puma560")
+"""The models the nodes serve; ``get_model`` also builds ``"urdf"`` (not served yet)."""
 
 
 def get_model(name: str, **settings: object) -> BalancingModel:
@@ -27,7 +28,7 @@ def get_model(name: str, **settings: object) -> BalancingModel:
         from balancing_ros.models.urdf import UrdfModel
 
         return UrdfModel(**settings)
-    raise ModelInputError(f"unknown model {name!r}; known models: {', '.join(MODELS)}")
+    raise ModelInputError(f"unknown model {name!r}; known models: {', '.join(MODELS)}, urdf")
 
 
 __all__ = ["MODELS", "BalancingModel", "Evaluation", "ModelInputError", "get_model"]

@@ -630,24 +630,30 @@ class UrdfModel(BalancingModel):
         return out
 
     def _point_loads(self, q: np.ndarray) -> np.ndarray:
-        """Per-point torques and |forces| of design quantities q (n, D), (n, n_points, k)."""
-        n, n_b = len(q), len(self._joint_ids)
+        """Per-point torques and |forces| of design quantities q (n, D), (n, n_points, k),
+        computed in blocks of root-joint angles (temporaries of about _CHUNK_BYTES)."""
+        n, n_b, n_states = len(q), len(self._joint_ids), len(self.states)
         full = np.einsum("st,rtdo->rsdo", term_weights(self.states), self._terms)
         full += self._k0[:, None]
         inertial = np.einsum("nd,rsdo->nrso", q, full)[:, None]
         g_c = np.einsum("nd,rdo->nro", q, self._gc)[:, None, :, None]
         g_s = np.einsum("nd,rdo->nro", q, self._gs)[:, None, :, None]
-        shape = (1, -1, 1, 1, 1)
-        cos, sin = np.cos(self._root_angles), np.sin(self._root_angles)
-        loads = inertial + cos.reshape(shape) * g_c + sin.reshape(shape) * g_s
         rest_shape = [len(g) for k, g in enumerate(self.grids_deg) if k != self._root]
-        loads = loads.reshape(n, len(cos), *rest_shape, len(self.states), self._n_out)
-        loads = np.moveaxis(loads, 1, 1 + self._root).reshape(n, -1, self._n_out)
-        parts = [loads[..., :n_b]]
-        if self.reaction_forces:
-            forces = loads[..., n_b:].reshape(n, -1, n_b, 3)
-            parts.append(np.linalg.norm(forces, axis=-1))
-        return np.concatenate(parts, axis=-1)
+        grid_shape = [len(g) for g in self.grids_deg]
+        out = np.empty((n, *grid_shape, n_states, self.n_objectives))
+        root_first = np.moveaxis(out, 1 + self._root, 1)
+        per_angle = 8 * 3 * inertial.size
+        block = max(1, int(_CHUNK_BYTES // per_angle))
+        for start in range(0, len(self._root_angles), block):
+            angles = self._root_angles[start : start + block].reshape(1, -1, 1, 1, 1)
+            loads = inertial + np.cos(angles) * g_c + np.sin(angles) * g_s
+            loads = loads.reshape(n, -1, *rest_shape, n_states, self._n_out)
+            target = root_first[:, start : start + block]
+            target[..., :n_b] = loads[..., :n_b]
+            if self.reaction_forces:
+                forces = loads[..., n_b:].reshape(*loads.shape[:-1], n_b, 3)
+                target[..., n_b:] = np.linalg.norm(forces, axis=-1)
+        return out.reshape(n, -1, self.n_objectives)
 
     def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
         q = self.design_quantities(designs)
@@ -658,7 +664,7 @@ class UrdfModel(BalancingModel):
         )
         loads = None
         if return_loads:
-            per_point = 8 * self.n_points * self._n_out * 4
+            per_point = 8 * self.n_points * self.n_objectives
             step = max(1, int(_CHUNK_BYTES // per_point))
             loads = np.concatenate(
                 [self._point_loads(q[i : i + step]) for i in range(0, len(q), step)]
