@@ -2,14 +2,14 @@
 # problem given as a URDF. Its design variables are the puma560 model's x1, x2 (counterweight
 # positions behind joints 1 and 2, m) and x3, x4 (their masses, kg), in that order, and its
 # objectives f1..f4 equal the puma560 model's (variant exact) at the same step_deg. A relative
-# file path is taken from the working directory.
+# file path is taken from the working directory. A list setting left out takes its
+# default (an empty list in a params file has no type for ROS).
 balancing_model:
   ros__parameters:
     urdf:
       file: config/puma560_two_link.urdf
-      balanced_joints: [joint1, joint2]     # revolute; the URDF's limits unless overridden
-      lower_deg: []                         # [] = the URDF's limits (-40, -140 degrees)
-      upper_deg: []                         # (220, 140 degrees)
+      balanced_joints: [joint1, joint2]     # revolute; limits from the URDF (-40..220 and
+                                            # -140..140 degrees) unless lower_deg, upper_deg
       step_deg: 20.0                        # as puma560.step_deg (the paper's GA)
       max_speed: [2.0, 4.0]                 # rad/s per balanced joint (trapezoidal profile)
       max_acceleration: [10.0, 20.0]        # rad/s^2 per balanced joint
@@ -18,8 +18,7 @@ balancing_model:
       payload_mass: 2.0                     # m3 at the end of link 2, kg
       payload_frame: tool0
       gravity: [0.0, 0.0, -9.81]            # m/s^2 in the URDF's root frame
-      held_joints: []                       # other movable joints and their positions
-      held_positions: []
+      # held_joints, held_positions: other movable joints' positions (default 0); none here
       # one entry per counterweight; origins and directions 3 numbers each (link frame),
       # bounds 2 numbers each (min, max); variables: all positions, then all masses
       counterweight_names: [x1x3, x2x4]
