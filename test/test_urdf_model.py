@@ -295,6 +295,13 @@ def test_bad_input_is_refused_with_a_clear_error(changes, message):
         puma_with(**changes)
 
 
+def test_a_grid_too_large_is_refused_before_any_regressor_is_built():
+    joints = ["shoulder_lift_joint", "elbow_joint", "wrist_1_joint"]
+    limits = {"lower_deg": [-180.0, -180.0, -180.0], "upper_deg": [0.0, 180.0, 180.0]}
+    with pytest.raises(UrdfInputError, match="too many"):
+        ur5_model(balanced_joints=joints, step_deg=1.0, **limits)
+
+
 def test_urdf_without_inertials_is_refused():
     bare = PUMA_XML
     while "<inertial>" in bare:
@@ -302,6 +309,29 @@ def test_urdf_without_inertials_is_refused():
         bare = bare[:start] + bare[end:]
     with pytest.raises(UrdfInputError, match="no inertials"):
         puma_with(file=None, description=bare)
+
+
+def test_a_held_continuous_joint_is_held_like_a_revolute_one():
+    """joint2 continuous (two configuration entries in Pinocchio) held at 0.7 rad gives the
+    loads of joint2 revolute held there."""
+    settings = puma_settings(10.0) | {
+        "balanced_joints": ["joint1"],
+        "counterweights": [cw()],
+        "held": {"joint2": 0.7},
+        "max_speed": [2.0],
+        "max_acceleration": [10.0],
+    }
+    revolute = UrdfModel(**settings)
+    xml = PUMA_XML.replace(
+        '<joint name="joint2" type="revolute">', '<joint name="joint2" type="continuous">'
+    )
+    continuous = UrdfModel(**(settings | {"file": None, "description": xml}))
+    x = np.random.default_rng(9).uniform(revolute.lower_bounds, revolute.upper_bounds, (30, 2))
+    np.testing.assert_allclose(
+        continuous.evaluate(x).objectives, revolute.evaluate(x).objectives, rtol=1e-12
+    )
+    unheld = UrdfModel(**(settings | {"held": {}}))
+    assert not np.allclose(unheld.evaluate(x).objectives, revolute.evaluate(x).objectives)
 
 
 def test_a_prismatic_joint_cannot_be_balanced():

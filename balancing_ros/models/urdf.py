@@ -36,136 +36,30 @@ from __future__ import annotations
 
 import itertools
 import math
-import xml.etree.ElementTree as ElementTree
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
-from balancing_ros.models.base import BalancingModel, Evaluation, ModelInputError
+from balancing_ros.models.base import BalancingModel, Evaluation
 from balancing_ros.models.puma560 import PROFILES, _grid_support, joint_grid
+from balancing_ros.models.urdf_inputs import (
+    Counterweight,
+    UrdfInputError,
+    positive_number,
+    read_urdf,
+    settings_from_parameters,
+    urdf_joint_types,
+    vector,
+)
 
 _CHUNK_BYTES = 4e6
-_MAX_REST_POINTS = 100_000
+_MAX_REST_POINTS = 50_000  # about 20 s of regressor set-up
 _MAX_BASIS_VALUES = 40_000_000
 _MIN_DIRECTION = 1e-9
 _FULL_TURN_TOL = 1e-9
 
-
-class UrdfInputError(ModelInputError):
-    """A URDF or a setting of the ``urdf`` model that cannot be used (says what and where)."""
-
-
-@dataclass(frozen=True)
-class Counterweight:
-    """A point mass on ``link`` at origin + s * direction (link frame, m), s and mass bounded.
-
-    position_bounds: (min, max) of s in m; mass_bounds: (min, max) in kg, min >= 0. The
-    direction is normalised, so s is a distance in m.
-    """
-
-    link: str
-    origin: tuple[float, float, float]
-    direction: tuple[float, float, float]
-    position_bounds: tuple[float, float]
-    mass_bounds: tuple[float, float]
-    name: str = ""
-
-
-def settings_from_parameters(params: Mapping[str, object]) -> dict[str, object]:
-    """``UrdfModel`` keyword arguments from flat parameters (the ROS ``urdf.*`` names, unprefixed).
-
-    Counterweight c is given by the c-th entry of ``counterweight_links`` (and of
-    ``counterweight_names``, optional) and entries 3c..3c+2 of ``counterweight_origins`` and
-    ``counterweight_directions``, 2c..2c+1 of ``counterweight_position_bounds`` and
-    ``counterweight_mass_bounds``; ``held_joints`` pairs with ``held_positions``. Other keys are
-    passed on unchanged; empty lists mean "not given".
-    """
-    rest = dict(params)
-    links = list(rest.pop("counterweight_links", None) or [])
-    names = list(rest.pop("counterweight_names", None) or [])
-    flat = {
-        key: _numbers(key, rest.pop(f"counterweight_{key}", None) or [])
-        for key in ("origins", "directions", "position_bounds", "mass_bounds")
-    }
-    if names and len(names) != len(links):
-        raise UrdfInputError(
-            f"counterweight_names has {len(names)} entries for {len(links)} counterweight_links"
-        )
-    widths = {"origins": 3, "directions": 3, "position_bounds": 2, "mass_bounds": 2}
-    for key, width in widths.items():
-        if len(flat[key]) != width * len(links):
-            raise UrdfInputError(
-                f"counterweight_{key} needs {width} numbers per counterweight "
-                f"({width * len(links)} for {len(links)}), got {len(flat[key])}"
-            )
-    rest["counterweights"] = [
-        Counterweight(
-            link=str(link),
-            origin=tuple(flat["origins"][3 * c : 3 * c + 3]),
-            direction=tuple(flat["directions"][3 * c : 3 * c + 3]),
-            position_bounds=tuple(flat["position_bounds"][2 * c : 2 * c + 2]),
-            mass_bounds=tuple(flat["mass_bounds"][2 * c : 2 * c + 2]),
-            name=str(names[c]) if names else "",
-        )
-        for c, link in enumerate(links)
-    ]
-    joints = list(rest.pop("held_joints", None) or [])
-    positions = _numbers("held_positions", rest.pop("held_positions", None) or [])
-    if len(joints) != len(positions):
-        raise UrdfInputError(
-            f"held_joints has {len(joints)} entries, held_positions {len(positions)}"
-        )
-    rest["held"] = dict(zip(joints, positions, strict=True))
-    for key in ("lower_deg", "upper_deg", "max_speed", "max_acceleration"):
-        if key in rest and not rest[key]:
-            rest[key] = None
-    return rest
-
-
-def _numbers(name: str, values: object) -> list[float]:
-    try:
-        out = [float(v) for v in values]  # type: ignore[union-attr]
-    except (TypeError, ValueError):
-        raise UrdfInputError(f"{name} must be a list of numbers, got {values!r}") from None
-    if not all(math.isfinite(v) for v in out):
-        raise UrdfInputError(f"{name} must be finite, got {out}")
-    return out
-
-
-def _vector(name: str, values: object, length: int) -> np.ndarray:
-    out = np.array(_numbers(name, values))
-    if out.shape != (length,):
-        raise UrdfInputError(f"{name} must be {length} numbers, got {len(out)}")
-    return out
-
-
-def read_urdf(file: str | None, description: str | None) -> str:
-    """The URDF text from a file path or from the XML itself; exactly one must be given."""
-    if bool(file) == bool(description):
-        raise UrdfInputError("give exactly one of file (a URDF path) and description (URDF XML)")
-    if description:
-        return str(description)
-    path = Path(str(file))
-    try:
-        return path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UrdfInputError(f"URDF file {str(path)!r} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UrdfInputError(f"URDF file {str(path)!r} cannot be read: {exc}") from None
-
-
-def urdf_joint_types(xml: str) -> dict[str, str]:
-    """Joint name -> URDF joint type; raises UrdfInputError for malformed XML or no <robot>."""
-    try:
-        root = ElementTree.fromstring(xml)
-    except ElementTree.ParseError as exc:
-        raise UrdfInputError(f"the URDF is not well-formed XML: {exc}") from None
-    if root.tag != "robot":
-        raise UrdfInputError(f"the URDF's root element must be <robot>, got <{root.tag}>")
-    return {j.get("name", ""): j.get("type", "") for j in root.findall("joint") if j.get("name")}
+__all__ = ["Counterweight", "UrdfInputError", "UrdfModel", "settings_from_parameters"]
 
 
 def point_mass_parameters(origin: np.ndarray, direction: np.ndarray) -> np.ndarray:
@@ -252,7 +146,7 @@ class UrdfModel(BalancingModel):
             raise UrdfInputError(f"Pinocchio cannot build a model from the URDF: {exc}") from None
         if sum(inertia.mass for inertia in model.inertias) <= 0:
             raise UrdfInputError("the URDF has no inertials: every link's mass is zero")
-        model.gravity = pin.Motion(_vector("gravity", gravity, 3), np.zeros(3))
+        model.gravity = pin.Motion(vector("gravity", gravity, 3), np.zeros(3))
         self.balanced_joints = tuple(str(j) for j in balanced_joints)
         self._joint_ids = self._balanced_ids(model, joint_types)
         n_b = len(self._joint_ids)
@@ -262,7 +156,7 @@ class UrdfModel(BalancingModel):
         self.payload_frame = str(payload_frame)
         self.held = self._checked_held(model, joint_types, held or {})
         self._add_payload(model, str(payload_frame))
-        self.step_deg = _positive("step_deg", step_deg)
+        self.step_deg = positive_number("step_deg", step_deg)
         self.lower_deg, self.upper_deg = self._limits(model, lower_deg, upper_deg)
         self.max_speed = self._per_joint("max_speed", max_speed)
         self.max_acceleration = self._per_joint("max_acceleration", max_acceleration)
@@ -337,15 +231,15 @@ class UrdfModel(BalancingModel):
             name = w.name or f"cw{c + 1}"
             if not model.existFrame(w.link, pin.FrameType.BODY):
                 raise UrdfInputError(f"counterweight {name!r}: unknown link {w.link!r}")
-            origin = _vector(f"counterweight {name!r} origin", w.origin, 3)
-            direction = _vector(f"counterweight {name!r} direction", w.direction, 3)
+            origin = vector(f"counterweight {name!r} origin", w.origin, 3)
+            direction = vector(f"counterweight {name!r} direction", w.direction, 3)
             length = float(np.linalg.norm(direction))
             if length < _MIN_DIRECTION:
                 raise UrdfInputError(
                     f"counterweight {name!r}: the direction of its line has zero length"
                 )
             for kind, unit in (("position_bounds", "m"), ("mass_bounds", "kg")):
-                lo, hi = _vector(f"counterweight {name!r} {kind}", getattr(w, kind), 2)
+                lo, hi = vector(f"counterweight {name!r} {kind}", getattr(w, kind), 2)
                 if lo > hi:
                     raise UrdfInputError(
                         f"counterweight {name!r}: {kind} upside down, min {lo} {unit} > max "
@@ -382,7 +276,7 @@ class UrdfModel(BalancingModel):
                     f"held joint {joint!r} is {joint_types[joint]!r}; only revolute, continuous "
                     "and prismatic joints take a held position"
                 )
-            out[joint] = _vector(f"held position of {joint!r}", [value], 1)[0]
+            out[joint] = vector(f"held position of {joint!r}", [value], 1)[0]
         return out
 
     def _add_payload(self, model: pin.Model, frame: str) -> None:
@@ -403,8 +297,8 @@ class UrdfModel(BalancingModel):
         urdf_q = [model.idx_qs[j] for j in self._joint_ids]
         lo = np.degrees(model.lowerPositionLimit[urdf_q]) if lower is None else None
         hi = np.degrees(model.upperPositionLimit[urdf_q]) if upper is None else None
-        lo = _vector("lower_deg", lower, n_b) if lo is None else lo
-        hi = _vector("upper_deg", upper, n_b) if hi is None else hi
+        lo = vector("lower_deg", lower, n_b) if lo is None else lo
+        hi = vector("upper_deg", upper, n_b) if hi is None else hi
         for joint, a, b in zip(self.balanced_joints, lo, hi, strict=True):
             if not (math.isfinite(a) and math.isfinite(b)) or a > b:
                 raise UrdfInputError(
@@ -414,7 +308,7 @@ class UrdfModel(BalancingModel):
 
     def _per_joint(self, name: str, values: Sequence[float] | None) -> np.ndarray:
         n_b = len(self._joint_ids)
-        out = np.zeros(n_b) if values is None else _vector(name, values, n_b)
+        out = np.zeros(n_b) if values is None else vector(name, values, n_b)
         if np.any(out < 0):
             raise UrdfInputError(f"{name} must be >= 0 for every balanced joint, got {out}")
         return out
@@ -670,13 +564,3 @@ class UrdfModel(BalancingModel):
                 [self._point_loads(q[i : i + step]) for i in range(0, len(q), step)]
             )
         return Evaluation(objectives, self.bounds_violation(designs), loads)
-
-
-def _positive(name: str, value: object) -> float:
-    try:
-        out = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise UrdfInputError(f"{name} must be a number, got {value!r}") from None
-    if not (math.isfinite(out) and out > 0):
-        raise UrdfInputError(f"{name} must be a finite positive number, got {value!r}")
-    return out
