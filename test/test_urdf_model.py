@@ -288,6 +288,13 @@ PUMA_XML = PUMA_URDF.read_text()
         ({"held": {"joint1": 0.3}}, "cannot also be held"),
         ({"held": {"wrist": 0.3}}, "unknown joint 'wrist'"),
         ({"gravity": [0.0, -9.81]}, "gravity must be 3 numbers"),
+        ({"balanced_joints": "joint1"}, "balanced_joints has the wrong type"),
+        ({"reaction_forces": "yes"}, "reaction_forces has the wrong type"),
+        ({"payload_mass": "heavy"}, "payload_mass must be a number"),
+        (
+            {"file": None, "description": PUMA_XML.replace('link="link2"/>', 'link="link7"/>')},
+            "Pinocchio cannot build",
+        ),
     ],
 )
 def test_bad_input_is_refused_with_a_clear_error(changes, message):

@@ -46,6 +46,7 @@ from balancing_ros.models.puma560 import PROFILES, _grid_support, joint_grid
 from balancing_ros.models.urdf_inputs import (
     Counterweight,
     UrdfInputError,
+    number,
     positive_number,
     read_urdf,
     settings_from_parameters,
@@ -142,25 +143,35 @@ class UrdfModel(BalancingModel):
         joint_types = urdf_joint_types(xml)
         try:
             model = pin.buildModelFromXML(xml)
-        except (ValueError, RuntimeError) as exc:
+        except Exception as exc:  # the parser's failures are all bad input
             raise UrdfInputError(f"Pinocchio cannot build a model from the URDF: {exc}") from None
         if sum(inertia.mass for inertia in model.inertias) <= 0:
             raise UrdfInputError("the URDF has no inertials: every link's mass is zero")
         model.gravity = pin.Motion(vector("gravity", gravity, 3), np.zeros(3))
+        for name, value, kind in (
+            ("balanced_joints", balanced_joints, (list, tuple)),
+            ("counterweights", counterweights, (list, tuple)),
+            ("held", held or {}, Mapping),
+            ("reaction_forces", reaction_forces, bool),
+            ("profile", profile, str),
+            ("payload_frame", payload_frame, str),
+        ):
+            if not isinstance(value, kind):
+                raise UrdfInputError(f"{name} has the wrong type: {value!r}")
         self.balanced_joints = tuple(str(j) for j in balanced_joints)
         self._joint_ids = self._balanced_ids(model, joint_types)
         n_b = len(self._joint_ids)
         self.counterweights = self._checked_counterweights(model, counterweights)
-        self.reaction_forces = bool(reaction_forces)
-        self.payload_mass = float(payload_mass)
-        self.payload_frame = str(payload_frame)
+        self.reaction_forces = reaction_forces
+        self.payload_mass = number("payload_mass", payload_mass)
+        self.payload_frame = payload_frame
         self.held = self._checked_held(model, joint_types, held or {})
-        self._add_payload(model, str(payload_frame))
+        self._add_payload(model, payload_frame)
         self.step_deg = positive_number("step_deg", step_deg)
         self.lower_deg, self.upper_deg = self._limits(model, lower_deg, upper_deg)
         self.max_speed = self._per_joint("max_speed", max_speed)
         self.max_acceleration = self._per_joint("max_acceleration", max_acceleration)
-        self.profile = str(profile)
+        self.profile = profile
         self.states = profile_states(self.profile, self.max_speed, self.max_acceleration)
         self.reduced_states = extreme_states(self.states, self.max_acceleration)
         self.gravity = model.gravity.linear.copy()

@@ -132,11 +132,20 @@ def urdf_joint_types(xml: str) -> dict[str, str]:
     return {j.get("name", ""): j.get("type", "") for j in root.findall("joint") if j.get("name")}
 
 
-def positive_number(name: str, value: object) -> float:
+def number(name: str, value: object) -> float:
+    """value as a finite float, or UrdfInputError naming ``name``."""
     try:
         out = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         raise UrdfInputError(f"{name} must be a number, got {value!r}") from None
-    if not (math.isfinite(out) and out > 0):
+    if not math.isfinite(out):
+        raise UrdfInputError(f"{name} must be finite, got {value!r}")
+    return out
+
+
+def positive_number(name: str, value: object) -> float:
+    """value as a finite float > 0, or UrdfInputError naming ``name``."""
+    out = number(name, value)
+    if out <= 0:
         raise UrdfInputError(f"{name} must be a finite positive number, got {value!r}")
     return out
