@@ -239,8 +239,8 @@ class UrdfModel(BalancingModel):
         for c, w in enumerate(counterweights):
             if not isinstance(w, Counterweight):
                 raise UrdfInputError(f"counterweight {c} must be a Counterweight, got {w!r}")
-            name = w.name or f"cw{c + 1}"
-            if not model.existFrame(w.link, pin.FrameType.BODY):
+            name = str(w.name) or f"cw{c + 1}"
+            if not isinstance(w.link, str) or not model.existFrame(w.link, pin.FrameType.BODY):
                 raise UrdfInputError(f"counterweight {name!r}: unknown link {w.link!r}")
             origin = vector(f"counterweight {name!r} origin", w.origin, 3)
             direction = vector(f"counterweight {name!r} direction", w.direction, 3)
@@ -326,7 +326,10 @@ class UrdfModel(BalancingModel):
 
     def _root_index(self, model: pin.Model) -> int:
         """Index in balanced_joints of the joint carrying every balanced joint and counterweight."""
-        parents = [model.frames[model.getFrameId(w.link)].parentJoint for w in self.counterweights]
+        parents = [
+            model.frames[model.getFrameId(w.link, pin.FrameType.BODY)].parentJoint
+            for w in self.counterweights
+        ]
         roots = [
             k
             for k, j in enumerate(self._joint_ids)
@@ -421,7 +424,7 @@ class UrdfModel(BalancingModel):
         model = self._model
         self._cw_joints, self._cw_params = [], []
         for w in self.counterweights:
-            frame = model.frames[model.getFrameId(w.link)]
+            frame = model.frames[model.getFrameId(w.link, pin.FrameType.BODY)]
             placement = frame.placement
             origin = placement.act(np.array(w.origin))
             direction = placement.rotation @ np.array(w.direction)
