@@ -18,7 +18,7 @@ from balancing_ros.models.urdf import (
     UrdfModel,
     settings_from_parameters,
 )
-from balancing_ros.optimizers import minimize
+from balancing_ros.optimizers import METHODS, minimize
 
 ROOT = Path(__file__).resolve().parent.parent
 PUMA_URDF = ROOT / "config" / "puma560_two_link.urdf"
@@ -130,6 +130,19 @@ def test_puma560_urdf_per_point_loads_equal_the_builtin_ones():
     ours = urdf.evaluate(x, return_loads=True).loads
     theirs = builtin.evaluate(x, return_loads=True).loads
     np.testing.assert_allclose(ours, theirs, rtol=1e-9, atol=1e-9 * np.abs(theirs).max())
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_every_method_optimises_the_urdf_model(method):
+    urdf = get_model("urdf", **puma_settings(20.0))
+    builtin = get_model("puma560", step_deg=20.0)
+    result = minimize(
+        urdf, method, seed=2, max_evaluations=300, weights=[0.25] * 4, criterion="minmax"
+    )
+    assert result.nfev <= 300 and np.isfinite(result.fun)
+    np.testing.assert_allclose(
+        result.objectives, builtin.evaluate(result.x).objectives[0], rtol=1e-9
+    )
 
 
 # --- dynamics against Pinocchio's RNEA ----------------------------------------------------------
