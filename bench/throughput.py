@@ -34,11 +34,11 @@ from pathlib import Path
 
 import numpy as np
 from results_md import RESULTS, write_section
+from support.load import LoadSpec, request_designs, run_load
+from support.ros_env import free_domain, isolated_env, start_script, stop
 
-from balancing_ros.model_service import ModelSettings, build_model
 from balancing_ros.models import get_model
-from balancing_ros.tools.load import LoadSpec, request_designs, run_load
-from balancing_ros.tools.ros_env import free_domain, isolated_env, start_script, stop
+from balancing_ros.service.model_service import ModelSettings, build_model
 
 POPULATION = 1000
 MODEL_CASES = (
@@ -201,10 +201,10 @@ def watch_results(node: object) -> dict[str, tuple[float, float]]:
 
 
 def full_runs(logs: Path, repeats: int) -> RunTimes:
-    from balancing_ros.launch import System, default_params_file
-    from balancing_ros.nodes.client import OptimizerClient
-    from balancing_ros.run_client import find_bag
-    from balancing_ros.runs import RunConfig, check_config, execute_run
+    from balancing_ros.cli.client import OptimizerClient
+    from balancing_ros.cli.launch import System, default_params_file
+    from balancing_ros.cli.run import find_bag
+    from balancing_ros.service.runs import RunConfig, check_config, execute_run
 
     config = RunConfig(**RUN_PARAMETERS)
     model = check_config(config, ModelSettings())

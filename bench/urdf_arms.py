@@ -82,7 +82,7 @@ def arms(step_deg: float) -> dict[str, dict[str, object]]:
 
 def puma_settings(step_deg: float) -> dict[str, object]:
     document = yaml.safe_load((ROOT / "config" / "urdf_puma560.yaml").read_text())
-    flat = dict(document["balancing_model"]["ros__parameters"]["urdf"])
+    flat = dict(document["/**"]["ros__parameters"]["urdf"])
     flat["file"] = str(ROOT / flat["file"])
     flat["step_deg"] = step_deg
     return settings_from_parameters(flat)

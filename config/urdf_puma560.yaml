@@ -3,8 +3,10 @@
 # positions behind joints 1 and 2, m) and x3, x4 (their masses, kg), in that order, and its
 # objectives f1..f4 equal the puma560 model's (variant exact) at the same step_deg. A relative
 # file path is taken from the working directory. A list setting left out takes its
-# default (an empty list in a params file has no type for ROS).
-balancing_model:
+# default (an empty list in a params file has no type for ROS). The urdf settings are given to
+# every node ("/**"): the model node serves the model, the optimiser's local evaluator builds it.
+#   balancing-run --launch --params-file config/urdf_puma560.yaml
+/**:
   ros__parameters:
     urdf:
       file: config/puma560_two_link.urdf

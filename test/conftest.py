@@ -16,8 +16,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
-
-from balancing_ros.tools.ros_env import isolated_env, reserve_domain
+from support.ros_env import isolated_env, reserve_domain
 
 BIN = Path(sys.executable).parent
 

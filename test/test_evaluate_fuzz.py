@@ -14,10 +14,10 @@ from conftest import call, wait_for_service
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from balancing_ros.model_service import ModelService, ModelSettings
+from balancing_ros.service.model_service import ModelService, ModelSettings
 
 MODEL_NAMES = st.sampled_from(
-    ["apr20", "puma560", "", "APR20", "puma", "apr20\x00", "../x"]
+    ["apr20", "puma560", "urdf", "", "APR20", "puma", "apr20\x00", "../x"]
 ) | st.text(max_size=12)
 CASES = st.integers(min_value=0, max_value=255)
 N_VARIABLES = st.sampled_from([0, 1, 4, 11, 12, 13]) | st.integers(min_value=0, max_value=2**32 - 1)
@@ -31,8 +31,10 @@ def check_reply(reply) -> None:
         assert reply.n_designs >= 1
         assert len(reply.objectives) == reply.n_designs * reply.n_objectives
         assert len(reply.violations) == reply.n_designs
-        assert all(v >= 0.0 or math.isnan(v) for v in reply.violations)
-        assert all(not math.isinf(v) or v > 0 for v in reply.objectives)
+        # a success carries numbers: no NaN or infinite objective, loads or violation
+        assert all(math.isfinite(v) for v in reply.objectives), list(reply.objectives)
+        assert all(math.isfinite(v) and v >= 0.0 for v in reply.violations)
+        assert np.all(np.isfinite(np.asarray(reply.loads, dtype=np.float64)))
     else:
         assert reply.message
         assert len(reply.objectives) == 0

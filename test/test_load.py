@@ -9,8 +9,7 @@ import time
 from collections.abc import Iterator
 
 from conftest import call, rclpy_context, spin_until, wait_for_service
-
-from balancing_ros.tools.load import LoadSpec, run_load
+from support.load import LoadSpec, run_load
 
 GENERATIONS = 100
 SLEEP = 0.2  # seconds the slow subscriber spends on each GenerationReport

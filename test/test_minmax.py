@@ -6,16 +6,16 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from support.toy import two_parabolas
 
-from balancing_ros.models.base import BalancingModel, Evaluation
 from balancing_ros.models.puma560_table1 import TABLE1
+from balancing_ros.optimizers import ideal_vector
 from balancing_ros.optimizers.minmax import (
     TABLE1_IDEAL,
     check_ideal,
     check_weights,
     criterion_values,
     ga_criterion,
-    ideal_vector,
     lp_deviation,
     relative_deviations,
     single_objective_deviation,
@@ -119,31 +119,7 @@ def test_bad_ideal_is_refused() -> None:
         check_ideal([1.0], 2)
 
 
-class TwoParabolas(BalancingModel):
-    """f1 = (x - 1)^2 + 1, f2 = (x + 1)^2 + 2 on [-3, 3]: ideal vector (1, 2)."""
-
-    name = "parabolas"
-    variable_names = ("x",)
-    units = ("-",)
-    objective_names = ("f1", "f2")
-    load_names = ()
-    lower_bounds = np.array([-3.0])
-    upper_bounds = np.array([3.0])
-
-    @property
-    def n_points(self) -> int:
-        return 0
-
-    def fixed_parameters(self) -> dict[str, float]:
-        return {}
-
-    def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
-        x = designs[:, 0]
-        f = np.column_stack([(x - 1) ** 2 + 1, (x + 1) ** 2 + 2])
-        return Evaluation(f, self.bounds_violation(designs))
-
-
 def test_ideal_vector_minimises_each_objective_alone() -> None:
-    f0, nfev = ideal_vector(TwoParabolas(), max_evaluations=1000, return_nfev=True)
+    f0, nfev = ideal_vector(two_parabolas(), max_evaluations=1000, return_nfev=True)
     assert f0 == pytest.approx([1.0, 2.0], abs=1e-8)
     assert nfev == 2000

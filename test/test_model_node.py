@@ -97,7 +97,10 @@ def test_evaluate_and_describe_match_the_core(model_node, name, case_id, setting
     np.testing.assert_array_equal(described.lower_bounds, model.lower_bounds)
     np.testing.assert_array_equal(described.upper_bounds, model.upper_bounds)
     assert described.n_points == model.n_points
-    assert dict(zip(described.fixed_parameter_names, described.fixed_parameter_values, strict=True))
+    described_fixed = zip(
+        described.fixed_parameter_names, described.fixed_parameter_values, strict=True
+    )
+    assert dict(described_fixed) == model.fixed_parameters()
 
 
 BAD_REQUESTS = {

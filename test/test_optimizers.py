@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from support.toy import constrained_sphere, two_objectives
 
-from balancing_ros.models.base import BalancingModel, Evaluation
+from balancing_ros.models.base import BalancingModel
 from balancing_ros.optimizers import (
     METHODS,
     REGISTRY,
@@ -16,74 +17,16 @@ from balancing_ros.optimizers import (
 )
 from balancing_ros.optimizers.feasibility import deb_best, deb_better, deb_order
 from balancing_ros.optimizers.nsga2 import pareto_front
-from balancing_ros.optimizers.problem import BudgetExhausted, Problem, Scalarisation
+from balancing_ros.optimizers.problem import BudgetExhausted, Problem
+from balancing_ros.optimizers.scalarisation import Scalarisation
 
 POPULATION = {"tlbo": 10, "ga": 10, "nsga2": 10, "minmax_ga": 10, "de": 10, "nm": 3, "cg": 3}
 EXACT_BUDGET = {"tlbo", "ga", "nsga2", "minmax_ga", "de", "nm"}
 
 
-class ConstrainedSphere(BalancingModel):
-    """f = |x|^2 on [-2, 2]^3 subject to x1 + x2 >= 1: optimum f = 0.5 at (0.5, 0.5, 0).
-
-    Counts every design it evaluates; ``always_infeasible`` adds a violation of 1 everywhere.
-    """
-
-    name = "constrained_sphere"
-    variable_names = ("x1", "x2", "x3")
-    units = ("-", "-", "-")
-    objective_names = ("f",)
-    load_names = ()
-    lower_bounds = np.full(3, -2.0)
-    upper_bounds = np.full(3, 2.0)
-
-    def __init__(self, always_infeasible: bool = False) -> None:
-        self.count = 0
-        self.always_infeasible = always_infeasible
-
-    @property
-    def n_points(self) -> int:
-        return 0
-
-    def fixed_parameters(self) -> dict[str, float]:
-        return {}
-
-    def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
-        self.count += len(designs)
-        violation = np.maximum(1.0 - designs[:, 0] - designs[:, 1], 0.0)
-        violation += self.bounds_violation(designs) + float(self.always_infeasible)
-        return Evaluation((designs**2).sum(axis=1, keepdims=True), violation)
-
-
-class TwoObjectives(BalancingModel):
-    """f1 = 1 + x1^2 + x2^2, f2 = 1 + (x1 - 2)^2 + x2^2 on [-1, 3] x [-1, 1].
-
-    The Pareto front is x2 = 0, 0 <= x1 <= 2.
-    """
-
-    name = "two_objectives"
-    variable_names = ("x1", "x2")
-    units = ("-", "-")
-    objective_names = ("f1", "f2")
-    load_names = ()
-    lower_bounds = np.array([-1.0, -1.0])
-    upper_bounds = np.array([3.0, 1.0])
-
-    @property
-    def n_points(self) -> int:
-        return 0
-
-    def fixed_parameters(self) -> dict[str, float]:
-        return {}
-
-    def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
-        x1, x2 = designs.T
-        f = np.column_stack([x1**2 + x2**2 + 1.0, (x1 - 2) ** 2 + x2**2 + 1.0])
-        return Evaluation(f, self.bounds_violation(designs))
-
-
 def run(method: str, model: BalancingModel | None = None, **kwargs: object) -> object:
     kwargs.setdefault("population_size", POPULATION.get(method, 10))
-    return minimize(model or ConstrainedSphere(), method, **kwargs)
+    return minimize(model or constrained_sphere(), method, **kwargs)
 
 
 def test_methods_are_registered_in_one_place() -> None:
@@ -93,7 +36,7 @@ def test_methods_are_registered_in_one_place() -> None:
 
 @pytest.mark.parametrize("method", METHODS)
 def test_odd_budget_is_never_exceeded_and_counted_exactly(method: str) -> None:
-    model = ConstrainedSphere()
+    model = constrained_sphere()
     result = run(method, model, seed=3, max_evaluations=301)
     assert result.nfev == model.count
     assert result.nfev <= 301
@@ -192,7 +135,7 @@ def test_tlbo_elitism_copies_the_generation_start_elite_over_the_worst() -> None
 
 
 def test_de_generation_is_one_batch_of_the_population() -> None:
-    model = ConstrainedSphere()
+    model = constrained_sphere()
     result = run("de", model, seed=0, generations=4)
     assert result.history.nfev.tolist() == [10, 20, 30, 40, 50]
     assert model.count == 50
@@ -213,7 +156,7 @@ def test_minmax_ga_sweep_makes_81_runs_within_the_budget() -> None:
 
 
 def test_no_feasible_design_means_no_success() -> None:
-    result = run("tlbo", ConstrainedSphere(always_infeasible=True), seed=0, generations=2)
+    result = run("tlbo", constrained_sphere(always_infeasible=True), seed=0, generations=2)
     assert not result.success
     assert result.violation >= 1.0
     assert "no feasible" in result.message
@@ -221,7 +164,7 @@ def test_no_feasible_design_means_no_success() -> None:
 
 def test_nsga2_on_two_objectives_returns_a_front_with_picks_and_hypervolume() -> None:
     result = minimize(
-        TwoObjectives(), "nsga2", seed=0, generations=30, population_size=20,
+        two_objectives(), "nsga2", seed=0, generations=30, population_size=20,
         weights=(0.5, 0.5), ideal=(1.0, 1.0), reference_point=(6.0, 6.0),
         pick_weights=[(1.0, 0.0), (0.5, 0.5), (0.0, 1.0)],
     )  # fmt: skip
@@ -265,8 +208,8 @@ def test_invalid_requests_raise_value_error(kwargs: dict, match: str) -> None:
     kwargs = {"method": "tlbo", **kwargs}
     method = kwargs.pop("method")
     with pytest.raises(ValueError, match=match):
-        validate_options(ConstrainedSphere(), method, **kwargs)
-    model = ConstrainedSphere()
+        validate_options(constrained_sphere(), method, **kwargs)
+    model = constrained_sphere()
     with pytest.raises(ValueError, match=match):
         minimize(model, method, **{"seed": 0, **kwargs})
     assert model.count == 0
@@ -278,7 +221,7 @@ def test_invalid_requests_raise_value_error(kwargs: dict, match: str) -> None:
         ({"weights": (0.5, 0.6)}, "sum to 1"),
         ({"weights": (0.5, 0.5, 0.0)}, "2 numbers"),
         ({"criterion": "sum"}, "unknown criterion"),
-        ({"ideal": "table1"}, "PUMA-560"),
+        ({"ideal": "table1"}, "published ideal of puma560"),
         ({"ideal": (1.0, -1.0)}, "> 0"),
         ({"method": "nsga2", "reference_point": (1.0,)}, "reference_point"),
     ],
@@ -287,21 +230,21 @@ def test_invalid_scalarisation_raises_value_error(kwargs: dict, match: str) -> N
     kwargs = {"method": "tlbo", **kwargs}
     method = kwargs.pop("method")
     with pytest.raises(ValueError, match=match):
-        validate_options(TwoObjectives(), method, **kwargs)
+        validate_options(two_objectives(), method, **kwargs)
 
 
 def test_validate_options_fills_the_defaults() -> None:
-    settings = validate_options(ConstrainedSphere(), "tlbo")
+    settings = validate_options(constrained_sphere(), "tlbo")
     assert (settings.population_size, settings.generations, settings.max_evaluations) == (
         50, 100, None,
     )  # fmt: skip
     assert settings.options["bounds"] == "clip"
-    assert validate_options(ConstrainedSphere(), "de").population_size == 45
-    assert validate_options(ConstrainedSphere(), "tlbo", max_evaluations=500).generations is None
+    assert validate_options(constrained_sphere(), "de").population_size == 45
+    assert validate_options(constrained_sphere(), "tlbo", max_evaluations=500).generations is None
 
 
 def test_problem_truncates_or_refuses_a_batch_beyond_the_budget() -> None:
-    problem = Problem(ConstrainedSphere(), Scalarisation(objective_index=0), max_evaluations=5)
+    problem = Problem(constrained_sphere(), Scalarisation(objective_index=0), max_evaluations=5)
     X = np.zeros((3, 3))
     assert len(problem.evaluate(X)) == 3
     with pytest.raises(BudgetExhausted):
@@ -314,7 +257,7 @@ def test_problem_truncates_or_refuses_a_batch_beyond_the_budget() -> None:
 
 
 def test_problem_marks_non_finite_results_infeasible_and_keeps_the_best() -> None:
-    problem = Problem(ConstrainedSphere(), lambda F: np.where(F[:, 0] > 3, np.nan, F[:, 0]))
+    problem = Problem(constrained_sphere(), lambda F: np.where(F[:, 0] > 3, np.nan, F[:, 0]))
     batch = problem.evaluate(np.array([[1.0, 1.0, 1.0], [2.0, 2.0, 2.0], [0.6, 0.6, 0.0]]))
     assert batch.fitness[1] == np.inf and batch.violation[1] == np.inf
     assert problem.best_fitness == pytest.approx(0.72)

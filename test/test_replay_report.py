@@ -182,7 +182,7 @@ def test_replay_refuses_unknown_topics_and_negative_rates(tmp_path, ros_env) -> 
 
 
 def test_report_prints_the_summary_and_writes_pngs(tmp_path, ros_env, capsys) -> None:
-    from balancing_ros.report import main
+    from balancing_ros.cli.report import main
 
     puma = write_bag(tmp_path, run_messages("puma-run", 15, "puma560"))
     apr = write_bag(tmp_path, run_messages("apr-run", 15, "apr20"))
@@ -216,7 +216,7 @@ def test_report_prints_the_summary_and_writes_pngs(tmp_path, ros_env, capsys) ->
 
 def test_report_summary_figures_and_incomplete_runs(tmp_path) -> None:
     from balancing_ros.bag import read_runs
-    from balancing_ros.report import convergence_figure, objectives_figure, summary
+    from balancing_ros.cli.report import convergence_figure, objectives_figure, summary
 
     sent = run_messages("open", 8, "puma560", with_result=False)
     (run,) = read_runs(write_bag(tmp_path, sent))
@@ -242,7 +242,7 @@ def test_report_summary_figures_and_incomplete_runs(tmp_path) -> None:
 
 @pytest.mark.parametrize("case", CASES)
 def test_report_refuses_bad_bags(case, bad_bags, capsys) -> None:
-    from balancing_ros.report import main
+    from balancing_ros.cli.report import main
 
     path, words = bad_bags["foreign topics" if case == "foreign" else case]
     assert main([str(path)]) == 2
@@ -251,7 +251,7 @@ def test_report_refuses_bad_bags(case, bad_bags, capsys) -> None:
 
 
 def test_report_output_folder_that_cannot_be_made(tmp_path, capsys) -> None:
-    from balancing_ros.report import main
+    from balancing_ros.cli.report import main
 
     bag = write_bag(tmp_path, run_messages("r", 3))
     blocker = tmp_path / "file"

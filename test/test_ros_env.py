@@ -6,7 +6,7 @@ import random
 import subprocess
 import sys
 
-from balancing_ros.tools.ros_env import domain_in_use, isolated_env, reserve_domain
+from support.ros_env import domain_in_use, isolated_env, reserve_domain
 
 
 def test_reservations_are_distinct_and_released() -> None:

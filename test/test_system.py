@@ -28,7 +28,7 @@ def run_and_wait(node, start_client, timeout: float = 60.0):
 
 
 def wait_for_bag(bags: Path, run_id: str, timeout: float = 20.0) -> Path:
-    from balancing_ros.run_client import find_bag
+    from balancing_ros.cli.run import find_bag
 
     bag = find_bag(bags, run_id, timeout)
     assert bag is not None, f"no bag for {run_id} in {sorted(p.name for p in bags.iterdir())}"

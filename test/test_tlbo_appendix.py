@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from support.toy import ToyModel, appendix_sphere
 
-from balancing_ros.models.base import BalancingModel, Evaluation
 from balancing_ros.optimizers import minimize
-from balancing_ros.optimizers.problem import Problem, Scalarisation
+from balancing_ros.optimizers.problem import Problem
+from balancing_ros.optimizers.scalarisation import Scalarisation
 from balancing_ros.optimizers.tlbo import (
     TLBORandom,
     accept,
@@ -36,32 +37,6 @@ TABLE_A5 = [("-16.13", "27.86", "1036"), ("-5.684", "28.26", "830.9"),
 PRINTED_MEAN = ("-8.2", "-1")
 # Interactions 1&2, 2&4, 3&5, 4&1, 5&3 (0-based partners of learners 1..5).
 PARTNERS = np.array([1, 3, 4, 0, 2])
-
-
-class Sphere(BalancingModel):
-    """The Appendix's sphere f = x1^2 + x2^2 on [-100, 100]^2; records every evaluated batch."""
-
-    name = "sphere"
-    variable_names = ("x1", "x2")
-    units = ("-", "-")
-    objective_names = ("f",)
-    load_names = ()
-    lower_bounds = np.array([-100.0, -100.0])
-    upper_bounds = np.array([100.0, 100.0])
-
-    def __init__(self) -> None:
-        self.batches: list[np.ndarray] = []
-
-    @property
-    def n_points(self) -> int:
-        return 0
-
-    def fixed_parameters(self) -> dict[str, float]:
-        return {}
-
-    def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
-        self.batches.append(designs.copy())
-        return Evaluation((designs**2).sum(axis=1, keepdims=True), self.bounds_violation(designs))
 
 
 class AppendixRandom(TLBORandom):
@@ -102,8 +77,8 @@ def with_f(X: np.ndarray) -> np.ndarray:
     return np.column_stack([X, (X**2).sum(axis=1)])
 
 
-def run_appendix(bounds: str) -> tuple[Sphere, object]:
-    model = Sphere()
+def run_appendix(bounds: str) -> tuple[ToyModel, object]:
+    model = appendix_sphere()
     A1, _ = table(TABLE_A1)
     result = minimize(
         model,
@@ -141,7 +116,7 @@ def test_one_iteration_replays_tables_a2_a4_a5() -> None:
 
 
 def test_teacher_phase_gives_table_a3_and_learner_phase_is_synchronous() -> None:
-    model = Sphere()
+    model = appendix_sphere()
     problem = Problem(model, Scalarisation(objective_index=0))
     A1, _ = table(TABLE_A1)
     start = problem.evaluate(A1)

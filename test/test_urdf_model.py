@@ -34,7 +34,7 @@ def example_robot_urdf(name: str) -> str:
 def puma_settings(step_deg: float) -> dict[str, object]:
     """The urdf model's settings from config/urdf_puma560.yaml, with its file path resolved."""
     document = yaml.safe_load((ROOT / "config" / "urdf_puma560.yaml").read_text())
-    flat = dict(document["balancing_model"]["ros__parameters"]["urdf"])
+    flat = dict(document["/**"]["ros__parameters"]["urdf"])
     flat["file"] = str(ROOT / flat["file"])
     flat["step_deg"] = step_deg
     return settings_from_parameters(flat)

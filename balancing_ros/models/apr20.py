@@ -33,6 +33,7 @@ from balancing_ros.models.base import (
     check_parameters,
     parameters_as_dict,
 )
+from balancing_ros.models.spec import ModelSpec, Setting, Values
 
 #: (d [m], m7 [kg]) of the paper's three cases. The text of section 3 prints d = 0.122236 for
 #: case 3 once and 0.12236 in section 4; 0.12236 is used (issue 3).
@@ -256,6 +257,7 @@ def _as_designs(designs: object) -> np.ndarray:
 
 def _gravity_coefficients(P: APR20Params) -> tuple[float, float, float, float]:
     """K5, K7, H of the force equations and G8 (N)."""
+    assert P.m7 is not None and P.d is not None  # resolved from the case
     G5, G6, G7, G8 = (m * P.g for m in (P.m5, P.m6, P.m7, P.m8))
     K5 = G5 * P.p / P.a + G6 + P.l5 * G7 / P.a + P.l5 * G8 * P.c / (P.a * P.l8)
     K7 = G6 * P.q / P.l6 + G7 * P.d / P.b
@@ -425,6 +427,7 @@ def potential_energy(
     a1 = e2 * np.cos(chi) + ly2
     a2 = e2 * np.sin(chi) + lx2
     delta2 = l02 - (np.sqrt((e2 + ly2) ** 2 + lx2**2) + P.tm2 - np.sqrt(a1 * a1 + a2 * a2))
+    assert P.m7 is not None and P.d is not None  # resolved from the case
     G5, G6, G7, G8 = (m * P.g for m in (P.m5, P.m6, P.m7, P.m8))
     gravity = (G5 * P.p + G6 * P.a + G7 * P.l5 + G8 * (P.a + P.c)) * np.sin(f1) + (
         G6 * P.q + G7 * P.d + G8 * P.l6
@@ -450,6 +453,7 @@ def zero_free_length_design(
     Table 1 bounds and keep 0 <= delta_i <= tm_i over the paper's workspace.
     """
     P = resolve_params(params, case)
+    assert P.m7 is not None and P.d is not None  # resolved from the case
     G5, G6, G7, G8 = (m * P.g for m in (P.m5, P.m6, P.m7, P.m8))
     A1 = G5 * P.p + G6 * P.a + G7 * P.l5 + G8 * (P.a + P.c)
     A2 = G6 * P.q + G7 * P.d + G8 * P.l6
@@ -597,11 +601,51 @@ def _bounds_violation_t(XT: np.ndarray, lower: np.ndarray, upper: np.ndarray) ->
     return below.sum(axis=0)
 
 
+def _build(case: int, values: Values) -> APR20Model:
+    grid = values["grid"]
+    if isinstance(grid, bool) or not isinstance(grid, int) or grid == 1 or grid < 0:
+        raise ModelInputError(f"apr20.grid must be 0 (the 4 corners) or at least 2, got {grid!r}")
+    return APR20Model(
+        case=case,
+        grid=grid or None,
+        constraints=values["constraints"],
+        params=SPEC.fixed_parameters(values),
+    )
+
+
+SPEC = ModelSpec(
+    name="apr20",
+    summary="APR 20 spring balancing (first seed): fav over the workspace, one objective",
+    construct=APR20Model,
+    build=_build,
+    cases=tuple(CASES),
+    settings=(
+        Setting(
+            "grid",
+            "integer",
+            0,
+            "APR 20 workspace points: 0 for the paper's 4 corners, n >= 2 for an n x n grid",
+            low=0,
+            high=201,
+        ),
+        Setting(
+            "constraints",
+            "string",
+            "deflection",
+            "APR 20 constraint set: 'deflection' (spring deflection limits) or 'none'",
+        ),
+    ),
+    params_type=APR20Params,
+)
+"""The registry's entry: settings ``apr20.grid``, ``apr20.constraints``, ``apr20.params.*``."""
+
+
 __all__ = [
     "CASES",
     "CONSTRAINT_SETS",
     "LOWER_BOUNDS",
     "PUBLISHED_DESIGNS",
+    "SPEC",
     "UNITS",
     "UPPER_BOUNDS",
     "VARIABLE_NAMES",

@@ -6,6 +6,7 @@ import dataclasses
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -110,7 +111,7 @@ class BalancingModel(ABC):
 
 
 def check_parameters(
-    params: object,
+    params: Any,
     *,
     non_negative: tuple[str, ...] = (),
     positive: tuple[str, ...] = (),
@@ -137,6 +138,6 @@ def check_parameters(
             raise ModelInputError(f"{kind}.{name} must be > 0, got {getattr(params, name)}")
 
 
-def parameters_as_dict(params: object) -> dict[str, float]:
+def parameters_as_dict(params: Any) -> dict[str, float]:
     """Flatten a frozen dataclass of scalar parameters to name -> float."""
     return {f.name: float(getattr(params, f.name)) for f in dataclasses.fields(params)}

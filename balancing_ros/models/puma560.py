@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from balancing_ros.models import puma560_table1
 from balancing_ros.models.base import (
     BalancingModel,
     Evaluation,
@@ -44,10 +45,10 @@ from balancing_ros.models.base import (
     check_parameters,
     parameters_as_dict,
 )
+from balancing_ros.models.spec import ModelSpec, Setting, Values
 
 PROFILES = ("trapezoidal", "trapezoidal_phases")
 VARIANTS = ("exact", "koski1990")
-QUANTITY_NAMES = ("I1", "S1", "M1", "I2", "S2", "M2", "S2v")
 WORLD_LOAD_NAMES = ("tau1", "tau2", "F1x", "F1y", "F2x", "F2y")
 _CHUNK_BYTES = 100e6  # per population chunk, keeps temporaries near 130 MB
 _POINTS_PER_CHUNK = 50_000
@@ -408,3 +409,55 @@ class PUMA560Model(BalancingModel):
         )
         loads = self._loads(q) if return_loads else None
         return Evaluation(objectives, self.bounds_violation(designs), loads)
+
+
+def _build(case: int, values: Values) -> PUMA560Model:
+    return PUMA560Model(
+        step_deg=values["step_deg"],
+        variant=values["variant"],
+        params=SPEC.fixed_parameters(values),
+    )
+
+
+def _default_ideal(model: BalancingModel) -> str:
+    """Table 1's f0 for the paper's arm (its fixed parameters), else the model's own.
+
+    Table 1's f0 is free and reproduces the paper's criterion, but it is the ideal of the
+    authors' model: on the exact physics f2 goes below the printed f0_2 = 29.59 N m (the GA's
+    f2-optimal design gives 25.7 N m), and since eqs. (12)-(14) take |f0_i - f_i|, designs beating
+    f0_i are penalised. Pass ideal="model" when a weight vector favours f2 that strongly.
+    """
+    paper = parameters_as_dict(PUMA560Params())
+    return "table1" if model.fixed_parameters() == paper else "model"
+
+
+SPEC = ModelSpec(
+    name="puma560",
+    summary="PUMA-560 counterweights (second seed): max torques and joint forces, 4 objectives",
+    construct=PUMA560Model,
+    build=_build,
+    cases=(0,),
+    settings=(
+        Setting(
+            "step_deg",
+            "double",
+            20.0,
+            "PUMA-560 joint-angle grid step in degrees (20 as in the paper's GA)",
+            low=0.25,
+            high=60.0,
+        ),
+        Setting(
+            "variant",
+            "string",
+            "exact",
+            "PUMA-560 dynamics: 'exact' or 'koski1990' (literature reproduction)",
+        ),
+    ),
+    params_type=PUMA560Params,
+    # above every value in Table 1: N m, N m, N, N
+    reference_point=(250.0, 50.0, 1000.0, 500.0),
+    published_ideals={"table1": tuple(float(v) for v in puma560_table1.TABLE1_IDEAL)},
+    default_ideal=_default_ideal,
+    front_weights={"table1": puma560_table1.weight_vectors()},
+)
+"""The registry's entry: ``puma560.step_deg``, ``puma560.variant``, ``puma560.params.*``."""

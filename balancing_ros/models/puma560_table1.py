@@ -129,3 +129,17 @@ def ideal_vector() -> np.ndarray:
     """Best printed value of each objective over the single-objective rows, shape (4,)."""
     f = printed_objectives(tuple(row for row in TABLE1 if row.is_single_objective))
     return f.min(axis=0)
+
+
+def weight_vectors(rows: tuple[Table1Row, ...] = TABLE1) -> np.ndarray:
+    """The distinct weight vectors of the rows in printed order, shape (15, 4) for Table 1."""
+    weights: list[tuple[float, ...]] = []
+    for row in rows:
+        if row.weights not in weights:
+            weights.append(row.weights)
+    return np.array(weights, dtype=np.float64)
+
+
+#: Table 1's ideal vector f0 = (92.03, 29.59, 374.80, 195.19): N m, N m, N, N.
+TABLE1_IDEAL = ideal_vector()
+TABLE1_IDEAL.flags.writeable = False

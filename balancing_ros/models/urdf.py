@@ -46,6 +46,8 @@ from balancing_ros.models.puma560 import PROFILES, _grid_support, joint_grid
 from balancing_ros.models.urdf_inputs import (
     Counterweight,
     UrdfInputError,
+    _pair,
+    _triple,
     number,
     positive_number,
     read_urdf,
@@ -261,10 +263,10 @@ class UrdfModel(BalancingModel):
             out.append(
                 Counterweight(
                     w.link,
-                    tuple(origin),
-                    tuple(direction / length),
-                    tuple(map(float, w.position_bounds)),
-                    tuple(map(float, w.mass_bounds)),
+                    _triple(origin),
+                    _triple(direction / length),
+                    _pair(w.position_bounds),
+                    _pair(w.mass_bounds),
                     name,
                 )
             )

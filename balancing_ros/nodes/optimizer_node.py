@@ -26,25 +26,28 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from balancing_ros.model_service import ModelSettings
 from balancing_ros.models import BalancingModel, ModelInputError
+from balancing_ros.models.spec import Setting
 from balancing_ros.nodes.conversions import float_array
-from balancing_ros.nodes.model_parameters import (
+from balancing_ros.nodes.parameters import (
+    Pending,
     declare_model_parameters,
-    descriptor,
-    float_range,
-    integer_range,
+    declare_settings,
     model_settings,
+    values_of,
 )
 from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS
 from balancing_ros.nodes.remote_model import RemoteEvaluationError, RemoteModel
 from balancing_ros.nodes.runner import StartupError, run_node
 from balancing_ros.optimizers import GenerationInfo
-from balancing_ros.runs import (
+from balancing_ros.service.model_service import ModelSettings
+from balancing_ros.service.runs import (
+    RUN_PARAMETERS,
     STATUS_FAILED,
     RunConfig,
     RunOutcome,
     check_config,
+    config_from_values,
     execute_run,
     new_run_id,
     resolve_seed,
@@ -52,6 +55,53 @@ from balancing_ros.runs import (
 
 NODE_NAME = "balancing_optimizer"
 EVALUATORS = ("local", "remote")
+
+NODE_SETTINGS = (
+    Setting(
+        "evaluator",
+        "string",
+        "local",
+        "'local': evaluate in this process; 'remote': on the model_nodes",
+    ),
+    Setting(
+        "model_nodes",
+        "string_array",
+        ["/balancing_model"],
+        "model nodes for remote evaluation; each population is split across them",
+    ),
+    Setting(
+        "remote_timeout", "double", 10.0, "seconds to wait for a model node's reply", 0.01, 3600.0
+    ),
+    Setting(
+        "publish_every",
+        "integer",
+        1,
+        "publish every Nth generation report (the last is always published)",
+        1,
+        10**6,
+    ),
+    Setting(
+        "min_subscribers",
+        "integer",
+        0,
+        "before a run starts, wait until ~/generation and ~/result each have this many matched "
+        "subscriptions (e.g. a recorder), up to subscriber_timeout seconds",
+        0,
+        1000,
+    ),
+    Setting("subscriber_timeout", "double", 10.0, "seconds to wait for min_subscribers", 0.0,
+            3600.0),
+)  # fmt: skip
+"""The optimiser node's own parameters besides RUN_PARAMETERS and the model settings."""
+
+
+@dataclass(frozen=True)
+class Evaluator:
+    """Where a run's designs are evaluated: "local", or "remote" on the model nodes."""
+
+    kind: str
+    model_nodes: list[str]
+    timeout: float
 
 
 @dataclass
@@ -62,94 +112,29 @@ class ActiveRun:
     cancel: threading.Event = field(default_factory=threading.Event)
 
 
+@dataclass(frozen=True)
+class AcceptedRun:
+    """A run as it was accepted: config, slot, seed, the checked model, evaluator, reporting."""
+
+    config: RunConfig
+    active: ActiveRun
+    seed: int
+    model: BalancingModel
+    evaluator: Evaluator
+    publish_every: int
+
+
 class OptimizerNode(Node):
     """Runs one optimisation at a time and publishes per-generation reports and results."""
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        defaults = RunConfig()
-        self.declare_parameter("model", defaults.model, descriptor("'apr20' or 'puma560'"))
-        self.declare_parameter(
-            "case_id", defaults.case_id, descriptor("APR 20 case 1-3", **integer_range(1, 3))
-        )
-        self.declare_parameter(
-            "algorithm", defaults.algorithm, descriptor("optimiser: one of optimizers.METHODS")
-        )
-        self.declare_parameter(
-            "population_size",
-            defaults.population_size,
-            descriptor(
-                "designs per generation (0: the algorithm's default)", **integer_range(0, 10**6)
-            ),
-        )
-        self.declare_parameter(
-            "generations",
-            defaults.generations,
-            descriptor("generations (0: until max_evaluations)", **integer_range(0, 10**7)),
-        )
-        self.declare_parameter(
-            "max_evaluations",
-            defaults.max_evaluations,
-            descriptor(
-                "evaluation budget (0: no limit beyond generations)", **integer_range(0, 10**10)
-            ),
-        )
-        self.declare_parameter(
-            "seed", defaults.seed, descriptor("random seed; negative draws one (reported)")
-        )
-        self.declare_parameter(
-            "weights",
-            list(defaults.weights),
-            descriptor("PUMA-560 min-max weights of f1..f4, non-negative, summing to 1"),
-        )
-        self.declare_parameter(
-            "criterion",
-            defaults.criterion,
-            descriptor(
-                "PUMA-560 fitness: 'weighted_sum' (Table 1 as printed) or 'minmax' (eq. 12)"
-            ),
-        )
-        self.declare_parameter(
-            "evaluator",
-            "local",
-            descriptor("'local': evaluate in this process; 'remote': on the model_nodes"),
-        )
-        self.declare_parameter(
-            "model_nodes",
-            ["/balancing_model"],
-            descriptor("model nodes for remote evaluation; each population is split across them"),
-        )
-        self.declare_parameter(
-            "remote_timeout",
-            10.0,
-            descriptor("seconds to wait for a model node's reply", **float_range(0.01, 3600.0)),
-        )
-        self.declare_parameter(
-            "publish_every",
-            1,
-            descriptor(
-                "publish every Nth generation report (the last is always published)",
-                **integer_range(1, 10**6),
-            ),
-        )
-        self.declare_parameter(
-            "min_subscribers",
-            0,
-            descriptor(
-                "before a run starts, wait until ~/generation and ~/result each have this many "
-                "matched subscriptions (e.g. a recorder), up to subscriber_timeout seconds",
-                **integer_range(0, 1000),
-            ),
-        )
-        self.declare_parameter(
-            "subscriber_timeout",
-            10.0,
-            descriptor("seconds to wait for min_subscribers", **float_range(0.0, 3600.0)),
-        )
+        declare_settings(self, RUN_PARAMETERS)
+        declare_settings(self, NODE_SETTINGS)
         declare_model_parameters(self)
         try:
             self._check(self._config_from({}), model_settings(self), self._evaluator_from({}))
-        except (ValueError, ModelInputError) as exc:
+        except (ValueError, TypeError, ModelInputError) as exc:
             raise StartupError(f"invalid optimiser parameters: {exc}") from None
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -177,38 +162,25 @@ class OptimizerNode(Node):
 
     # Configuration -------------------------------------------------------------------------
 
-    def _value(self, name: str, pending: dict[str, Parameter]) -> object:
-        return (pending.get(name) or self.get_parameter(name)).value
+    def _config_from(self, pending: Pending) -> RunConfig:
+        return config_from_values(values_of(self, RUN_PARAMETERS, "", pending))
 
-    def _config_from(self, pending: dict[str, Parameter]) -> RunConfig:
-        value = lambda name: self._value(name, pending)  # noqa: E731
-        return RunConfig(
-            model=str(value("model")),
-            case_id=int(value("case_id")),
-            algorithm=str(value("algorithm")),
-            population_size=int(value("population_size")),
-            generations=int(value("generations")),
-            max_evaluations=int(value("max_evaluations")),
-            seed=int(value("seed")),
-            weights=tuple(float(w) for w in value("weights")),
-            criterion=str(value("criterion")),
-        )
-
-    def _evaluator_from(self, pending: dict[str, Parameter]) -> tuple[str, list[str], float]:
-        return (
-            str(self._value("evaluator", pending)),
-            [str(n) for n in self._value("model_nodes", pending)],
-            float(self._value("remote_timeout", pending)),
+    def _evaluator_from(self, pending: Pending) -> Evaluator:
+        values = values_of(self, NODE_SETTINGS[:3], "", pending)
+        return Evaluator(
+            str(values["evaluator"]),
+            [str(n) for n in values["model_nodes"]],  # type: ignore[attr-defined]
+            float(values["remote_timeout"]),  # type: ignore[arg-type]
         )
 
     @staticmethod
-    def _check(
-        config: RunConfig, settings: ModelSettings, evaluator: tuple[str, list[str], float]
-    ) -> BalancingModel:
-        kind, model_nodes, _ = evaluator
-        if kind not in EVALUATORS:
-            raise ValueError(f"evaluator must be one of {', '.join(EVALUATORS)}, got {kind!r}")
-        if kind == "remote" and not model_nodes:
+    def _check(config: RunConfig, settings: ModelSettings, evaluator: Evaluator) -> BalancingModel:
+        """The run's model, built and checked once; raises ValueError or ModelInputError."""
+        if evaluator.kind not in EVALUATORS:
+            raise ValueError(
+                f"evaluator must be one of {', '.join(EVALUATORS)}, got {evaluator.kind!r}"
+            )
+        if evaluator.kind == "remote" and not evaluator.model_nodes:
             raise ValueError("evaluator 'remote' needs at least one name in model_nodes")
         return check_config(config, settings)
 
@@ -255,24 +227,24 @@ class OptimizerNode(Node):
         with self._lock:
             self._active = None
 
-    def _run(
-        self,
-        config: RunConfig,
-        active: ActiveRun,
-        seed: int,
-        feedback: object | None = None,
-    ) -> RunResult:
-        """Execute a reserved run, publishing reports; publish and return its RunResult."""
+    def _run(self, run: AcceptedRun, feedback: object | None = None) -> RunResult:
+        """Execute a reserved run, publishing reports; publish and return its RunResult.
+
+        Everything the run uses was fixed when it was accepted (``AcceptedRun``).
+        """
+        config, active, seed, every = run.config, run.active, run.seed, run.publish_every
         self._wait_for_subscribers()
-        kind, model_nodes, timeout = self._evaluator_from({})
         remote: RemoteModel | None = None
         last: list[GenerationReport] = []
-        every = int(self.get_parameter("publish_every").value)
+        model = run.model
         try:
-            model = check_config(config, model_settings(self))
-            if kind == "remote":
+            if run.evaluator.kind == "remote":
                 remote = RemoteModel(
-                    self, model_nodes, config.model, config.effective_case, timeout
+                    self,
+                    run.evaluator.model_nodes,
+                    config.model,
+                    config.effective_case,
+                    run.evaluator.timeout,
                 )
                 model = remote
 
@@ -359,20 +331,28 @@ class OptimizerNode(Node):
 
     # Services and action ---------------------------------------------------------------------
 
-    def _on_start(self, _: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+    def _accept(self, config: RunConfig) -> AcceptedRun | str:
+        """Check a run once and fix what it uses; return it, or why it cannot start."""
+        evaluator = self._evaluator_from({})
         try:
-            config = self._config_from({})
-            self._check(config, model_settings(self), self._evaluator_from({}))
-        except (ValueError, ModelInputError) as exc:
-            response.success, response.message = False, f"invalid configuration: {exc}"
-            return response
+            model = self._check(config, model_settings(self), evaluator)
+        except (ValueError, TypeError, ModelInputError) as exc:
+            return f"invalid configuration: {exc}"
         reserved = self._reserve(config)
         if isinstance(reserved, str):
-            response.success, response.message = False, reserved
-            return response
+            return reserved
         active, seed = reserved
+        every = int(self.get_parameter("publish_every").value)
+        return AcceptedRun(config, active, seed, model, evaluator, every)
+
+    def _on_start(self, _: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        run = self._accept(self._config_from({}))
+        if isinstance(run, str):
+            response.success, response.message = False, run
+            return response
+        active = run.active
         self._worker = threading.Thread(
-            target=self._run, args=(config, active, seed), name=f"run-{active.run_id}", daemon=True
+            target=self._run, args=(run,), name=f"run-{active.run_id}", daemon=True
         )
         self._worker.start()
         response.success, response.message = True, active.run_id
@@ -393,7 +373,7 @@ class OptimizerNode(Node):
             self._check(
                 self._config_from_goal(goal), model_settings(self), self._evaluator_from({})
             )
-        except (ValueError, ModelInputError) as exc:
+        except (ValueError, TypeError, ModelInputError) as exc:
             self.get_logger().warning(f"rejected goal: invalid configuration: {exc}")
             return GoalResponse.REJECT
         with self._lock:
@@ -409,19 +389,18 @@ class OptimizerNode(Node):
         return CancelResponse.ACCEPT
 
     def _execute_goal(self, goal_handle: ServerGoalHandle) -> Optimize.Result:
-        config = self._config_from_goal(goal_handle.request)
-        reserved = self._reserve(config)
-        if isinstance(reserved, str):
+        run = self._accept(self._config_from_goal(goal_handle.request))
+        if isinstance(run, str):
             goal_handle.abort()
-            return Optimize.Result(result=RunResult(status=STATUS_FAILED, message=reserved))
-        active, seed = reserved
+            return Optimize.Result(result=RunResult(status=STATUS_FAILED, message=run))
+        active = run.active
 
         def feedback(report: GenerationReport) -> None:
             if goal_handle.is_cancel_requested:
                 active.cancel.set()
             goal_handle.publish_feedback(Optimize.Feedback(report=report))
 
-        result = self._run(config, active, seed, feedback)
+        result = self._run(run, feedback)
         if result.status == RunResult.STATUS_SUCCEEDED:
             goal_handle.succeed()
         elif result.status == RunResult.STATUS_CANCELLED and goal_handle.is_cancel_requested:

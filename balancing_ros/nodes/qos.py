@@ -1,4 +1,4 @@
-"""QoS profiles and message types of the optimiser's topics, for publishers, recorder and replay.
+"""QoS profiles, topic names and message types of the nodes: every node and client takes them here.
 
 ``~/generation`` carries one GenerationReport per generation (reliable, keep-last 50, volatile);
 ``~/result`` carries one RunResult per run (reliable, transient-local, depth 1, so a late
@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 from balancing_interfaces.msg import GenerationReport, RunResult
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from balancing_ros.bag.types import GENERATION_TYPE, RESULT_TYPE
 
 GENERATION_TOPIC = "/balancing_optimizer/generation"
 RESULT_TOPIC = "/balancing_optimizer/result"
@@ -39,14 +41,24 @@ class TopicKind:
     qos: QoSProfile
 
 
-GENERATION = TopicKind(
-    "generation", GenerationReport, "balancing_interfaces/msg/GenerationReport", GENERATION_QOS
-)
-RESULT = TopicKind("result", RunResult, "balancing_interfaces/msg/RunResult", RESULT_QOS)
+GENERATION = TopicKind("generation", GenerationReport, GENERATION_TYPE, GENERATION_QOS)
+RESULT = TopicKind("result", RunResult, RESULT_TYPE, RESULT_QOS)
 KINDS = (GENERATION, RESULT)
 
-# Topic name -> message type of the optimiser node under its default name.
-TOPIC_TYPES: dict[str, type] = {GENERATION_TOPIC: GenerationReport, RESULT_TOPIC: RunResult}
+# Requests queued while one is evaluated, replies kept per client: the default service depth
+# (10) drops requests when many clients send at once, and a service's replies reach all its
+# clients, so other clients' replies can push one's own out under load.
+SERVICE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
+)
+
+# A robot description as robot_state_publisher offers it on /robot_description.
+DESCRIPTION_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 
 
 def kind_of_topic(topic: str) -> TopicKind | None:

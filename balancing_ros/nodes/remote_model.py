@@ -16,16 +16,10 @@ from balancing_interfaces.srv import DescribeModel, EvaluateDesigns
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.client import Client
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from balancing_ros.models.base import BalancingModel, Evaluation
 from balancing_ros.nodes.conversions import float_array, to_numpy
-
-# A service's replies reach all its clients, each keeping its own: with the default depth (10)
-# other clients' replies can push this one's out under load.
-CLIENT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
-)
+from balancing_ros.nodes.qos import SERVICE_QOS
 
 
 class RemoteEvaluationError(RuntimeError):
@@ -68,10 +62,10 @@ class RemoteModel(BalancingModel):
         for name in model_nodes:
             base = name.rstrip("/")
             self._clients[name] = node.create_client(
-                EvaluateDesigns, f"{base}/evaluate", callback_group=group, qos_profile=CLIENT_QOS
+                EvaluateDesigns, f"{base}/evaluate", callback_group=group, qos_profile=SERVICE_QOS
             )
             self._describers[name] = node.create_client(
-                DescribeModel, f"{base}/describe", callback_group=group, qos_profile=CLIENT_QOS
+                DescribeModel, f"{base}/describe", callback_group=group, qos_profile=SERVICE_QOS
             )
         self._live = list(model_nodes)
         self._describe()

@@ -6,8 +6,12 @@
 
 from __future__ import annotations
 
-from balancing_ros.optimizers.api import minimize, minimize_objective, validate_options
-from balancing_ros.optimizers.minmax import ideal_vector
+from balancing_ros.optimizers.api import (
+    ideal_vector,
+    minimize,
+    minimize_objective,
+    validate_options,
+)
 from balancing_ros.optimizers.registry import REGISTRY
 from balancing_ros.optimizers.result import (
     GenerationInfo,

@@ -2,21 +2,27 @@
 
 from __future__ import annotations
 
+import weakref
 from typing import Any
 
+import numpy as np
+
 from balancing_ros.models.base import BalancingModel
-from balancing_ros.optimizers.problem import (
-    Problem,
-    Scalarisation,
-    check_scalarisation,
-    resolve_ideal,
-)
+from balancing_ros.optimizers.problem import Problem
 from balancing_ros.optimizers.progress import Callback, Progress
 from balancing_ros.optimizers.registry import REGISTRY
 from balancing_ros.optimizers.result import OptimizeResult
+from balancing_ros.optimizers.scalarisation import (
+    MODEL_IDEAL,
+    Scalarisation,
+    check_scalarisation,
+    named_ideal,
+)
 from balancing_ros.optimizers.settings import RunSettings, as_int
 
 SCALARISATION_OPTIONS = ("weights", "criterion", "ideal")
+
+_IDEAL_CACHE: weakref.WeakKeyDictionary[BalancingModel, np.ndarray] = weakref.WeakKeyDictionary()
 
 
 def validate_options(
@@ -111,10 +117,11 @@ def minimize(
 ) -> OptimizeResult:
     """Minimise a model's fitness with a registered method (``METHODS``).
 
-    Fitness: the objective of a one-objective model (APR 20: fav in N); for several objectives
-    (PUMA-560) the criterion of options ``weights`` (k values >= 0 summing to 1, default equal),
-    ``criterion`` ("weighted_sum", eq. 13 as printed, default; "minmax", eq. 12) and ``ideal``
-    ("model" default, "table1", or k numbers; see ``problem.check_scalarisation``).
+    Fitness: the objective of a one-objective model; for several objectives the criterion of
+    options ``weights`` (k values >= 0 summing to 1, default equal), ``criterion``
+    ("weighted_sum", eq. 13 as printed, default; "minmax", eq. 12) and ``ideal`` (default: the
+    model's registry entry's choice, its own or a published one such as "table1"; or k numbers;
+    see ``scalarisation.check_scalarisation``).
     The budget is ``generations`` and/or ``max_evaluations`` (whichever ends first; neither: the
     method's default generations); ``callback(GenerationInfo)`` runs after every generation and
     stops the run by returning True. The same seed gives the same result bit for bit.
@@ -179,3 +186,44 @@ def _run(
     result = REGISTRY[settings.method].run(problem, settings, progress)
     result.update(extra)
     return result
+
+
+def ideal_vector(
+    model: BalancingModel,
+    *,
+    method: str = "tlbo",
+    seed: int = 0,
+    max_evaluations: int | None = 4000,
+    return_nfev: bool = False,
+    **options: Any,
+) -> np.ndarray | tuple[np.ndarray, int]:
+    """Ideal vector f0 of eq. (11) on a model: each objective minimised alone, shape (k,).
+
+    Runs ``method`` once per objective through ``minimize_objective`` with the given seed and
+    budget per objective (k x max_evaluations evaluations) and returns the best value of each
+    objective found (with the evaluations used if ``return_nfev``).
+    """
+    runs = [
+        minimize_objective(model, i, method, seed=seed, max_evaluations=max_evaluations, **options)
+        for i in range(model.n_objectives)
+    ]
+    values = np.array([run.objectives[i] for i, run in enumerate(runs)], dtype=np.float64)
+    if return_nfev:
+        return values, sum(run.nfev for run in runs)
+    return values
+
+
+def resolve_ideal(model: BalancingModel, ideal: str | np.ndarray) -> tuple[np.ndarray, int]:
+    """The ideal vector for ``ideal`` ("model", a published name or numbers) and its cost.
+
+    The cost (evaluations) is non-zero only the first time "model" is resolved for a model object.
+    """
+    if isinstance(ideal, np.ndarray):
+        return ideal, 0
+    if ideal != MODEL_IDEAL:
+        return named_ideal(ideal), 0
+    if model in _IDEAL_CACHE:
+        return _IDEAL_CACHE[model].copy(), 0
+    values, cost = ideal_vector(model, return_nfev=True)
+    _IDEAL_CACHE[model] = values
+    return values.copy(), cost

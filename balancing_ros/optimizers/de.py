@@ -188,7 +188,6 @@ def check_options(
 
 SPEC = MethodSpec(
     run=run,
-    summary="differential evolution (scipy, vectorised, scipy's constraint handling)",
     options={
         "strategy": "best1bin",
         "mutation": (0.5, 1.0),

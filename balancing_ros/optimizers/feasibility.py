@@ -8,13 +8,14 @@ infeasible ones compare by violation (lower wins).
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
 def deb_better(
-    fitness_a: np.ndarray,
-    violation_a: np.ndarray,
-    fitness_b: np.ndarray,
-    violation_b: np.ndarray,
+    fitness_a: ArrayLike,
+    violation_a: ArrayLike,
+    fitness_b: ArrayLike,
+    violation_b: ArrayLike,
 ) -> np.ndarray:
     """Elementwise: is a strictly better than b under Deb's rules? Arrays broadcast, bool out."""
     feasible_a = np.asarray(violation_a) <= 0.0

@@ -314,7 +314,6 @@ def check_options(
 
 SPEC = MethodSpec(
     run=run,
-    summary="TLBO, then least-squares polishes of the loads (or Nelder-Mead) with restarts",
     options={
         "global_fraction": 0.3,
         "polish": "auto",

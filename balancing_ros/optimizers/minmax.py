@@ -19,26 +19,18 @@ printed 0.3809 recomputes to 0.3909 (a typo). For the eight single-objective row
 instead the absolute difference f_i - f0_i of the optimised objective (e.g. 112.75 - 92.03 =
 20.72), see ``single_objective_deviation``.
 
-The ideal vector (eq. 11) is each objective minimised alone: ``ideal_vector`` computes it on a
-model; ``TABLE1_IDEAL`` is the one printed in Table 1 (the GA's single-objective optima).
+The ideal vector (eq. 11) is each objective minimised alone: ``optimizers.ideal_vector``
+computes it on a model; the one printed in Table 1 is the registry's published ideal "table1"
+(also ``TABLE1_IDEAL`` here). Pure maths: this module imports no model and no optimiser.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from balancing_ros.models.puma560_table1 import ideal_vector as _table1_ideal
-
-if TYPE_CHECKING:
-    from balancing_ros.models.base import BalancingModel
-
 CRITERIA = ("weighted_sum", "minmax")
-
-#: Table 1's ideal vector f0 = (92.03, 29.59, 374.80, 195.19): N m, N m, N, N.
-TABLE1_IDEAL = _table1_ideal()
-TABLE1_IDEAL.flags.writeable = False
 
 _WEIGHT_SUM_TOL = 1e-6
 
@@ -122,29 +114,10 @@ def criterion_values(
     raise ValueError(f"unknown criterion {criterion!r}; known: {', '.join(CRITERIA)}")
 
 
-def ideal_vector(
-    model: BalancingModel,
-    *,
-    method: str = "tlbo",
-    seed: int = 0,
-    max_evaluations: int | None = 4000,
-    return_nfev: bool = False,
-    **options: Any,
-) -> np.ndarray | tuple[np.ndarray, int]:
-    """Ideal vector f0 of eq. (11) on a model: each objective minimised alone, shape (k,).
+def __getattr__(name: str) -> Any:
+    """``TABLE1_IDEAL``: Table 1's ideal f0 = (92.03, 29.59, 374.80, 195.19), N m, N m, N, N."""
+    if name == "TABLE1_IDEAL":
+        from balancing_ros.models.registry import published_ideal
 
-    Runs ``method`` once per objective through ``balancing_ros.optimizers.minimize_objective``
-    with the given seed and budget per objective (4 x max_evaluations evaluations for PUMA-560)
-    and returns the best value of each objective found (with the evaluations used if
-    ``return_nfev``).
-    """
-    from balancing_ros.optimizers.api import minimize_objective
-
-    runs = [
-        minimize_objective(model, i, method, seed=seed, max_evaluations=max_evaluations, **options)
-        for i in range(model.n_objectives)
-    ]
-    values = np.array([run.objectives[i] for i, run in enumerate(runs)], dtype=np.float64)
-    if return_nfev:
-        return values, sum(run.nfev for run in runs)
-    return values
+        return published_ideal("table1")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -109,7 +109,6 @@ def check_options(
 
 SPEC = MethodSpec(
     run=run,
-    summary="the second seed's real-coded GA (two-point crossover), optional 81-run sweep",
     options={"sweep": False, "crossover_probability": 0.9, "mutation_probability": 0.1},
     min_population=2,
     default_population=lambda n_variables: 100,

@@ -24,24 +24,30 @@ from pymoo.algorithms.moo.nsga2 import NSGA2
 from pymoo.indicators.hv import HV
 
 from balancing_ros.models.base import BalancingModel
-from balancing_ros.models.puma560_table1 import TABLE1
+from balancing_ros.models.registry import REGISTRY, published_front_weights, reference_points
 from balancing_ros.optimizers import minmax
 from balancing_ros.optimizers.problem import Problem
 from balancing_ros.optimizers.progress import Progress
 from balancing_ros.optimizers.pymoo_support import PymooAdapter, run_pymoo
 from balancing_ros.optimizers.result import OptimizeResult, ParetoFront, Status
+from balancing_ros.optimizers.scalarisation import Scalarisation
 from balancing_ros.optimizers.settings import MethodSpec, RunSettings
 
-REFERENCE_POINTS: dict[str, np.ndarray] = {"puma560": np.array([250.0, 50.0, 1000.0, 500.0])}
+REFERENCE_POINTS: dict[str, np.ndarray] = reference_points()
+"""Model name -> the hypervolume reference point its registry entry declares."""
 
 
 def table1_weights() -> np.ndarray:
     """The 15 weight vectors of Table 1 in printed order, shape (15, 4)."""
-    weights: list[tuple[float, ...]] = []
-    for row in TABLE1:
-        if row.weights not in weights:
-            weights.append(row.weights)
-    return np.array(weights, dtype=np.float64)
+    return published_front_weights("table1")
+
+
+def default_pick_weights(model: BalancingModel, run_weights: np.ndarray) -> np.ndarray:
+    """The weight vectors a front reports picks for: the model's published ones, else the run's."""
+    spec = REGISTRY.get(model.name)
+    if spec is not None and spec.front_weights:
+        return np.array(next(iter(spec.front_weights.values())), dtype=np.float64)
+    return run_weights[None, :]
 
 
 def hypervolume(objectives: np.ndarray, reference: np.ndarray) -> float:
@@ -92,14 +98,15 @@ def run(problem: Problem, settings: RunSettings, progress: Progress) -> Optimize
         return progress.result(Status.GENERATIONS)
     o = settings.options
     scalarisation = problem.fitness_of
+    assert isinstance(scalarisation, Scalarisation)
+    assert scalarisation.weights is not None and scalarisation.ideal is not None
+    assert scalarisation.criterion is not None
     opt = algorithm.opt
     feasible = opt.get("CV")[:, 0] <= 0.0
     if o["pick_weights"] is not None:
         weights = o["pick_weights"]
-    elif problem.model.name == "puma560":
-        weights = table1_weights()
     else:
-        weights = scalarisation.weights[None, :]
+        weights = default_pick_weights(problem.model, scalarisation.weights)
     reference = o["reference_point"]
     if reference is None:
         reference = REFERENCE_POINTS.get(problem.model.name)
@@ -133,7 +140,6 @@ def check_options(
 
 SPEC = MethodSpec(
     run=run,
-    summary="NSGA-II (pymoo); on several objectives also the Pareto front and its hypervolume",
     options={"reference_point": None, "pick_weights": None},
     min_population=4,
     default_population=lambda n_variables: 100,

@@ -45,7 +45,6 @@ def check_options(
 
 SPEC = MethodSpec(
     run=run,
-    summary="genetic algorithm (pymoo GA, SBX + polynomial mutation)",
     options={"eliminate_duplicates": True},
     min_population=2,
     default_population=lambda n_variables: 100,

@@ -8,6 +8,8 @@ is counted), truncating the last batch to the budget left, and reports every gen
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from pymoo.core.algorithm import Algorithm
 from pymoo.core.problem import Problem as PymooProblem
@@ -19,7 +21,7 @@ from balancing_ros.optimizers.progress import Progress
 _BIG = 1e30
 
 
-class PymooAdapter(PymooProblem):
+class PymooAdapter(PymooProblem):  # type: ignore[misc]
     """A ``Problem`` seen by pymoo: F = fitness (n, 1), or the k objectives (n, k) when
     ``multi_objective``; G = violation (n, 1). Non-finite values become 1e30."""
 
@@ -34,7 +36,9 @@ class PymooAdapter(PymooProblem):
         self.problem = problem
         self.multi_objective = multi_objective
 
-    def _evaluate(self, X: np.ndarray, out: dict, *args: object, **kwargs: object) -> None:
+    def _evaluate(
+        self, X: np.ndarray, out: dict[str, Any], *args: object, **kwargs: object
+    ) -> None:
         batch = self.problem.evaluate(X)
         broken = ~np.isfinite(batch.fitness)
         F = batch.objectives.copy() if self.multi_objective else batch.fitness[:, None].copy()

@@ -76,7 +76,7 @@ class ParetoFront:
     pick_values: np.ndarray
 
 
-class OptimizeResult(_ScipyOptimizeResult):
+class OptimizeResult(_ScipyOptimizeResult):  # type: ignore[misc]
     """Result of ``balancing_ros.optimizers.minimize`` (a scipy ``OptimizeResult``).
 
     x (n_variables,): best design evaluated (Deb's rules on the run's fitness); fun: its fitness;

@@ -1,8 +1,8 @@
 """Nelder-Mead ("nm") and conjugate gradient ("cg") from ``scipy.optimize.minimize``, multi-start.
 
-Search space: the unit cube u in [0, 1]^m, x = lower + u (upper - lower) (APR 20's variables
-span seven orders of magnitude). Penalised objective: F(u) = fitness(x) + penalty (violation(x)
-+ distance of u outside the cube), with the model evaluated at the clipped point x(clip(u)); a
+Search space: the unit cube u in [0, 1]^m, x = lower + u (upper - lower) (a model's variables
+may span orders of magnitude). Penalised objective: F(u) = fitness(x) + penalty (violation(x) +
+distance of u outside the cube), with the model evaluated at the clipped point x(clip(u)); a
 non-finite value becomes 1e30.
 
 One restart is one generation: draw ``population_size`` uniform random points (one batch), start
@@ -142,7 +142,6 @@ _OPTIONS = {"penalty": 1e6, "tol": None, "maxiter": None}
 
 NELDER_MEAD = MethodSpec(
     run=run_nelder_mead,
-    summary="multi-start Nelder-Mead simplex (scipy) with a static penalty",
     options={**_OPTIONS, "adaptive": False},
     min_population=1,
     default_population=lambda n_variables: 1,
@@ -152,7 +151,6 @@ NELDER_MEAD = MethodSpec(
 
 CONJUGATE_GRADIENT = MethodSpec(
     run=run_conjugate_gradient,
-    summary="multi-start conjugate gradient (scipy) with a static penalty",
     options={**_OPTIONS, "gradient_step": 1e-7},
     min_population=1,
     default_population=lambda n_variables: 1,

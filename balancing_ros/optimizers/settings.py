@@ -43,7 +43,6 @@ class MethodSpec:
     """
 
     run: Callable[[Problem, RunSettings, Progress], OptimizeResult]
-    summary: str
     options: Mapping[str, Any]
     min_population: int
     default_population: Callable[[int], int]

@@ -228,7 +228,6 @@ def check_options(
 
 SPEC = MethodSpec(
     run=run,
-    summary="teaching-learning-based optimisation as published (synchronous, Deb's rules)",
     options={
         "bounds": "clip",
         "shared_random": False,

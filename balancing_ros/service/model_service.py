@@ -7,15 +7,14 @@ malformed request gives ``success=False`` and a message that says what was wrong
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from balancing_ros.models import MODELS, BalancingModel, ModelInputError, get_model
-
-APR20_CASES = (1, 2, 3)
-PUMA560_CASES = (0,)
+from balancing_ros.models import BalancingModel, ModelInputError
+from balancing_ros.models.registry import REGISTRY, model_spec
+from balancing_ros.models.spec import Values
 
 DEFAULT_MAX_DESIGNS = 100_000
 DEFAULT_MAX_LOAD_VALUES = 20_000_000
@@ -25,21 +24,20 @@ DEFAULT_MAX_LOAD_VALUES = 20_000_000
 class ModelSettings:
     """Settings the model node's parameters give to the models.
 
-    apr20_grid: 0 for the paper's 4 workspace corners, n >= 2 for an n x n grid.
-    puma560_step_deg: grid step of both joint angles in degrees.
-    *_params: overrides of the fixed parameters (field name -> value, SI units).
-    max_designs: largest batch accepted; max_load_values: largest number of per-point load
-    values (designs x points x components) returned in one reply.
+    values: model name -> setting name -> value (the registry's settings, fixed parameters as
+    ``params.<field>``; missing ones take their defaults), e.g.
+    ``{model: {"step_deg": 1.0}}``. max_designs: largest batch
+    accepted; max_load_values: largest number of per-point load values (designs x points x
+    components) returned in one reply.
     """
 
-    apr20_grid: int = 0
-    apr20_constraints: str = "deflection"
-    puma560_step_deg: float = 20.0
-    puma560_variant: str = "exact"
-    apr20_params: Mapping[str, float] = field(default_factory=dict)
-    puma560_params: Mapping[str, float] = field(default_factory=dict)
+    values: Mapping[str, Values] = field(default_factory=dict)
     max_designs: int = DEFAULT_MAX_DESIGNS
     max_load_values: int = DEFAULT_MAX_LOAD_VALUES
+
+    def of(self, model_name: str) -> dict[str, object]:
+        """Every setting of a model: its defaults with these values applied."""
+        return {**model_spec(model_name).defaults(), **self.values.get(model_name, {})}
 
 
 @dataclass
@@ -75,49 +73,55 @@ class DescriptionReply:
     fixed_parameter_values: list[float] = field(default_factory=list)
 
 
-def params_type(model_name: str) -> type:
-    """The frozen dataclass of a model's fixed parameters."""
-    if model_name == "apr20":
-        from balancing_ros.models.apr20 import APR20Params
+def settings_from_flat(flat: Mapping[str, object], **limits: int) -> ModelSettings:
+    """ModelSettings from flat parameter names (``<model>.<setting>``, ``<model>.params.<f>``).
 
-        return APR20Params
-    if model_name == "puma560":
-        from balancing_ros.models.puma560 import PUMA560Params
-
-        return PUMA560Params
-    raise ModelInputError(f"unknown model {model_name!r}; known models: {', '.join(MODELS)}")
-
-
-def model_kwargs(settings: ModelSettings, model_name: str, case_id: int) -> dict[str, object]:
-    """Keyword arguments of ``get_model`` for a model, case and node settings."""
-    if model_name == "apr20":
-        if case_id not in APR20_CASES:
-            raise ModelInputError(f"apr20 has cases 1, 2 and 3, got case_id {case_id}")
-        params = params_type("apr20")(**settings.apr20_params)
-        return {
-            "case": case_id,
-            "grid": settings.apr20_grid or None,
-            "constraints": settings.apr20_constraints,
-            "params": params,
-        }
-    if model_name == "puma560":
-        if case_id not in PUMA560_CASES:
-            raise ModelInputError(f"puma560 has no cases: case_id must be 0, got {case_id}")
-        params = params_type("puma560")(**settings.puma560_params)
-        return {
-            "step_deg": settings.puma560_step_deg,
-            "variant": settings.puma560_variant,
-            "params": params,
-        }
-    raise ModelInputError(f"unknown model {model_name!r}; known models: {', '.join(MODELS)}")
+    Names of no registered model setting are ignored (a params file holds other parameters
+    too); a value of the wrong type raises ModelInputError naming the parameter.
+    """
+    values: dict[str, dict[str, object]] = {}
+    for name, spec in REGISTRY.items():
+        known = {s.name: s for s in spec.settings}
+        for key, value in flat.items():
+            if not key.startswith(f"{name}."):
+                continue
+            sub = key[len(name) + 1 :]
+            if sub in known:
+                values.setdefault(name, {})[sub] = known[sub].coerce(value, key)
+            elif sub.startswith("params.") and sub[7:] in {f.name for f in spec.fixed_fields()}:
+                if isinstance(value, bool) or not isinstance(value, int | float):
+                    raise ModelInputError(f"{key} must be a number, got {value!r}")
+                values.setdefault(name, {})[sub] = float(value)
+    return ModelSettings(values=values, **limits)
 
 
 def build_model(settings: ModelSettings, model_name: str, case_id: int) -> BalancingModel:
     """Build the model a request names, with the node's settings; raises ModelInputError."""
-    try:
-        return get_model(model_name, **model_kwargs(settings, model_name, case_id))
-    except TypeError as exc:
-        raise ModelInputError(f"invalid settings for {model_name!r}: {exc}") from None
+    spec = model_spec(model_name)
+    values = settings.of(model_name)
+    if not spec.ready(values):
+        raise ModelInputError(f"model {model_name!r} is not configured: {missing(model_name)}")
+    return spec.model(case_id, values)
+
+
+def missing(model_name: str) -> str:
+    """What a model that is not ready still needs (its settings' names)."""
+    spec = model_spec(model_name)
+    if spec.topic_setting is not None:
+        topic, filled = spec.topic_setting
+        return (
+            f"set one of {model_name}.file, {model_name}.{filled}, or {model_name}.{topic} "
+            "(and publish on that topic)"
+        )
+    return "its settings are incomplete"
+
+
+def check_settings(settings: ModelSettings, deferred: Collection[str] = ()) -> None:
+    """Raise ModelInputError unless every model that is ready builds with the settings
+    (those in ``deferred`` are left to the first request that names them)."""
+    for name, spec in REGISTRY.items():
+        if name not in deferred and spec.ready(settings.of(name)):
+            build_model(settings, name, spec.cases[0])
 
 
 class ModelService:
@@ -127,24 +131,21 @@ class ModelService:
         self._settings = settings or ModelSettings()
         self._models: dict[tuple[str, int], BalancingModel] = {}
 
-    @property
-    def settings(self) -> ModelSettings:
-        return self._settings
-
-    def configure(self, settings: ModelSettings) -> None:
-        """Replace the settings after checking that every model builds with them.
+    def configure(self, settings: ModelSettings, deferred: Collection[str] = ()) -> None:
+        """Replace the settings after checking that every model that is ready builds with them
+        (a model still waiting for an input, such as a robot description, and those in
+        ``deferred`` are checked when a request names them).
 
         Raises ModelInputError (and keeps the old settings) when one does not.
         """
-        for name, cases in (("apr20", APR20_CASES), ("puma560", PUMA560_CASES)):
-            build_model(settings, name, cases[0])
+        check_settings(settings, deferred)
         self._settings = settings
         self._models.clear()
 
     def model(self, model_name: str, case_id: int) -> BalancingModel:
-        key = (model_name, int(case_id))
+        key = (model_name, model_spec(model_name).canonical_case(case_id))
         if key not in self._models:
-            self._models[key] = build_model(self._settings, model_name, int(case_id))
+            self._models[key] = build_model(self._settings, *key)
         return self._models[key]
 
     def describe(self, model_name: str, case_id: int) -> DescriptionReply:

@@ -20,7 +20,7 @@ STOP_TIMEOUT = 10.0
 
 def default_params_file() -> Path:
     """The installed config/balancing.yaml, or the source tree's."""
-    source = Path(__file__).resolve().parent.parent / "config" / "balancing.yaml"
+    source = Path(__file__).resolve().parents[2] / "config" / "balancing.yaml"
     if source.exists():
         return source
     installed = Path(sys.prefix) / "share" / "balancing_ros" / "config" / "balancing.yaml"

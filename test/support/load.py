@@ -1,6 +1,6 @@
 """Load on a model node's ``~/evaluate`` from concurrent client processes, every reply checked.
 
-Each client process (``python -m balancing_ros.tools.load``) draws its designs from a seed, its
+Each client process (``python test/support/load.py``) draws its designs from a seed, its
 client id and the request index, so it knows what every reply must hold: it checks each reply
 against the in-process evaluation of the same designs and counts, per request, the responses
 rclpy took from the middleware (a lost reply counts 0, a duplicate 2). ``run_load`` starts the
@@ -24,6 +24,7 @@ import threading
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -100,7 +101,7 @@ def run_client(args: argparse.Namespace) -> ClientReport:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, qos_profile_services_default
 
-    from balancing_ros.model_service import ModelSettings, build_model
+    from balancing_ros.service.model_service import ModelSettings, build_model
 
     model = build_model(ModelSettings(), args.model, args.case)
     report = ClientReport(args.client, args.requests, args.batch)
@@ -273,8 +274,7 @@ class LoadSpec:
         options = {k: v for k, v in asdict(self).items() if k != "clients"}
         return [
             sys.executable,
-            "-m",
-            __name__,
+            str(Path(__file__).resolve()),
             f"--client={client}",
             *(f"--{k}={v}" for k, v in options.items()),
         ]

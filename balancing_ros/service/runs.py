@@ -6,55 +6,120 @@ through ``execute_run``, so a run through ROS and a run in a script do the same 
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import secrets
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from balancing_ros.model_service import ModelSettings, build_model
 from balancing_ros.models import BalancingModel, ModelInputError
-from balancing_ros.optimizers import GenerationInfo, OptimizeResult, minimize, validate_options
+from balancing_ros.models.registry import REGISTRY
+from balancing_ros.models.spec import Setting
+from balancing_ros.optimizers import (
+    METHODS,
+    GenerationInfo,
+    OptimizeResult,
+    minimize,
+    validate_options,
+)
 from balancing_ros.optimizers.minmax import CRITERIA, check_weights
+from balancing_ros.service.model_service import ModelSettings, build_model
 
+# The values of RunResult's status (balancing_interfaces/msg/RunResult: STATUS_* constants).
 STATUS_SUCCEEDED = "succeeded"
 STATUS_CANCELLED = "cancelled"
 STATUS_FAILED = "failed"
 
 MAX_SEED = 2**63 - 1
-PUMA560_OBJECTIVES = 4
+DEFAULT_MODEL = next(iter(REGISTRY))
+_ALL_CASES = [c for spec in REGISTRY.values() for c in (*spec.cases, *spec.case_aliases)]
+
+
+def _parameter(
+    type_: str, description: str, low: float | None = None, high: float | None = None
+) -> dict[str, object]:
+    """A RunConfig field's metadata: the optimiser node declares it as a parameter."""
+    return {"parameter": (type_, description, low, high)}
 
 
 @dataclass(frozen=True)
 class RunConfig:
-    """What to optimise and how.
+    """What to optimise and how; each field but options is an optimiser node parameter.
 
-    case_id: APR 20 case 1-3 (ignored for PUMA-560, reported as 0); generations 0 means "until
-    max_evaluations"; max_evaluations 0 means no evaluation limit; seed < 0 draws a fresh seed
-    (the outcome reports it); weights and criterion apply to PUMA-560's min-max fitness only.
+    case_id: the model's case (a model with one case takes it whatever case_id says, reported as
+    that case); generations 0 means "until max_evaluations"; max_evaluations 0 means no
+    evaluation limit; seed < 0 draws a fresh seed (the outcome reports it); weights and
+    criterion apply to models with several objectives only.
     """
 
-    model: str = "apr20"
-    case_id: int = 1
-    algorithm: str = "tlbo"
-    population_size: int = 50
-    generations: int = 100
-    max_evaluations: int = 0
-    seed: int = 0
-    weights: tuple[float, ...] = (0.25, 0.25, 0.25, 0.25)
-    criterion: str = "weighted_sum"
+    model: str = field(
+        default=DEFAULT_MODEL,
+        metadata=_parameter("string", f"model to optimise: one of {', '.join(REGISTRY)}"),
+    )
+    case_id: int = field(
+        default=REGISTRY[DEFAULT_MODEL].cases[0],
+        metadata=_parameter(
+            "integer",
+            "; ".join(spec.case_rule for spec in REGISTRY.values()),
+            min(_ALL_CASES),
+            max(_ALL_CASES),
+        ),
+    )
+    algorithm: str = field(
+        default="tlbo", metadata=_parameter("string", f"optimiser: one of {', '.join(METHODS)}")
+    )
+    population_size: int = field(
+        default=50,
+        metadata=_parameter("integer", "designs per generation (0: the algorithm's default)", 0,
+                            10**6),
+    )  # fmt: skip
+    generations: int = field(
+        default=100,
+        metadata=_parameter("integer", "generations (0: until max_evaluations)", 0, 10**7),
+    )
+    max_evaluations: int = field(
+        default=0,
+        metadata=_parameter(
+            "integer", "evaluation budget (0: no limit beyond generations)", 0, 10**10
+        ),
+    )
+    seed: int = field(
+        default=0, metadata=_parameter("integer", "random seed; negative draws one (reported)")
+    )
+    weights: tuple[float, ...] = field(
+        default=(0.25, 0.25, 0.25, 0.25),
+        metadata=_parameter(
+            "double_array",
+            "min-max weights of a model's objectives, non-negative, summing to 1 (one per "
+            "objective; models with one objective ignore them)",
+        ),
+    )
+    criterion: str = field(
+        default="weighted_sum",
+        metadata=_parameter(
+            "string",
+            "fitness of several objectives: 'weighted_sum' (eq. 13 as printed, Table 1) or "
+            "'minmax' (eq. 12)",
+        ),
+    )
     options: dict[str, object] = field(default_factory=dict)
 
     @property
     def effective_case(self) -> int:
-        return self.case_id if self.model == "apr20" else 0
+        """The case the run uses: case_id, or the one case of a model that has one."""
+        spec = REGISTRY.get(self.model)
+        if spec is None or len(spec.cases) > 1:
+            return self.case_id
+        return spec.cases[0]
 
-    def minimize_kwargs(self, model: BalancingModel) -> dict[str, object]:
+    def minimize_kwargs(self, model: BalancingModel) -> dict[str, Any]:
         """Keyword arguments of ``minimize`` (all but model, method and seed)."""
-        kwargs: dict[str, object] = {
+        kwargs: dict[str, Any] = {
             "generations": self.generations or None,
             "max_evaluations": self.max_evaluations or None,
             "population_size": self.population_size or None,
@@ -113,7 +178,8 @@ def check_config(config: RunConfig, settings: ModelSettings) -> BalancingModel:
         raise ValueError("give generations > 0 or max_evaluations > 0: a run needs a budget")
     if config.seed > MAX_SEED:
         raise ValueError(f"seed must be at most {MAX_SEED}")
-    check_weights(config.weights, PUMA560_OBJECTIVES)
+    # well-formed whatever the model; their number is the model's objectives' (validate_options)
+    check_weights(config.weights, len(config.weights))
     if config.criterion not in CRITERIA:
         choices = ", ".join(CRITERIA)
         raise ValueError(f"criterion must be one of {choices}, got {config.criterion!r}")
@@ -180,3 +246,20 @@ def execute_run(
         outcome.status = STATUS_SUCCEEDED
         outcome.message = str(result.message)
     return outcome
+
+
+RUN_PARAMETERS: tuple[Setting, ...] = tuple(
+    Setting(f.name, f.metadata["parameter"][0], f.default, *f.metadata["parameter"][1:])
+    for f in dataclasses.fields(RunConfig)
+    if "parameter" in f.metadata
+)
+"""The optimiser node's run parameters: RunConfig's fields with their types and ranges."""
+
+
+def config_from_values(values: Mapping[str, object]) -> RunConfig:
+    """A RunConfig from parameter values by field name (missing ones: the defaults)."""
+    known = {s.name for s in RUN_PARAMETERS}
+    kwargs: dict[str, object] = {k: v for k, v in values.items() if k in known}
+    if "weights" in kwargs:
+        kwargs["weights"] = tuple(float(w) for w in kwargs["weights"])  # type: ignore[attr-defined]
+    return RunConfig(**kwargs)  # type: ignore[arg-type]

@@ -2,7 +2,7 @@
 
 ``balancing-report BAG [--output DIR]`` prints each run's summary and writes
 ``<name>-convergence.png`` (best fitness against generation and against evaluations, log scale
-when every value is positive) and, for runs with several objectives (PUMA-560),
+when every value is positive) and, for runs with several objectives,
 ``<name>-objectives.png`` (each generation's best design in every pair of objectives). DIR
 defaults to the bag's folder. An unreadable bag or one without the project's topics exits 2.
 """

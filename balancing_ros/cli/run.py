@@ -16,18 +16,15 @@ from collections.abc import Sequence
 from pathlib import Path
 from types import SimpleNamespace
 
-from balancing_ros.launch import System, default_params_file
+from balancing_ros.cli.launch import System, default_params_file
+from balancing_ros.service.runs import RUN_PARAMETERS, STATUS_SUCCEEDED
 
 OPTIMIZER = "/balancing_optimizer"
+# the run parameters settable from the command line (weights: --weights, several values)
 PARAMETER_OPTIONS = {
-    "model": str,
-    "case_id": int,
-    "algorithm": str,
-    "population_size": int,
-    "generations": int,
-    "max_evaluations": int,
-    "seed": int,
-    "criterion": str,
+    s.name: {"integer": int, "double": float, "string": str}[s.type]
+    for s in RUN_PARAMETERS
+    if not s.type.endswith("_array")
 }
 
 
@@ -40,7 +37,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--no-recorder", action="store_true", help="with --launch: no recorder")
     for name, kind in PARAMETER_OPTIONS.items():
         parser.add_argument(f"--{name.replace('_', '-')}", type=kind, dest=name)
-    parser.add_argument("--weights", type=float, nargs=4, help="PUMA-560 min-max weights")
+    parser.add_argument(
+        "--weights", type=float, nargs="+", help="min-max weights, one per objective"
+    )
     parser.add_argument(
         "--timeout", type=float, default=600.0, help="seconds to wait for the result"
     )
@@ -121,29 +120,57 @@ def find_bag(output_dir: Path, run_id: str, timeout: float) -> Path | None:
         time.sleep(0.1)
 
 
-def params_file_config(path: Path) -> dict[str, object]:
-    """The optimiser's run settings from a params file (the fields RunConfig knows)."""
+def params_file_parameters(path: Path, node: str = OPTIMIZER) -> dict[str, object]:
+    """A node's parameters in a params file, flat (``a.b.c``): its own section over ``/**``."""
     import yaml
-
-    from balancing_ros.runs import RunConfig
 
     with path.open() as stream:
         document = yaml.safe_load(stream) or {}
-    params = document.get("balancing_optimizer", {}).get("ros__parameters", {})
-    known = set(RunConfig.__dataclass_fields__)
+    if not isinstance(document, dict):
+        raise ValueError(f"{path} is not a ROS params file (a mapping of node names)")
+    flat: dict[str, object] = {}
+    for section in ("/**", node.lstrip("/"), node):
+        params = (document.get(section) or {}).get("ros__parameters") or {}
+        flat |= _flatten(params)
+    return flat
+
+
+def _flatten(params: dict[str, object], prefix: str = "") -> dict[str, object]:
+    out: dict[str, object] = {}
+    for key, value in params.items():
+        if isinstance(value, dict):
+            out |= _flatten(value, f"{prefix}{key}.")
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def params_file_config(path: Path) -> dict[str, object]:
+    """The optimiser's run settings from a params file (the fields RunConfig knows)."""
+    from balancing_ros.service.runs import RUN_PARAMETERS
+
+    params = params_file_parameters(path)
+    known = {s.name for s in RUN_PARAMETERS}
     values = {k: v for k, v in params.items() if k in known}
     if "weights" in values:
-        values["weights"] = tuple(float(w) for w in values["weights"])
+        values["weights"] = tuple(float(w) for w in values["weights"])  # type: ignore[attr-defined]
     return values
 
 
 def run_in_process(args: argparse.Namespace) -> int:
-    from balancing_ros.model_service import ModelSettings
-    from balancing_ros.runs import RunConfig, check_config, execute_run, new_run_id, resolve_seed
+    from balancing_ros.service.model_service import settings_from_flat
+    from balancing_ros.service.runs import (
+        RunConfig,
+        check_config,
+        execute_run,
+        new_run_id,
+        resolve_seed,
+    )
 
     try:
         config = RunConfig(**{**params_file_config(args.params_file), **overrides(args)})
-        model = check_config(config, ModelSettings())
+        settings = settings_from_flat(params_file_parameters(args.params_file))
+        model = check_config(config, settings)
     except (OSError, ValueError, TypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -158,11 +185,11 @@ def run_in_process(args: argparse.Namespace) -> int:
     )
     progress.finish()
     print(format_result(SimpleNamespace(**outcome.summary()), None))
-    return 0 if outcome.status == "succeeded" else 1
+    return 0 if outcome.status == STATUS_SUCCEEDED else 1
 
 
 def run_through_ros(args: argparse.Namespace) -> int:
-    from balancing_ros.nodes.client import OptimizerClient
+    from balancing_ros.cli.client import OptimizerClient
 
     system = None
     if args.launch:
@@ -209,7 +236,7 @@ def run_through_ros(args: argparse.Namespace) -> int:
         if not args.no_recorder:
             bag = find_bag(Path(args.output_dir), result.run_id, timeout=10.0)
         print(format_result(result, bag))
-        return 0 if result.status == "succeeded" else 1
+        return 0 if result.status == STATUS_SUCCEEDED else 1
     finally:
         if system is not None:
             system.stop()

@@ -1,0 +1,1 @@
+"""The commands of setup.py's entry points that are not nodes: run, launch, replay, report."""

@@ -1,0 +1,1 @@
+"""ROS-free adapters the nodes call: model requests -> model calls, run configurations -> runs."""

@@ -1,1 +1,0 @@
-"""Tools for load tests and benchmarks: load client processes and isolated ROS environments."""

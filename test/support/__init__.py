@@ -1,0 +1,1 @@
+"""Test support (not installed): ROS test environments, load clients, a shared toy model."""
