@@ -113,7 +113,8 @@ class ModelSpec:
     first is the default); case_aliases: other ids naming a case; settings: see ``Setting``;
     params_type: the frozen dataclass of fixed parameters (None: none); ready(values): False
     while the settings do not yet describe a model (e.g. no robot description given), then a
-    request names what is missing instead of the node refusing its parameters;
+    request names what is missing instead of the node refusing its parameters; check(values):
+    raises ModelInputError for settings that can never build, even before the model is ready;
     topic_setting: (setting that names a topic, setting its messages fill);
     reference_point: hypervolume reference point of the objectives (k,); published_ideals:
     name -> ideal vector (k,) printed in a paper; default_ideal(model): the ideal a
@@ -130,6 +131,7 @@ class ModelSpec:
     settings: tuple[Setting, ...] = ()
     params_type: type | None = None
     ready: Callable[[Values], bool] = lambda values: True
+    check: Callable[[Values], None] = lambda values: None
     topic_setting: tuple[str, str] | None = None
     reference_point: tuple[float, ...] | None = None
     published_ideals: Mapping[str, tuple[float, ...]] = field(default_factory=dict)

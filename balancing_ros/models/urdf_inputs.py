@@ -168,6 +168,18 @@ def _ready(values: Values) -> bool:
     return bool(values.get("file")) or bool(values.get("description"))
 
 
+_SOURCES = ("file", "description", "description_topic")
+
+
+def _check(values: Values) -> None:
+    given = [f"urdf.{key}" for key in _SOURCES if values.get(key)]
+    if len(given) > 1:
+        raise UrdfInputError(
+            f"{' and '.join(given)} are set: give only one of urdf.file, urdf.description and "
+            "urdf.description_topic"
+        )
+
+
 def _construct(**kwargs: object) -> BalancingModel:
     from balancing_ros.models.urdf import UrdfModel  # Pinocchio is imported when first needed
 
@@ -197,6 +209,7 @@ SPEC = ModelSpec(
     build=_build,
     cases=(0,),
     ready=_ready,
+    check=_check,
     topic_setting=("description_topic", "description"),
     settings=(
         Setting("file", "string", "", "URDF file path (relative: from the working directory)"),

@@ -23,10 +23,10 @@ from std_msgs.msg import String
 from balancing_ros.models import ModelInputError
 from balancing_ros.models.registry import REGISTRY
 from balancing_ros.nodes.conversions import float_array, uint_array
-from balancing_ros.nodes.parameters import Pending, declare_model_parameters, model_settings
+from balancing_ros.nodes.parameters import declare_model_parameters, model_settings
 from balancing_ros.nodes.qos import DESCRIPTION_QOS, SERVICE_QOS
 from balancing_ros.nodes.runner import StartupError, run_node
-from balancing_ros.service.model_service import EvaluationReply, ModelService, ModelSettings
+from balancing_ros.service.model_service import EvaluationReply, ModelService
 
 NODE_NAME = "balancing_model"
 
@@ -38,10 +38,9 @@ class ModelNode(Node):
         super().__init__(NODE_NAME)
         declare_model_parameters(self)
         self._service = ModelService()
-        self._fed: dict[str, str] = {}  # model name -> last text received on its topic
         self._topics: dict[str, tuple[str, Subscription]] = {}
         try:
-            self._service.configure(self._settings(), deferred=self._topic_fed())
+            self._service.configure(model_settings(self))
         except ModelInputError as exc:
             raise StartupError(f"invalid model parameters: {exc}") from None
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -55,58 +54,26 @@ class ModelNode(Node):
 
     # Settings ---------------------------------------------------------------------------------
 
-    def _settings(self, pending: Pending | None = None) -> ModelSettings:
-        """The parameters' settings, with each topic-fed setting filled from its last message."""
-        settings = model_settings(self, pending)
-        values = {name: dict(v) for name, v in settings.values.items()}
-        for name, spec in REGISTRY.items():
-            if spec.topic_setting is None:
-                continue
-            topic, filled = spec.topic_setting
-            if values[name][topic]:
-                if values[name][filled]:
-                    raise ModelInputError(
-                        f"{name}.{filled} and {name}.{topic} are both set: give one of them"
-                    )
-                values[name][filled] = self._fed.get(name, "")
-        return dataclasses.replace(settings, values=values)
-
-    def _topic_fed(self, pending: Pending | None = None) -> tuple[str, ...]:
-        """The models whose input comes from a topic: checked when their message arrives."""
-        pending = pending or {}
-        out = []
-        for name, spec in REGISTRY.items():
-            if spec.topic_setting is not None:
-                key = f"{name}.{spec.topic_setting[0]}"
-                if (pending.get(key) or self.get_parameter(key)).value:
-                    out.append(name)
-        return tuple(out)
-
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         pending = {p.name: p for p in params}
         for param in params:
             if param.type_ == ParameterType.PARAMETER_NOT_SET:
                 return SetParametersResult(successful=False, reason=f"{param.name} cannot be unset")
         try:
-            self._service.configure(self._settings(pending), deferred=self._topic_fed(pending))
+            self._service.configure(model_settings(self, pending))
         except (ModelInputError, TypeError, ValueError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
     def _follow_topics(self) -> None:
-        """Subscribe to each topic a model's settings name (and leave those no longer named)."""
-        for name, spec in REGISTRY.items():
-            if spec.topic_setting is None:
-                continue
-            topic = str(self.get_parameter(f"{name}.{spec.topic_setting[0]}").value)
-            current = self._topics.get(name)
-            if current is not None and current[0] == topic:
-                continue
-            if current is not None:
-                self.destroy_subscription(current[1])
+        """Subscribe to each topic the models' settings name (and leave those no longer named)."""
+        wanted = self._service.topics()
+        for name, (topic, subscription) in list(self._topics.items()):
+            if wanted.get(name) != topic:
+                self.destroy_subscription(subscription)
                 del self._topics[name]
-                self._fed.pop(name, None)
-            if topic:
+        for name, topic in wanted.items():
+            if name not in self._topics:
                 subscription = self.create_subscription(
                     String, topic, lambda msg, model=name: self._on_fed(model, msg), DESCRIPTION_QOS
                 )
@@ -114,16 +81,15 @@ class ModelNode(Node):
                 self.get_logger().info(f"{name}: waiting for its input on {topic}")
 
     def _on_fed(self, model_name: str, msg: String) -> None:
-        """A topic's new text for a model: rebuild it (requests report a text it cannot use)."""
-        self._fed[model_name] = str(msg.data)
+        """New text on a model's topic: rebuild it (requests report a text it cannot use)."""
+        topic = self._topics[model_name][0]
+        self._service.feed(model_name, str(msg.data))
         try:
-            self._service.configure(self._settings(), deferred=self._topic_fed())
             self._service.model(model_name, REGISTRY[model_name].cases[0])
         except ModelInputError as exc:
-            self.get_logger().error(f"{model_name}: the text on {self._topics[model_name][0]} "
-                                    f"cannot be used: {exc}")  # fmt: skip
+            self.get_logger().error(f"{model_name}: the text on {topic} cannot be used: {exc}")
             return
-        self.get_logger().info(f"{model_name}: built from {self._topics[model_name][0]}")
+        self.get_logger().info(f"{model_name}: built from the text on {topic}")
 
     # Services ---------------------------------------------------------------------------------
 

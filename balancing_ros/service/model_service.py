@@ -7,7 +7,7 @@ malformed request gives ``success=False`` and a message that says what was wrong
 
 from __future__ import annotations
 
-from collections.abc import Collection, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -95,11 +95,40 @@ def settings_from_flat(flat: Mapping[str, object], **limits: int) -> ModelSettin
     return ModelSettings(values=values, **limits)
 
 
-def build_model(settings: ModelSettings, model_name: str, case_id: int) -> BalancingModel:
-    """Build the model a request names, with the node's settings; raises ModelInputError."""
+def model_values(
+    settings: ModelSettings, model_name: str, fed: str | None = None
+) -> dict[str, object]:
+    """A model's setting values, with the text last received on the topic its settings name
+    (if they name one) as the setting that topic fills."""
     spec = model_spec(model_name)
     values = settings.of(model_name)
+    if topic_of(settings, model_name):
+        assert spec.topic_setting is not None
+        values[spec.topic_setting[1]] = fed or ""
+    return values
+
+
+def topic_of(settings: ModelSettings, model_name: str) -> str:
+    """The topic a model's settings take an input from ("" for none)."""
+    spec = model_spec(model_name)
+    if spec.topic_setting is None:
+        return ""
+    return str(settings.of(model_name)[spec.topic_setting[0]] or "")
+
+
+def build_model(
+    settings: ModelSettings, model_name: str, case_id: int, fed: str | None = None
+) -> BalancingModel:
+    """Build the model a request names, with the node's settings; raises ModelInputError."""
+    spec = model_spec(model_name)
+    values = model_values(settings, model_name, fed)
+    spec.check(settings.of(model_name))
     if not spec.ready(values):
+        if topic_of(settings, model_name):
+            raise ModelInputError(
+                f"model {model_name!r} is waiting for its input on "
+                f"{topic_of(settings, model_name)}: nothing has arrived yet"
+            )
         raise ModelInputError(f"model {model_name!r} is not configured: {missing(model_name)}")
     return spec.model(case_id, values)
 
@@ -116,11 +145,12 @@ def missing(model_name: str) -> str:
     return "its settings are incomplete"
 
 
-def check_settings(settings: ModelSettings, deferred: Collection[str] = ()) -> None:
-    """Raise ModelInputError unless every model that is ready builds with the settings
-    (those in ``deferred`` are left to the first request that names them)."""
+def check_settings(settings: ModelSettings) -> None:
+    """Raise ModelInputError unless every model builds with the settings that can: those that
+    are ready and take no input from a topic (that input is checked when it arrives)."""
     for name, spec in REGISTRY.items():
-        if name not in deferred and spec.ready(settings.of(name)):
+        spec.check(settings.of(name))
+        if not topic_of(settings, name) and spec.ready(settings.of(name)):
             build_model(settings, name, spec.cases[0])
 
 
@@ -130,22 +160,33 @@ class ModelService:
     def __init__(self, settings: ModelSettings | None = None) -> None:
         self._settings = settings or ModelSettings()
         self._models: dict[tuple[str, int], BalancingModel] = {}
+        self._fed: dict[str, str] = {}
 
-    def configure(self, settings: ModelSettings, deferred: Collection[str] = ()) -> None:
-        """Replace the settings after checking that every model that is ready builds with them
-        (a model still waiting for an input, such as a robot description, and those in
-        ``deferred`` are checked when a request names them).
+    def configure(self, settings: ModelSettings) -> None:
+        """Replace the settings after checking them (``check_settings``: a model still waiting
+        for an input, such as a robot description, is checked when a request names it).
 
-        Raises ModelInputError (and keeps the old settings) when one does not.
+        Raises ModelInputError (and keeps the old settings) when one does not build.
         """
-        check_settings(settings, deferred)
+        check_settings(settings)
+        old = {name: topic_of(self._settings, name) for name in REGISTRY}
         self._settings = settings
+        self._fed = {n: t for n, t in self._fed.items() if topic_of(settings, n) == old[n]}
         self._models.clear()
+
+    def topics(self) -> dict[str, str]:
+        """Model name -> the topic its settings take an input from, for those that name one."""
+        return {n: topic_of(self._settings, n) for n in REGISTRY if topic_of(self._settings, n)}
+
+    def feed(self, model_name: str, text: str) -> None:
+        """The text arrived on a model's topic: the model is rebuilt from it when next used."""
+        self._fed[model_name] = text
+        self._models = {k: m for k, m in self._models.items() if k[0] != model_name}
 
     def model(self, model_name: str, case_id: int) -> BalancingModel:
         key = (model_name, model_spec(model_name).canonical_case(case_id))
         if key not in self._models:
-            self._models[key] = build_model(self._settings, *key)
+            self._models[key] = build_model(self._settings, *key, self._fed.get(model_name))
         return self._models[key]
 
     def describe(self, model_name: str, case_id: int) -> DescriptionReply:
