@@ -116,3 +116,16 @@ def test_evaluate_designs_service_round_trip_across_processes(processes, make_no
     np.testing.assert_array_equal(np.asarray(reply.objectives), expected)
     assert reply.n_designs == 5
     assert server.poll() is None
+
+
+def test_run_status_strings_are_the_messages_constants() -> None:
+    from balancing_interfaces.msg import RunResult
+
+    from balancing_ros.bag.types import GENERATION_TYPE, RESULT_TYPE
+    from balancing_ros.nodes.qos import GENERATION, RESULT
+    from balancing_ros.service import runs
+
+    assert runs.STATUS_SUCCEEDED == RunResult.STATUS_SUCCEEDED
+    assert runs.STATUS_CANCELLED == RunResult.STATUS_CANCELLED
+    assert runs.STATUS_FAILED == RunResult.STATUS_FAILED
+    assert (GENERATION.type_name, RESULT.type_name) == (GENERATION_TYPE, RESULT_TYPE)

@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from balancing_ros.models import apr20, puma560, urdf_inputs
+from balancing_ros.models import apr20, puma560, urdf_spec
 from balancing_ros.models.base import ModelInputError
 from balancing_ros.models.spec import ModelSpec
 
 REGISTRY: dict[str, ModelSpec] = {
-    spec.name: spec for spec in (apr20.SPEC, puma560.SPEC, urdf_inputs.SPEC)
+    spec.name: spec for spec in (apr20.SPEC, puma560.SPEC, urdf_spec.SPEC)
 }
 
 

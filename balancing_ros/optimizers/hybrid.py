@@ -7,10 +7,10 @@
    is skipped), until the budget is used or the starts run out. Each polish works in the unit
    cube u = (x - lower) / (upper - lower) and lasts at most ``polish_iterations`` batches:
 
-   - ``"least_squares"`` (default for a one-objective model with per-point loads, i.e. APR 20):
+   - ``"least_squares"`` (default for a one-objective model with per-point loads):
      bounded trust-region least squares (``scipy.optimize.least_squares``, "trf") on the
      residuals r = (loads.ravel() / sqrt(p), penalty * violation): the model's load components
-     at its p points (APR 20: Fx, Fy in N) and the total constraint violation weighted by
+     at its p points (e.g. forces in N) and the total constraint violation weighted by
      ``penalty`` (N per unit of violation), so ||r||^2 = mean |F|^2 + (penalty v)^2 >= fav^2;
      fav = 0 with v = 0 is attainable. The Jacobian is a forward difference of step ``fd_step``
      in u (backward at the upper bound): every residual request evaluates the design and its m
@@ -18,7 +18,7 @@
      accepted. If the end point is infeasible, one restoring batch evaluates the segment from
      the polish's best feasible point (else its start) to the end at t = 1 - 2^-k,
      k = 1..m + 1, so that a feasible design close to the end is found (Deb's rules keep it).
-   - ``"nelder_mead"`` (default otherwise, e.g. PUMA-560 with its max-type, nonsmooth
+   - ``"nelder_mead"`` (default otherwise, e.g. for max-type, nonsmooth objectives and min-max
      criteria): Nelder-Mead (coefficients 1, 2, 1/2, 1/2) on the fitness with vertices clipped
      to the cube and ordered by Deb's rules. Each iteration evaluates the reflection,
      expansion and both contractions as one batch of 4, a shrink the m moved vertices as one
@@ -153,9 +153,9 @@ class _LeastSquares:
 
 
 def _default_population(n_variables: int) -> int:
-    """50 learners (the paper's TLBO) for APR 20; 100 for a problem as small as PUMA-560's,
-    whose 50-learner global phase can collapse onto the x4 = 0 face and miss the valley at
-    x2 = 0.2 on some seeds."""
+    """50 learners (the first seed's TLBO, 12 variables); 100 for problems of 4 variables or
+    fewer, whose 50-learner global phase can collapse onto a face of the box and miss a narrow
+    valley on some seeds (the second seed's counterweights: x4 = 0 and x2 = 0.2)."""
     return 100 if n_variables <= 4 else 50
 
 

@@ -1,15 +1,16 @@
 """NSGA-II: pymoo's ``NSGA2`` (SBX, polynomial mutation, rank and crowding survival),
 feasibility-first constraints.
 
-On a one-objective model (APR 20) it minimises the fitness. On several objectives (PUMA-560) it
+On a one-objective model it minimises the fitness. On several objectives it
 works on the raw objectives and the result gains ``front``, a ``ParetoFront`` of the final
 population's non-dominated feasible designs with
 
 - its hypervolume: objectives divided by the reference point, against (1, ..., 1), i.e. the
-  dominated fraction of the box [0, reference]. The fixed reference for PUMA-560 is
-  ``REFERENCE_POINTS["puma560"]`` = (250 N m, 50 N m, 1000 N, 500 N), above every value in Table 1
-  (largest: 216.76, 41.94, 891.62, 452.31); option ``reference_point`` overrides it;
-- per weight vector (option ``pick_weights``, default Table 1's 15 for PUMA-560, else the run's
+  dominated fraction of the box [0, reference]. The reference is the one the model's registry
+  entry declares (``REFERENCE_POINTS``; for the second seed's arm one above every value of its
+  Table 1), option ``reference_point`` overrides it, none: no hypervolume;
+- per weight vector (option ``pick_weights``, default the front weights the model's registry
+  entry declares, e.g. Table 1's 15, else the run's
   weights) the member minimising the run's criterion with the run's ideal vector.
 
 ``x``, ``fun`` stay the best design evaluated under the run's fitness (as for every method).

@@ -1,0 +1,99 @@
+"""The ``urdf`` model's registry entry: its ``urdf.*`` settings (``docs/urdf_model.md``).
+
+Kept apart from ``urdf.py`` so that the registry needs no Pinocchio until a URDF model is built.
+"""
+
+from __future__ import annotations
+
+from balancing_ros.models.base import BalancingModel
+from balancing_ros.models.spec import ModelSpec, Setting, Values
+from balancing_ros.models.urdf_inputs import UrdfInputError, settings_from_parameters
+
+
+def _ready(values: Values) -> bool:
+    """A model can be built once the URDF is given (a file or its text, e.g. from a topic)."""
+    return bool(values.get("file")) or bool(values.get("description"))
+
+
+_SOURCES = ("file", "description", "description_topic")
+
+
+def _check(values: Values) -> None:
+    given = [f"urdf.{key}" for key in _SOURCES if values.get(key)]
+    if len(given) > 1:
+        raise UrdfInputError(
+            f"{' and '.join(given)} are set: give only one of urdf.file, urdf.description and "
+            "urdf.description_topic"
+        )
+
+
+def _construct(**kwargs: object) -> BalancingModel:
+    from balancing_ros.models.urdf import UrdfModel  # Pinocchio is imported when first needed
+
+    return UrdfModel(**kwargs)  # type: ignore[arg-type]
+
+
+def _build(case: int, values: Values) -> BalancingModel:
+    flat = {k: v for k, v in values.items() if k != "description_topic"}
+    for key in ("file", "description"):
+        if not flat[key]:
+            flat[key] = None
+    return _construct(**settings_from_parameters(flat))
+
+
+def _strings(name: str, description: str) -> Setting:
+    return Setting(name, "string_array", [], description)
+
+
+def _doubles(name: str, description: str, default: list[float] | None = None) -> Setting:
+    return Setting(name, "double_array", default or [], description)
+
+
+SPEC = ModelSpec(
+    name="urdf",
+    summary="counterweight balancing of any serial arm given as URDF (Pinocchio regressors)",
+    construct=_construct,
+    build=_build,
+    cases=(0,),
+    ready=_ready,
+    check=_check,
+    topic_setting=("description_topic", "description"),
+    settings=(
+        Setting("file", "string", "", "URDF file path (relative: from the working directory)"),
+        Setting("description", "string", "", "URDF XML instead of a file (exactly one of them)"),
+        Setting(
+            "description_topic",
+            "string",
+            "",
+            "std_msgs/String topic (transient local) whose URDF fills description, e.g. "
+            "/robot_description of robot_state_publisher; empty: none",
+        ),
+        _strings("balanced_joints", "revolute joints to balance, in objective order"),
+        _strings("held_joints", "other movable joints given a position (default 0)"),
+        _doubles("held_positions", "positions of held_joints, rad or m"),
+        _strings("counterweight_names", "one name per counterweight (default cw1, cw2, ...)"),
+        _strings("counterweight_links", "the link each counterweight is mounted on"),
+        _doubles("counterweight_origins", "3 per counterweight: its line's origin, m, link frame"),
+        _doubles("counterweight_directions", "3 per counterweight: its line's direction"),
+        _doubles("counterweight_position_bounds", "2 per counterweight: min, max along it, m"),
+        _doubles("counterweight_mass_bounds", "2 per counterweight: min >= 0, max mass, kg"),
+        Setting("payload_mass", "double", 0.0, "payload point mass at payload_frame, kg", low=0.0),
+        Setting("payload_frame", "string", "", "frame of the payload"),
+        Setting(
+            "step_deg",
+            "double",
+            20.0,
+            "grid step of the balanced joints, degrees",
+            low=0.01,
+            high=360.0,
+        ),
+        _doubles("lower_deg", "per balanced joint, degrees (empty: the URDF's limits)"),
+        _doubles("upper_deg", "per balanced joint, degrees (empty: the URDF's limits)"),
+        _doubles("max_speed", "per balanced joint, rad/s (empty: 0, statics)"),
+        _doubles("max_acceleration", "per balanced joint, rad/s^2 (empty: 0, statics)"),
+        Setting("profile", "string", "trapezoidal", "'trapezoidal' or 'trapezoidal_phases'"),
+        Setting("reaction_forces", "bool", False, "also minimise max |joint force| per joint"),
+        _doubles("gravity", "m/s^2 in the URDF's root frame", [0.0, 0.0, -9.81]),
+    ),
+)
+"""The registry's entry: the ``urdf.*`` settings (``docs/urdf_model.md``)."""

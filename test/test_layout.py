@@ -1,0 +1,98 @@
+"""The package's structure: one place per robot, an import graph without cycles, a ROS-free core."""
+
+from __future__ import annotations
+
+import ast
+import re
+from pathlib import Path
+
+import pytest
+
+from balancing_ros.models.registry import REGISTRY
+
+PACKAGE = Path(__file__).resolve().parents[1] / "balancing_ros"
+CORE = ("models", "optimizers", "service")
+ROS_MODULES = ("rclpy", "rcl_interfaces", "std_msgs", "std_srvs", "balancing_interfaces")
+
+
+def modules() -> dict[str, Path]:
+    """Dotted module name -> file, for every module of the package."""
+    out = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        out[".".join(parts)] = path
+    return out
+
+
+def imports(path: Path, known: set[str]) -> set[str]:
+    """The package modules a file imports anywhere (deferred imports too), but for type checks."""
+    tree = ast.parse(path.read_text())
+    checking = {
+        id(n)
+        for node in ast.walk(tree)
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test)
+        for child in node.body
+        for n in ast.walk(child)
+    }
+    out = set()
+    for node in ast.walk(tree):
+        if id(node) in checking:
+            continue
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            for alias in node.names:
+                sub = f"{node.module}.{alias.name}"
+                out.add(sub if sub in known else node.module)
+    return out
+
+
+def test_no_file_outside_models_names_a_robot() -> None:
+    """A new robot is a module in models/ plus one registry line: nothing else names one."""
+    names = "|".join(re.escape(n) for n in REGISTRY)
+    robot = re.compile(rf"({names}|apr[ _-]?20|puma[ _-]?560)", re.IGNORECASE)
+    found = []
+    for name, path in modules().items():
+        if name.startswith("balancing_ros.models"):
+            continue
+        for number, line in enumerate(path.read_text().splitlines(), 1):
+            if robot.search(line):
+                found.append(f"{path.relative_to(PACKAGE.parent)}:{number}: {line.strip()}")
+    assert not found, "\n".join(found)
+
+
+def test_the_import_graph_has_no_cycle() -> None:
+    table = modules()
+    graph = {name: imports(path, set(table)) & set(table) for name, path in table.items()}
+    done: set[str] = set()
+
+    def visit(name: str, path: list[str]) -> None:
+        if name in path:
+            cycle = [*path[path.index(name) :], name]
+            pytest.fail("import cycle: " + " -> ".join(cycle))
+        if name in done:
+            return
+        for target in sorted(graph[name]):
+            visit(target, [*path, name])
+        done.add(name)
+
+    for name in sorted(graph):
+        visit(name, [])
+
+
+@pytest.mark.parametrize("folder", CORE)
+def test_the_core_imports_no_ros(folder: str) -> None:
+    table = modules()
+    found = []
+    for name, path in table.items():
+        if name.startswith(f"balancing_ros.{folder}"):
+            ros = {m for m in imports(path, set(table)) if m.split(".")[0] in ROS_MODULES}
+            found += [f"{name} imports {m}" for m in sorted(ros)]
+    assert not found, found
+
+
+def test_test_support_is_not_in_the_package() -> None:
+    assert not (PACKAGE / "tools").exists()
+    assert (PACKAGE.parent / "test" / "support" / "ros_env.py").exists()
