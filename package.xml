@@ -4,9 +4,9 @@
   <name>balancing_ros</name>
   <version>0.1.0</version>
   <description>
-    Optimisation service for the balancing design of robot manipulators: APR 20 spring balancing
-    and PUMA-560 counterweight balancing, with TLBO and comparison optimisers, a model node, an
-    optimiser node and a rosbag2 recorder.
+    Optimisation service for the balancing design of robot manipulators: APR 20 spring balancing,
+    PUMA-560 counterweight balancing and counterweights for any arm given as URDF, with TLBO and
+    comparison optimisers, a model node, an optimiser node and a rosbag2 recorder.
   </description>
   <maintainer email="maintainers@balancing-ros.org">balancing_ros maintainers</maintainer>
   <license>Apache-2.0</license>
@@ -25,10 +25,14 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-rosbags</exec_depend>
   <exec_depend>python3-pymoo</exec_depend>
+  <!-- the urdf model's rigid-body dynamics (pip: pin) -->
+  <exec_depend>pinocchio</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>ament_ruff</test_depend>
+  <test_depend>python3-mypy</test_depend>
+  <test_depend>example-robot-data</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -12,21 +12,13 @@ from conftest import call, wait_for_service
 from balancing_ros.models import get_model
 
 
-@pytest.fixture(scope="module")
-def model_node(module_processes, module_make_node):
-    """A running model node (small batch limits) and a client node with its service clients."""
+def model_client_node(make_node, name: str, server):
+    """A client node with clients of the model node's services (evaluate, describe, parameters),
+    once they are served."""
     from balancing_interfaces.srv import DescribeModel, EvaluateDesigns
     from rcl_interfaces.srv import GetParameters, SetParameters
 
-    server = module_processes.start(
-        "balancing-model-node",
-        "--ros-args",
-        "-p",
-        "max_designs:=2000",
-        "-p",
-        "max_load_values:=100000",
-    )
-    node = module_make_node("model_test_client")
+    node = make_node(name)
     node.server = server
     node.evaluate = node.create_client(EvaluateDesigns, "/balancing_model/evaluate")
     node.describe = node.create_client(DescribeModel, "/balancing_model/describe")
@@ -35,6 +27,20 @@ def model_node(module_processes, module_make_node):
     wait_for_service(node.evaluate, server)
     wait_for_service(node.set_params, server)
     return node
+
+
+@pytest.fixture(scope="module")
+def model_node(module_processes, module_make_node):
+    """A running model node (small batch limits) and a client node with its service clients."""
+    server = module_processes.start(
+        "balancing-model-node",
+        "--ros-args",
+        "-p",
+        "max_designs:=2000",
+        "-p",
+        "max_load_values:=100000",
+    )
+    return model_client_node(module_make_node, "model_test_client", server)
 
 
 def evaluate(node, model: str, case_id: int, designs, n_variables=None, loads=False):

@@ -9,7 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import call, entry_point, spin_until, wait_for_service
-from test_model_node import evaluate, get_parameter, random_designs, set_parameter
+from test_model_node import (
+    evaluate,
+    get_parameter,
+    model_client_node,
+    random_designs,
+    set_parameter,
+)
 
 from balancing_ros.bag import read_runs
 from balancing_ros.models import get_model
@@ -20,30 +26,13 @@ URDF = ROOT / "config" / "puma560_two_link.urdf"
 PUBLISHER = Path(__file__).resolve().parent / "support" / "description_publisher.py"
 
 
-def client_node(make, name: str, server: subprocess.Popen):
-    """A client node with the model node's services."""
-    from balancing_interfaces.srv import DescribeModel, EvaluateDesigns
-    from rcl_interfaces.srv import GetParameters, SetParameters
-
-    node = make(name)
-    node.evaluate = node.create_client(EvaluateDesigns, "/balancing_model/evaluate")
-    node.describe = node.create_client(DescribeModel, "/balancing_model/describe")
-    node.set_params = node.create_client(SetParameters, "/balancing_model/set_parameters")
-    node.get_params = node.create_client(GetParameters, "/balancing_model/get_parameters")
-    wait_for_service(node.evaluate, server)
-    wait_for_service(node.set_params, server)
-    return node
-
-
 @pytest.fixture(scope="module")
 def urdf_node(module_processes, module_make_node):
     """A model node started with config/urdf_puma560.yaml (from the source tree's root)."""
     server = module_processes.start(
         "balancing-model-node", "--ros-args", "--params-file", str(PARAMS), cwd=ROOT
     )
-    node = client_node(module_make_node, "urdf_test_client", server)
-    node.server = server
-    return node
+    return model_client_node(module_make_node, "urdf_test_client", server)
 
 
 def assert_serves_puma560(node, step_deg: float, n: int = 40, seed: int = 0) -> None:
@@ -121,7 +110,7 @@ def test_integer_lists_are_numbers_too(urdf_node) -> None:
 
 def model_node_with(processes, make_node, name: str, *args: str):
     server = processes.start("balancing-model-node", "--ros-args", *args, cwd=ROOT)
-    return client_node(make_node, name, server), server
+    return model_client_node(make_node, name, server), server
 
 
 def test_an_unconfigured_urdf_model_fails_at_request_time_and_the_others_serve(
@@ -191,6 +180,59 @@ def test_the_robot_description_topic_of_another_process_is_picked_up(
     result = set_parameter(node, "urdf.file", str(URDF))
     assert not result.successful and "give only one of urdf.file" in result.reason, result.reason
     assert evaluate(node, "urdf", 0, designs).success
+
+
+def test_an_optimiser_runs_the_topic_fed_model_on_the_model_node(
+    processes, make_node, tmp_path
+) -> None:
+    """evaluator remote: the optimiser takes the model from the model node, which has it from
+    /robot_description; evaluator local is refused with the reason."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    from std_srvs.srv import Trigger
+    from test_optimizer_node import optimizer_client_node
+
+    params = yaml_without_file(tmp_path)
+    publish_description(processes, URDF)
+    node, model_server = model_node_with(processes, make_node, "remote_client", "--params-file",
+                                         str(params))  # fmt: skip
+    model = get_model("puma560")
+    designs = random_designs(model, 2)
+    assert spin_until(node, lambda: evaluate(node, "urdf", 0, designs).success, 60.0)
+    optimizer = processes.start(
+        "balancing-optimizer-node",
+        "--ros-args",
+        "--params-file",
+        str(params),
+        "-p",
+        "evaluator:=remote",
+        cwd=ROOT,
+    )
+    client = optimizer_client_node(make_node, "remote_optimizer_client")
+    wait_for_service(client.start, optimizer)
+    wait_for_service(client.set_params, optimizer)
+    local = SetParameters.Request(
+        parameters=[Parameter("evaluator", value="local").to_parameter_msg()]
+    )
+    refused = call(client, client.set_params, local).results[0]
+    assert not refused.successful and "/robot_description" in refused.reason, refused.reason
+    small = SetParameters.Request(
+        parameters=[
+            Parameter("generations", value=3).to_parameter_msg(),
+            Parameter("population_size", value=8).to_parameter_msg(),
+        ]
+    )
+    assert all(r.successful for r in call(client, client.set_params, small).results)
+    started = call(client, client.start, Trigger.Request())
+    assert started.success, started.message
+    assert spin_until(client, lambda: any(r.run_id == started.message for r in client.results),
+                      120.0)  # fmt: skip
+    result = next(r for r in client.results if r.run_id == started.message)
+    assert result.status == "succeeded", result.message
+    assert result.model == "urdf" and result.evaluations == 8 + 2 * 8 * 3
+    expected = model.evaluate(np.array(result.best_parameters)).objectives[0]
+    np.testing.assert_allclose(result.best_objectives, expected, rtol=1e-9)
+    assert model_server.poll() is None
 
 
 def test_a_bad_robot_description_fails_requests_and_the_node_keeps_serving(

@@ -40,13 +40,14 @@ from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS
 from balancing_ros.nodes.remote_model import RemoteEvaluationError, RemoteModel
 from balancing_ros.nodes.runner import StartupError, run_node
 from balancing_ros.optimizers import GenerationInfo
-from balancing_ros.service.model_service import ModelSettings
+from balancing_ros.service.model_service import ModelSettings, local_input
 from balancing_ros.service.runs import (
     RUN_PARAMETERS,
     STATUS_FAILED,
     RunConfig,
     RunOutcome,
     check_config,
+    check_run,
     config_from_values,
     execute_run,
     new_run_id,
@@ -119,7 +120,7 @@ class AcceptedRun:
     config: RunConfig
     active: ActiveRun
     seed: int
-    model: BalancingModel
+    model: BalancingModel | None
     evaluator: Evaluator
     publish_every: int
 
@@ -174,14 +175,23 @@ class OptimizerNode(Node):
         )
 
     @staticmethod
-    def _check(config: RunConfig, settings: ModelSettings, evaluator: Evaluator) -> BalancingModel:
-        """The run's model, built and checked once; raises ValueError or ModelInputError."""
+    def _check(
+        config: RunConfig, settings: ModelSettings, evaluator: Evaluator
+    ) -> BalancingModel | None:
+        """The run's model, built and checked once; raises ValueError or ModelInputError.
+
+        None for a remote run of a model whose input the model nodes take from a topic: it is
+        described by them when the run starts (and the run fails with the reason if it cannot).
+        """
         if evaluator.kind not in EVALUATORS:
             raise ValueError(
                 f"evaluator must be one of {', '.join(EVALUATORS)}, got {evaluator.kind!r}"
             )
         if evaluator.kind == "remote" and not evaluator.model_nodes:
             raise ValueError("evaluator 'remote' needs at least one name in model_nodes")
+        if evaluator.kind == "remote" and not local_input(settings, config.model):
+            check_run(config)
+            return None
         return check_config(config, settings)
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -247,6 +257,7 @@ class OptimizerNode(Node):
                     run.evaluator.timeout,
                 )
                 model = remote
+            assert model is not None  # a local run's model was built when it was accepted
 
             def on_generation(info: GenerationInfo) -> None:
                 report = self._report(config, active.run_id, seed, model, info)

@@ -116,6 +116,11 @@ def topic_of(settings: ModelSettings, model_name: str) -> str:
     return str(settings.of(model_name)[spec.topic_setting[0]] or "")
 
 
+def local_input(settings: ModelSettings, model_name: str) -> bool:
+    """Whether a model can be built from the settings alone (it takes no input from a topic)."""
+    return not topic_of(settings, model_name)
+
+
 def build_model(
     settings: ModelSettings, model_name: str, case_id: int, fed: str | None = None
 ) -> BalancingModel:

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from balancing_ros.models import BalancingModel, ModelInputError
-from balancing_ros.models.registry import REGISTRY
+from balancing_ros.models.registry import REGISTRY, model_spec
 from balancing_ros.models.spec import Setting
 from balancing_ros.optimizers import (
     METHODS,
@@ -172,6 +172,18 @@ class RunOutcome:
 
 def check_config(config: RunConfig, settings: ModelSettings) -> BalancingModel:
     """Build the run's model and validate the optimiser options; raise ValueError with a reason."""
+    check_run(config)
+    model = build_model(settings, config.model, config.effective_case)
+    validate_options(model, config.algorithm, **config.minimize_kwargs(model))
+    return model
+
+
+def check_run(config: RunConfig) -> None:
+    """Check what can be checked without the model: budget, seed, weights, criterion, case."""
+    model_spec(config.model).canonical_case(config.effective_case)
+    if config.algorithm not in METHODS:
+        known = ", ".join(METHODS)
+        raise ValueError(f"unknown method {config.algorithm!r}; known methods: {known}")
     if config.generations < 0 or config.max_evaluations < 0 or config.population_size < 0:
         raise ValueError("generations, max_evaluations and population_size must not be negative")
     if config.generations == 0 and config.max_evaluations == 0:
@@ -183,9 +195,6 @@ def check_config(config: RunConfig, settings: ModelSettings) -> BalancingModel:
     if config.criterion not in CRITERIA:
         choices = ", ".join(CRITERIA)
         raise ValueError(f"criterion must be one of {choices}, got {config.criterion!r}")
-    model = build_model(settings, config.model, config.effective_case)
-    validate_options(model, config.algorithm, **config.minimize_kwargs(model))
-    return model
 
 
 def new_run_id(config: RunConfig, seed: int) -> str:
