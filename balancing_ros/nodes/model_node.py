@@ -11,6 +11,7 @@ use makes its requests fail with the reason while the other models keep serving.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import sys
 
 from balancing_interfaces.srv import DescribeModel, EvaluateDesigns
@@ -75,7 +76,7 @@ class ModelNode(Node):
         for name, topic in wanted.items():
             if name not in self._topics:
                 subscription = self.create_subscription(
-                    String, topic, lambda msg, model=name: self._on_fed(model, msg), DESCRIPTION_QOS
+                    String, topic, functools.partial(self._on_fed, name), DESCRIPTION_QOS
                 )
                 self._topics[name] = (topic, subscription)
                 self.get_logger().info(f"{name}: waiting for its input on {topic}")

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping
+from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
@@ -73,7 +74,7 @@ def float_range(low: float, high: float) -> dict[str, list[FloatingPointRange]]:
 
 def setting_descriptor(setting: Setting, **fields: object) -> ParameterDescriptor:
     """The descriptor a setting's parameter is declared with."""
-    ranges: dict[str, object] = {}
+    ranges: dict[str, Any] = {}
     if setting.low is not None or setting.high is not None:
         low = -math.inf if setting.low is None else setting.low
         high = math.inf if setting.high is None else setting.high
@@ -108,11 +109,12 @@ def model_setting_tables() -> list[tuple[str, tuple[Setting, ...]]]:
     tables = []
     for name, spec in REGISTRY.items():
         tables.append((f"{name}.", spec.settings))
+        defaults = spec.defaults()
         fixed = tuple(
             Setting(
                 f.name,
                 "double",
-                math.nan if f.default is None else float(f.default),
+                defaults[f"params.{f.name}"],
                 f"{name} fixed parameter {f.name} (SI units)"
                 + ("; NaN takes the value of the requested case" if f.default is None else ""),
             )
