@@ -78,6 +78,7 @@ def test_urdf_is_described_with_its_variables_and_fixed_parameters(urdf_node) ->
 BAD_SETTINGS = [
     ("urdf.file", "config/no_such_arm.urdf", "does not exist"),
     ("urdf.balanced_joints", ["joint1", "elbow"], "unknown joint"),
+    ("urdf.balanced_joints", ["joint1", "tool_joint"], "only revolute joints"),
     ("urdf.counterweight_links", ["link1", "forearm"], "unknown link"),
     ("urdf.counterweight_directions", [0.0, 0.0, 0.0, -1.0, 0.0, 0.0], "zero length"),
     ("urdf.counterweight_mass_bounds", [35.0, 0.0, 0.0, 15.0], "upside down"),
@@ -131,6 +132,8 @@ def test_an_unconfigured_urdf_model_fails_at_request_time_and_the_others_serve(
     bare += "velocity='1'/></joint></robot>"
     result = set_parameter(node, "urdf.description", bare)
     assert not result.successful and "inertials" in result.reason
+    result = set_parameter(node, "urdf.description", "<robot name='cut'><link name='a'>")
+    assert not result.successful and "well-formed" in result.reason
     assert evaluate(node, "apr20", 1, designs).success
     assert server.poll() is None
 
