@@ -1,7 +1,10 @@
 """``balancing-launch``: start the model node, optimiser node and recorder as processes.
 
-Each node runs from its console script with a params file; SIGINT/SIGTERM are forwarded to all
-of them and the launcher waits until they have exited (exit code 0 when all exited cleanly).
+Each node runs from its console script with a params file, on a private ROS graph unless told
+otherwise (see balancing_ros.graph). The nodes die with the launcher: each is started in a
+process group of its own (a Ctrl-C on the terminal reaches only the launcher, which stops them
+in order) with the kernel's parent-death signal set, so even a SIGKILLed launcher takes them
+along. SIGINT, SIGTERM and SIGHUP stop every node; the launcher waits until all have exited.
 """
 
 from __future__ import annotations
@@ -12,10 +15,14 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from balancing_ros.graph import Graph, choose_graph
+from balancing_ros.stop_signals import StopSignals
+
 STOP_TIMEOUT = 10.0
+DIE_WITH_PARENT = Path(__file__).resolve().parent / "tools" / "die_with_parent.py"
 
 
 def default_params_file() -> Path:
@@ -33,8 +40,22 @@ def script(name: str) -> str:
     return str(candidate) if candidate.exists() else name
 
 
+def dying_with_this_process(command: list[str]) -> list[str]:
+    """The command wrapped so that the kernel sends it SIGTERM when this process dies (Linux).
+
+    The parent-death signal fires when the *thread* that started the child ends: start nodes
+    from a thread that lives as long as they should (the main thread).
+    """
+    if not sys.platform.startswith("linux"):
+        return command
+    return [sys.executable, "-I", "-S", str(DIE_WITH_PARENT), str(os.getpid()), *command]
+
+
 class System:
-    """The processes of a running system; a context manager that stops them on exit."""
+    """The processes of a running system; a context manager that stops them on exit.
+
+    ``env`` is the nodes' whole environment (default: this process's).
+    """
 
     def __init__(
         self,
@@ -45,6 +66,7 @@ class System:
         output_dir: str | None = None,
         extra_args: Sequence[str] = (),
         log_dir: Path | None = None,
+        env: Mapping[str, str] | None = None,
     ) -> None:
         self.params_file = params_file
         self.recorder = recorder
@@ -52,6 +74,7 @@ class System:
         self.output_dir = output_dir
         self.extra_args = list(extra_args)
         self.log_dir = log_dir
+        self.env = dict(env) if env is not None else None
         self.processes: list[tuple[str, subprocess.Popen]] = []
 
     def model_node_names(self) -> list[str]:
@@ -78,15 +101,26 @@ class System:
         return commands
 
     def start(self) -> None:
+        """Start every node, each in a process group of its own, dying with this process."""
         for name, command in self.commands():
             output = None
             if self.log_dir is not None:
                 self.log_dir.mkdir(parents=True, exist_ok=True)
                 output = (self.log_dir / f"{name.strip('/')}.log").open("w")
             proc = subprocess.Popen(
-                command, stdout=output, stderr=subprocess.STDOUT if output else None
+                dying_with_this_process(command),
+                env=self.env,
+                stdin=subprocess.DEVNULL,
+                stdout=output,
+                stderr=subprocess.STDOUT if output else None,
+                process_group=0,
             )
+            if output is not None:
+                output.close()  # the child has its own copy
             self.processes.append((name, proc))
+
+    def pids(self) -> dict[str, int]:
+        return {name: proc.pid for name, proc in self.processes}
 
     def failed(self) -> list[tuple[str, int]]:
         """Processes that have exited, with their exit codes."""
@@ -98,7 +132,10 @@ class System:
                 proc.send_signal(sig)
 
     def stop(self, sig: int = signal.SIGINT) -> int:
-        """Signal every process, wait for all; return 0 when all exited with 0."""
+        """Signal every process, wait for all; return 0 when all exited with 0.
+
+        A process still running after STOP_TIMEOUT seconds is killed (and reported).
+        """
         self.signal_all(sig)
         deadline = time.monotonic() + STOP_TIMEOUT
         code = 0
@@ -121,6 +158,30 @@ class System:
         self.stop()
 
 
+def add_graph_arguments(parser: argparse.ArgumentParser) -> None:
+    """--domain and --network, shared by balancing-launch and balancing-run."""
+    parser.add_argument(
+        "--domain",
+        type=int,
+        help="ROS domain id of the nodes (default: ROS_DOMAIN_ID, else a free private one)",
+    )
+    parser.add_argument(
+        "--network",
+        action="store_true",
+        help="discover over the local network (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET), "
+        "not only on this machine",
+    )
+
+
+def graph_or_error(args: argparse.Namespace, prog: str) -> Graph | None:
+    """The graph the options ask for, or None after printing why it cannot be had."""
+    try:
+        return choose_graph(args.domain, args.network)
+    except (ValueError, RuntimeError) as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return None
+
+
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="balancing-launch", description=__doc__.splitlines()[0])
     parser.add_argument("--params-file", type=Path, default=default_params_file())
@@ -129,40 +190,45 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         "--model-nodes", type=int, default=1, help="number of model nodes (>1: remote evaluation)"
     )
     parser.add_argument("--output-dir", help="the recorder's output_dir")
+    add_graph_arguments(parser)
     return parser.parse_args(argv)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = parse_args(argv)
-    if not args.params_file.exists():
-        print(f"error: params file {args.params_file} does not exist", file=sys.stderr)
-        return 2
-    if args.model_nodes < 1:
-        print("error: --model-nodes must be at least 1", file=sys.stderr)
-        return 2
-    system = System(
-        args.params_file,
-        recorder=not args.no_recorder,
-        model_nodes=args.model_nodes,
-        output_dir=args.output_dir,
-    )
-    received: list[int] = []
-
-    def forward(sig: int, _: object) -> None:
-        received.append(sig)
-
-    signal.signal(signal.SIGINT, forward)
-    signal.signal(signal.SIGTERM, forward)
-    system.start()
-    print(
-        f"balancing-launch: started {', '.join(n for n, _ in system.processes)} (pid {os.getpid()})"
-    )
-    while not received and not system.failed():
-        time.sleep(0.1)
-    for name, code in system.failed():
-        print(f"balancing-launch: {name} exited with {code}", file=sys.stderr)
-    code = system.stop(received[0] if received else signal.SIGINT)
-    return code if received else 1
+    """Run the nodes until a stop signal (exit 128 + its number) or a node exits (exit 1)."""
+    with StopSignals() as stop:
+        args = parse_args(argv)
+        if not args.params_file.exists():
+            print(f"error: params file {args.params_file} does not exist", file=sys.stderr)
+            return 2
+        if args.model_nodes < 1:
+            print("error: --model-nodes must be at least 1", file=sys.stderr)
+            return 2
+        graph = graph_or_error(args, "balancing-launch")
+        if graph is None:
+            return 2
+        system = System(
+            args.params_file,
+            recorder=not args.no_recorder,
+            model_nodes=args.model_nodes,
+            output_dir=args.output_dir,
+            env={**os.environ, **graph.environment()},
+        )
+        try:
+            print(f"balancing-launch: {graph.describe()}", flush=True)
+            system.start()
+            started = ", ".join(f"{n} (pid {p})" for n, p in system.pids().items())
+            print(f"balancing-launch: started {started}", flush=True)
+            while not stop.requested.wait(0.1) and not system.failed():
+                pass
+            for name, code in system.failed():
+                print(f"balancing-launch: {name} exited with {code}", file=sys.stderr)
+        finally:
+            code = system.stop(signal.SIGINT)  # what the nodes handle, whatever was received
+            graph.release()
+        if stop.requested.is_set():
+            return stop.exit_code if code == 0 else 1
+        return 1
 
 
 if __name__ == "__main__":

@@ -1,14 +1,22 @@
 """``balancing-run``: trigger one optimisation through ROS, show progress, print the result.
 
 With ``--launch`` it first brings up the model node, optimiser node and recorder (as
-``balancing-launch`` does) and stops them afterwards. Options given on the command line set the
-optimiser's parameters for this run (through its parameter service). ``--in-process`` runs the
-same optimisation without ROS, for comparison.
+``balancing-launch`` does: on a private ROS graph unless told otherwise) and stops them
+afterwards. Options given on the command line set the optimiser's parameters for this run
+(through its parameter service). ``--in-process`` runs the same optimisation without ROS, for
+comparison.
+
+SIGINT, SIGTERM and SIGHUP cancel the run: the command waits (bounded) for the cancelled run's
+result and bag, stops the nodes it launched, prints the result and exits with 130, 143 or 129.
+A second signal cuts the waits short. An optimiser that disappears during the run ends the
+command with an error (exit 1) within seconds.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import sys
 import tempfile
 import time
@@ -16,9 +24,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from types import SimpleNamespace
 
-from balancing_ros.launch import System, default_params_file
+from balancing_ros.launch import System, add_graph_arguments, default_params_file, graph_or_error
+from balancing_ros.stop_signals import StopSignals
 
 OPTIMIZER = "/balancing_optimizer"
+READY_TIMEOUT = 30.0  # seconds for the optimiser to come up
+CANCEL_WAIT = 15.0  # seconds to wait for a cancelled run's result
+BAG_WAIT = 10.0  # seconds to wait for the recorder to close a run's bag
 PARAMETER_OPTIONS = {
     "model": str,
     "case_id": int,
@@ -42,10 +54,23 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         parser.add_argument(f"--{name.replace('_', '-')}", type=kind, dest=name)
     parser.add_argument("--weights", type=float, nargs=4, help="PUMA-560 min-max weights")
     parser.add_argument(
-        "--timeout", type=float, default=600.0, help="seconds to wait for the result"
+        "--timeout",
+        type=float,
+        help="seconds the run may take, then it is cancelled (default: no limit)",
     )
     parser.add_argument("--in-process", action="store_true", help="run without ROS")
+    add_graph_arguments(parser)
     return parser.parse_args(argv)
+
+
+def say(text: str, stream=None) -> None:
+    """Print, ignoring a closed terminal (after SIGHUP) or pipe."""
+    with contextlib.suppress(OSError):
+        print(text, file=stream or sys.stdout, flush=True)
+
+
+def error(text: str) -> None:
+    say(f"error: {text}", sys.stderr)
 
 
 def overrides(args: argparse.Namespace) -> dict[str, object]:
@@ -105,8 +130,11 @@ def format_result(result: object, bag: Path | None) -> str:
     return "\n".join(lines)
 
 
-def find_bag(output_dir: Path, run_id: str, timeout: float) -> Path | None:
-    """The closed bag of a run in the recorder's output folder (waits up to timeout)."""
+def find_bag(
+    output_dir: Path, run_id: str, timeout: float, stop: object | None = None
+) -> Path | None:
+    """The closed bag of a run in the recorder's output folder (waits up to timeout, or until
+    the ``stop`` event is set)."""
     from balancing_ros.bag import list_bags
     from balancing_ros.bag.reader import run_id_of
 
@@ -116,7 +144,7 @@ def find_bag(output_dir: Path, run_id: str, timeout: float) -> Path | None:
             for bag in list_bags(output_dir):
                 if run_id_of(bag) == run_id:
                     return bag
-        if time.monotonic() > deadline:
+        if time.monotonic() > deadline or (stop is not None and stop.is_set()):
             return None
         time.sleep(0.1)
 
@@ -137,7 +165,7 @@ def params_file_config(path: Path) -> dict[str, object]:
     return values
 
 
-def run_in_process(args: argparse.Namespace) -> int:
+def run_in_process(args: argparse.Namespace, stop: StopSignals) -> int:
     from balancing_ros.model_service import ModelSettings
     from balancing_ros.runs import RunConfig, check_config, execute_run, new_run_id, resolve_seed
 
@@ -145,7 +173,7 @@ def run_in_process(args: argparse.Namespace) -> int:
         config = RunConfig(**{**params_file_config(args.params_file), **overrides(args)})
         model = check_config(config, ModelSettings())
     except (OSError, ValueError, TypeError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        error(str(exc))
         return 2
     seed = resolve_seed(config.seed)
     progress = Progress(config.generations or None)
@@ -155,71 +183,143 @@ def run_in_process(args: argparse.Namespace) -> int:
         seed=seed,
         run_id=new_run_id(config, seed),
         on_generation=lambda i: progress.update(i.generation, i.nfev, i.fun),
+        cancel=stop.requested,
     )
     progress.finish()
-    print(format_result(SimpleNamespace(**outcome.summary()), None))
+    say(format_result(SimpleNamespace(**outcome.summary()), None))
+    if stop.requested.is_set():
+        return stop.exit_code
     return 0 if outcome.status == "succeeded" else 1
 
 
-def run_through_ros(args: argparse.Namespace) -> int:
+class Run:
+    """What one run through ROS came to: exit code, result (if any) and run id (if started)."""
+
+    def __init__(self, code: int, result: object | None = None, run_id: str = "") -> None:
+        self.code, self.result, self.run_id = code, result, run_id
+
+
+def drive(
+    client: object, args: argparse.Namespace, system: System | None, stop: StopSignals
+) -> Run:
+    """Set the parameters, start the run, follow it to its result (cancel it when told to)."""
+    from balancing_ros.nodes.client import OptimizerGone
+
+    if not client.wait_ready(READY_TIMEOUT, system, stop.requested):
+        if stop.requested.is_set():
+            say(f"balancing-run: {stop.first.name} before the run started: stopped", sys.stderr)
+            return Run(stop.exit_code)
+        failed = ", ".join(f"{n} exited with {c}" for n, c in (system.failed() if system else []))
+        error("the optimiser node is not available" + (f" ({failed})" if failed else ""))
+        return Run(2)
+    if client.optimizer_nodes() > 1:
+        error(
+            f"{client.optimizer_nodes()} nodes are called {OPTIMIZER} on ROS_DOMAIN_ID="
+            f"{os.environ.get('ROS_DOMAIN_ID', '0')}: their replies cannot be told apart; "
+            "use a domain of your own (balancing-run --launch picks a private one)"
+        )
+        return Run(2)
+    values = overrides(args)
+    if args.launch:
+        # hold the run until this client (and the recorder) receive its messages
+        values["min_subscribers"] = 1 if args.no_recorder else 2
+    if values:
+        reason = client.set_parameters(values)
+        if reason:
+            error(f"parameters refused: {reason}")
+            return Run(2)
+    total = client.get_parameter("generations")
+    progress = Progress(int(total) if total else None)
+    if stop.requested.is_set():
+        say(f"balancing-run: {stop.first.name} before the run started: stopped", sys.stderr)
+        return Run(stop.exit_code)
+    ok, run_id = client.start()
+    if not ok:
+        error(f"the optimiser refused to start: {run_id}")
+        return Run(2)
+    say(f"started run {run_id}")
+
+    def on_report(report: object) -> None:
+        progress.update(report.generation, report.evaluations, report.best_fitness)
+
+    code = 0
+    try:
+        limit = args.timeout if args.timeout is not None else float("inf")
+        result = client.wait_result(run_id, limit, on_report, stop=stop.requested)
+        if result is None:
+            progress.finish()
+            if stop.requested.is_set():
+                say(f"balancing-run: {stop.first.name}: cancelling {run_id}", sys.stderr)
+                code = stop.exit_code
+            else:
+                error(f"the run took longer than {args.timeout} s: cancelling {run_id}")
+                code = 1
+            client.cancel()
+            result = client.wait_result(run_id, CANCEL_WAIT, on_report, stop=stop.hurry)
+            if result is None:
+                error(f"no result for the cancelled run {run_id} within {CANCEL_WAIT} s")
+    except OptimizerGone as exc:
+        progress.finish()
+        error(f"{exc}; run {run_id} has no result")
+        return Run(stop.exit_code if stop.requested.is_set() else 1, None, run_id)
+    progress.finish()
+    if code == 0 and (result is None or result.status != "succeeded"):
+        code = 1
+    return Run(code, result, run_id)
+
+
+def run_through_ros(args: argparse.Namespace, stop: StopSignals) -> int:
     from balancing_ros.nodes.client import OptimizerClient
 
-    system = None
+    system = graph = None
     if args.launch:
+        graph = graph_or_error(args, "balancing-run")
+        if graph is None:
+            return 2
+        os.environ.update(graph.environment())  # this client joins the nodes' graph
+        say(f"balancing-run: {graph.describe()}")
         system = System(
             args.params_file,
             recorder=not args.no_recorder,
             model_nodes=args.model_nodes,
             output_dir=args.output_dir,
             log_dir=Path(tempfile.mkdtemp(prefix="balancing-launch-")),
+            env=os.environ,
         )
-        system.start()
+    bag = None
+    want_bag = not args.no_recorder
     try:
+        if system is not None:
+            system.start()
         with OptimizerClient(OPTIMIZER) as client:
-            if not client.wait_ready(timeout=30.0, system=system):
-                print("error: the optimiser node is not available", file=sys.stderr)
-                return 2
-            values = overrides(args)
-            if args.launch:
-                # hold the run until this client (and the recorder) receive its messages
-                values["min_subscribers"] = 1 if args.no_recorder else 2
-            if values:
-                reason = client.set_parameters(values)
-                if reason:
-                    print(f"error: parameters refused: {reason}", file=sys.stderr)
-                    return 2
-            total = client.get_parameter("generations")
-            progress = Progress(int(total) if total else None)
-            ok, run_id = client.start()
-            if not ok:
-                print(f"error: the optimiser refused to start: {run_id}", file=sys.stderr)
-                return 2
-            print(f"started run {run_id}", flush=True)
-            result = client.wait_result(
-                run_id,
-                timeout=args.timeout,
-                on_report=lambda r: progress.update(r.generation, r.evaluations, r.best_fitness),
-            )
-            progress.finish()
-            if result is None:
-                print(f"error: no result within {args.timeout} s", file=sys.stderr)
-                client.cancel()
-                return 1
-        bag = None
-        if not args.no_recorder:
-            bag = find_bag(Path(args.output_dir), result.run_id, timeout=10.0)
-        print(format_result(result, bag))
-        return 0 if result.status == "succeeded" else 1
+            try:
+                run = drive(client, args, system, stop)
+            except TimeoutError as exc:  # a service call without a reply
+                error(str(exc))
+                run = Run(stop.exit_code if stop.requested.is_set() else 1)
+        if run.run_id and want_bag:
+            bag = find_bag(Path(args.output_dir), run.run_id, BAG_WAIT, stop.hurry)
     finally:
         if system is not None:
             system.stop()
+        if graph is not None:
+            graph.release()
+    if run.run_id and want_bag and bag is None and system is not None:
+        bag = find_bag(Path(args.output_dir), run.run_id, 2.0)  # closed when the recorder stopped
+    if run.result is not None:
+        say(format_result(run.result, bag))
+    elif run.run_id:
+        lines = [f"run        {run.run_id}", "status     no result"]
+        say("\n".join(lines + ([f"bag        {bag}"] if bag else [])))
+    return run.code
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = parse_args(argv)
-    if args.in_process:
-        return run_in_process(args)
-    return run_through_ros(args)
+    with StopSignals() as stop:
+        args = parse_args(argv)
+        if args.in_process:
+            return run_in_process(args, stop)
+        return run_through_ros(args, stop)
 
 
 if __name__ == "__main__":

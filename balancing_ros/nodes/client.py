@@ -1,7 +1,9 @@
 """A client of the optimiser node for scripts: set parameters, start a run, wait for its result.
 
 It owns its rclpy context and spins in a background thread, so a script can use it with plain
-blocking calls.
+blocking calls. While waiting for a result it watches the optimiser: when the optimiser's node
+leaves the graph, or its result publisher stops asserting its liveliness (a killed process
+says nothing to DDS), for GONE_AFTER seconds, ``wait_result`` raises OptimizerGone.
 """
 
 from __future__ import annotations
@@ -16,11 +18,20 @@ import rclpy
 from balancing_interfaces.msg import GenerationReport, RunResult
 from rcl_interfaces.srv import GetParameters, SetParametersAtomically
 from rclpy.context import Context
+from rclpy.event_handler import QoSLivelinessChangedInfo, SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter, parameter_value_to_python
 from std_srvs.srv import Trigger
 
-from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS
+from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS, watching
+
+LIVELINESS_WATCH = 2.0  # seconds without a liveliness assertion before a publisher counts as lost
+GONE_AFTER = 2.0  # seconds the optimiser must stay lost or off the graph before it counts as gone
+GRAPH_CHECK_EVERY = 0.25  # seconds between looks at the graph while waiting
+
+
+class OptimizerGone(RuntimeError):
+    """The optimiser a client waits on left the graph or lost its liveliness."""
 
 
 class OptimizerClient:
@@ -37,8 +48,14 @@ class OptimizerClient:
         self.node.create_subscription(
             GenerationReport, f"{self.optimizer}/generation", self.reports.put, GENERATION_QOS
         )
+        self._alive_publishers: int | None = None  # None until the first liveliness event
+        self._absent_since: float | None = None
         self.node.create_subscription(
-            RunResult, f"{self.optimizer}/result", self.results.put, RESULT_QOS
+            RunResult,
+            f"{self.optimizer}/result",
+            self.results.put,
+            watching(RESULT_QOS, LIVELINESS_WATCH),
+            event_callbacks=SubscriptionEventCallbacks(liveliness=self._on_liveliness),
         )
         self._start = self.node.create_client(Trigger, f"{self.optimizer}/start")
         self._cancel = self.node.create_client(Trigger, f"{self.optimizer}/cancel")
@@ -70,14 +87,51 @@ class OptimizerClient:
     def __exit__(self, *_: object) -> None:
         self.close()
 
-    def wait_ready(self, timeout: float, system: object | None = None) -> bool:
-        """Wait for the optimiser's services; False on timeout or when a launched process died."""
+    def _on_liveliness(self, info: QoSLivelinessChangedInfo) -> None:
+        self._alive_publishers = info.alive_count
+
+    def optimizer_nodes(self) -> int:
+        """How many nodes of the optimiser's name this client sees on the graph."""
+        namespace, _, name = self.optimizer.rpartition("/")
+        wanted = (name, namespace or "/")
+        return sum(1 for n in self.node.get_node_names_and_namespaces() if n == wanted)
+
+    def absence(self) -> str:
+        """Why the optimiser seems gone right now ('' while it is there)."""
+        if self._alive_publishers == 0:
+            return f"its liveliness was lost (no sign of life within {LIVELINESS_WATCH:g} s)"
+        if self.optimizer_nodes() == 0:
+            return "its node left the ROS graph"
+        return ""
+
+    def check_present(self) -> None:
+        """Raise OptimizerGone when the optimiser has been absent for GONE_AFTER seconds."""
+        reason = self.absence()
+        now = time.monotonic()
+        if not reason:
+            self._absent_since = None
+            return
+        if self._absent_since is None:
+            self._absent_since = now
+        if now - self._absent_since >= GONE_AFTER:
+            raise OptimizerGone(f"the optimiser {self.optimizer} is gone: {reason}")
+
+    def wait_ready(
+        self,
+        timeout: float,
+        system: object | None = None,
+        stop: threading.Event | None = None,
+    ) -> bool:
+        """Wait for the optimiser's services and node; False on timeout, on ``stop`` or when a
+        launched process died."""
         deadline = time.monotonic() + timeout
         clients = (self._start, self._cancel, self._set, self._get)
         while time.monotonic() < deadline:
-            if all(c.service_is_ready() for c in clients):
+            if all(c.service_is_ready() for c in clients) and self.optimizer_nodes() > 0:
                 return True
             if system is not None and system.failed():
+                return False
+            if stop is not None and stop.is_set():
                 return False
             time.sleep(0.05)
         return False
@@ -116,16 +170,26 @@ class OptimizerClient:
         run_id: str,
         timeout: float,
         on_report: Callable[[GenerationReport], None] | None = None,
+        stop: threading.Event | None = None,
     ) -> RunResult | None:
         """Wait for the RunResult of a run, passing its generation reports to on_report.
 
-        The two topics arrive independently: after the result, the reports up to the one of
-        the result's last generation are still passed on (for at most 2 s).
+        Only messages of ``run_id`` count. The two topics arrive independently: after the
+        result, the reports up to the one of the result's last generation are still passed on
+        (for at most 2 s). None after ``timeout`` or once ``stop`` is set; OptimizerGone when
+        the optimiser disappears meanwhile.
         """
         deadline = drain_deadline = time.monotonic() + timeout
+        next_check = time.monotonic() + GRAPH_CHECK_EVERY
+        self._absent_since = None
         last_seen = -1
         result = None
         while time.monotonic() < deadline:
+            if stop is not None and stop.is_set() and result is None:
+                return None
+            if result is None and time.monotonic() >= next_check:
+                self.check_present()
+                next_check = time.monotonic() + GRAPH_CHECK_EVERY
             try:
                 report = self.reports.get_nowait()
             except queue.Empty:

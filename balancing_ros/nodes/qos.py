@@ -2,7 +2,9 @@
 
 ``~/generation`` carries one GenerationReport per generation (reliable, keep-last 50, volatile);
 ``~/result`` carries one RunResult per run (reliable, transient-local, depth 1, so a late
-subscriber still gets the last result).
+subscriber still gets the last result). Both publishers assert their liveliness automatically
+within LIVELINESS_LEASE, so a subscriber that asks for it (``watching``) learns within seconds
+that the optimiser died, even when it was killed without a word to DDS.
 """
 
 from __future__ import annotations
@@ -10,23 +12,53 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from balancing_interfaces.msg import GenerationReport, RunResult
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.duration import Duration
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
 
 GENERATION_TOPIC = "/balancing_optimizer/generation"
 RESULT_TOPIC = "/balancing_optimizer/result"
+LIVELINESS_LEASE = 1.0  # seconds: the publishers' offered liveliness lease
 
 GENERATION_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=50,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
+    liveliness=LivelinessPolicy.AUTOMATIC,
+    liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE),
 )
 RESULT_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    liveliness=LivelinessPolicy.AUTOMATIC,
+    liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE),
 )
+
+
+def watching(profile: QoSProfile, lease: float) -> QoSProfile:
+    """A subscription profile that reports a publisher silent for ``lease`` seconds (>= 1).
+
+    Liveliness events (``SubscriptionEventCallbacks(liveliness=...)``) only come to a
+    subscription that requests a finite lease; it matches publishers offering at most that.
+    """
+    if lease < LIVELINESS_LEASE:
+        raise ValueError(f"a lease of {lease} s is shorter than the offered {LIVELINESS_LEASE} s")
+    return QoSProfile(
+        history=profile.history,
+        depth=profile.depth,
+        reliability=profile.reliability,
+        durability=profile.durability,
+        liveliness=LivelinessPolicy.AUTOMATIC,
+        liveliness_lease_duration=Duration(seconds=lease),
+    )
 
 
 @dataclass(frozen=True)
