@@ -199,10 +199,34 @@ class Run:
         self.code, self.result, self.run_id = code, result, run_id
 
 
+def alone(client: object, private: bool) -> bool:
+    """False (after saying why) when more than one optimiser of the name is on the graph.
+
+    Their replies cannot be told apart: a run started on one would be followed on the other.
+    On a shared graph the count is taken once discovery has been quiet for half a second (best
+    effort: an optimiser still undiscovered is not counted); a private graph has no others.
+    """
+    count = client.optimizer_nodes() if private else client.settled_optimizer_nodes()
+    if count > 1:
+        error(
+            f"{count} nodes are called {OPTIMIZER} on ROS_DOMAIN_ID="
+            f"{os.environ.get('ROS_DOMAIN_ID', '0')}: their replies cannot be told apart; "
+            "use a domain of your own (balancing-run --launch picks a private one)"
+        )
+    return count <= 1
+
+
 def drive(
-    client: object, args: argparse.Namespace, system: System | None, stop: StopSignals
+    client: object,
+    args: argparse.Namespace,
+    system: System | None,
+    stop: StopSignals,
+    private: bool = False,
 ) -> Run:
-    """Set the parameters, start the run, follow it to its result (cancel it when told to)."""
+    """Set the parameters, start the run, follow it to its result (cancel it when told to).
+
+    ``private``: the nodes are on a domain reserved for them (no other optimiser to expect).
+    """
     from balancing_ros.nodes.client import OptimizerGone
 
     if not client.wait_ready(READY_TIMEOUT, system, stop.requested):
@@ -212,12 +236,7 @@ def drive(
         failed = ", ".join(f"{n} exited with {c}" for n, c in (system.failed() if system else []))
         error("the optimiser node is not available" + (f" ({failed})" if failed else ""))
         return Run(2)
-    if client.optimizer_nodes() > 1:
-        error(
-            f"{client.optimizer_nodes()} nodes are called {OPTIMIZER} on ROS_DOMAIN_ID="
-            f"{os.environ.get('ROS_DOMAIN_ID', '0')}: their replies cannot be told apart; "
-            "use a domain of your own (balancing-run --launch picks a private one)"
-        )
+    if not alone(client, private):
         return Run(2)
     values = overrides(args)
     if args.launch:
@@ -233,6 +252,8 @@ def drive(
     if stop.requested.is_set():
         say(f"balancing-run: {stop.first.name} before the run started: stopped", sys.stderr)
         return Run(stop.exit_code)
+    if not alone(client, private=True):  # looked at again, without waiting
+        return Run(2)
     ok, run_id = client.start()
     if not ok:
         error(f"the optimiser refused to start: {run_id}")
@@ -293,7 +314,8 @@ def run_through_ros(args: argparse.Namespace, stop: StopSignals) -> int:
             system.start()
         with OptimizerClient(OPTIMIZER) as client:
             try:
-                run = drive(client, args, system, stop)
+                private = graph is not None and graph.reservation is not None
+                run = drive(client, args, system, stop, private)
             except TimeoutError as exc:  # a service call without a reply
                 error(str(exc))
                 run = Run(stop.exit_code if stop.requested.is_set() else 1)

@@ -236,3 +236,26 @@ def test_a_waiting_client_notices_that_its_optimiser_was_killed(
     print(f"the client noticed the killed optimiser after {time.monotonic() - killed:.1f} s")
     assert "the optimiser /balancing_optimizer is gone" in client.stderr, str(client)
     assert "Traceback" not in client.stderr
+
+
+def test_a_client_refuses_two_optimisers_of_one_name(processes, ros_env, monkeypatch, capsys):
+    """Two optimisers called /balancing_optimizer on one domain: the client will not use them.
+
+    The command line client counts them once discovery has been quiet for a moment (a second
+    optimiser discovered later still goes unseen); here the client has seen both.
+    """
+    from balancing_ros.nodes.client import OptimizerClient
+    from balancing_ros.run_client import alone
+
+    for _ in range(2):
+        processes.start("balancing-optimizer-node")
+    for name in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        monkeypatch.setenv(name, ros_env[name])
+    with OptimizerClient() as client:
+        deadline = time.monotonic() + 60.0
+        while client.optimizer_nodes() < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert client.optimizer_nodes() == 2
+        assert client.settled_optimizer_nodes() == 2
+        assert not alone(client, private=False)
+    assert "2 nodes are called /balancing_optimizer" in capsys.readouterr().err

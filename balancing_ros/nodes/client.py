@@ -96,6 +96,22 @@ class OptimizerClient:
         wanted = (name, namespace or "/")
         return sum(1 for n in self.node.get_node_names_and_namespaces() if n == wanted)
 
+    def settled_optimizer_nodes(self, quiet: float = 0.5, limit: float = 3.0) -> int:
+        """The optimiser count once it has not changed for ``quiet`` seconds (at most ``limit``).
+
+        Participants are discovered one by one: a second optimiser of the same name may show
+        up a moment after the first.
+        """
+        end = time.monotonic() + limit
+        count = self.optimizer_nodes()
+        since = time.monotonic()
+        while time.monotonic() - since < quiet and time.monotonic() < end:
+            time.sleep(0.02)
+            now = self.optimizer_nodes()
+            if now != count:
+                count, since = now, time.monotonic()
+        return count
+
     def absence(self) -> str:
         """Why the optimiser seems gone right now ('' while it is there)."""
         if self._alive_publishers == 0:
