@@ -259,3 +259,25 @@ def test_a_client_refuses_two_optimisers_of_one_name(processes, ros_env, monkeyp
         assert client.settled_optimizer_nodes() == 2
         assert not alone(client, private=False)
     assert "2 nodes are called /balancing_optimizer" in capsys.readouterr().err
+
+
+def test_balancing_launch_serves_a_client_that_exports_its_graph(commands, tmp_path) -> None:
+    """The printed domain and range are all another terminal needs; SIGTERM stops the nodes."""
+    launcher = commands(
+        "balancing-launch", "--output-dir", str(tmp_path / "bags"), env=default_env(), cwd=tmp_path
+    )
+    exports = launcher.wait_for_line(
+        r"export (ROS_DOMAIN_ID=\d+) (ROS_AUTOMATIC_DISCOVERY_RANGE=\w+)"
+    )
+    launcher.wait_for_line(r"^balancing-launch: started ")
+    nodes = launcher.record_nodes()
+    assert len(nodes) == 3, nodes
+    env = {**default_env(), **dict(e.split("=") for e in exports.groups())}
+    client = commands(
+        "balancing-run", "--generations", "5", "--output-dir", "bags", env=env, cwd=tmp_path
+    )
+    assert client.finish() == 0, str(client)
+    assert result_lines(client.stdout)["status"].startswith("succeeded")
+    launcher.proc.send_signal(signal.SIGTERM)
+    assert launcher.finish() == 143, str(launcher)
+    assert wait_until_gone(nodes, timeout=5.0) == []
