@@ -28,7 +28,7 @@ from balancing_ros.launch import System, add_graph_arguments, default_params_fil
 from balancing_ros.stop_signals import StopSignals
 
 OPTIMIZER = "/balancing_optimizer"
-READY_TIMEOUT = 30.0  # seconds for the optimiser to come up
+READY_TIMEOUT = 60.0  # seconds for the optimiser to come up (a loaded machine is slow)
 CANCEL_WAIT = 15.0  # seconds to wait for a cancelled run's result
 BAG_WAIT = 10.0  # seconds to wait for the recorder to close a run's bag
 PARAMETER_OPTIONS = {
