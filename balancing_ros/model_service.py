@@ -16,6 +16,10 @@ from balancing_ros.models import MODELS, BalancingModel, ModelInputError, get_mo
 
 APR20_CASES = (1, 2, 3)
 PUMA560_CASES = (0,)
+# PUMA-560 has one case, 0; case_id 1 names the same case, so a configuration made for APR 20's
+# default case 1 stays valid when its model becomes puma560.
+PUMA560_CASE_ALIASES = {1: 0}
+CASE_RULE = "apr20: case_id 1, 2 or 3; puma560: case_id 0 (1 names the same case)"
 
 DEFAULT_MAX_DESIGNS = 100_000
 DEFAULT_MAX_LOAD_VALUES = 20_000_000
@@ -88,11 +92,23 @@ def params_type(model_name: str) -> type:
     raise ModelInputError(f"unknown model {model_name!r}; known models: {', '.join(MODELS)}")
 
 
+def canonical_case(model_name: str, case_id: int) -> int:
+    """The case a request's case_id names (see CASE_RULE); raises ModelInputError otherwise."""
+    if model_name not in MODELS:
+        raise ModelInputError(f"unknown model {model_name!r}; known models: {', '.join(MODELS)}")
+    case_id = int(case_id)
+    if model_name == "puma560":
+        case_id = PUMA560_CASE_ALIASES.get(case_id, case_id)
+    cases = APR20_CASES if model_name == "apr20" else PUMA560_CASES
+    if case_id not in cases:
+        raise ModelInputError(f"{model_name} has no case_id {case_id} ({CASE_RULE})")
+    return case_id
+
+
 def model_kwargs(settings: ModelSettings, model_name: str, case_id: int) -> dict[str, object]:
     """Keyword arguments of ``get_model`` for a model, case and node settings."""
+    case_id = canonical_case(model_name, case_id)
     if model_name == "apr20":
-        if case_id not in APR20_CASES:
-            raise ModelInputError(f"apr20 has cases 1, 2 and 3, got case_id {case_id}")
         params = params_type("apr20")(**settings.apr20_params)
         return {
             "case": case_id,
@@ -101,8 +117,6 @@ def model_kwargs(settings: ModelSettings, model_name: str, case_id: int) -> dict
             "params": params,
         }
     if model_name == "puma560":
-        if case_id not in PUMA560_CASES:
-            raise ModelInputError(f"puma560 has no cases: case_id must be 0, got {case_id}")
         params = params_type("puma560")(**settings.puma560_params)
         return {
             "step_deg": settings.puma560_step_deg,
@@ -142,9 +156,9 @@ class ModelService:
         self._models.clear()
 
     def model(self, model_name: str, case_id: int) -> BalancingModel:
-        key = (model_name, int(case_id))
+        key = (model_name, canonical_case(model_name, case_id))
         if key not in self._models:
-            self._models[key] = build_model(self._settings, model_name, int(case_id))
+            self._models[key] = build_model(self._settings, *key)
         return self._models[key]
 
     def describe(self, model_name: str, case_id: int) -> DescriptionReply:

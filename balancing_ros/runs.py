@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from balancing_ros.model_service import ModelSettings, build_model
+from balancing_ros.model_service import ModelSettings, build_model, canonical_case
 from balancing_ros.models import BalancingModel, ModelInputError
 from balancing_ros.optimizers import GenerationInfo, OptimizeResult, minimize, validate_options
 from balancing_ros.optimizers.minmax import CRITERIA, check_weights
@@ -32,9 +32,10 @@ PUMA560_OBJECTIVES = 4
 class RunConfig:
     """What to optimise and how.
 
-    case_id: APR 20 case 1-3 (ignored for PUMA-560, reported as 0); generations 0 means "until
-    max_evaluations"; max_evaluations 0 means no evaluation limit; seed < 0 draws a fresh seed
-    (the outcome reports it); weights and criterion apply to PUMA-560's min-max fitness only.
+    case_id: see model_service.CASE_RULE (PUMA-560's case is reported as 0); generations 0
+    means "until max_evaluations"; max_evaluations 0 means no evaluation limit; seed < 0 draws
+    a fresh seed (the outcome reports it); weights and criterion apply to PUMA-560's min-max
+    fitness only.
     """
 
     model: str = "apr20"
@@ -50,7 +51,11 @@ class RunConfig:
 
     @property
     def effective_case(self) -> int:
-        return self.case_id if self.model == "apr20" else 0
+        """The case the run uses: case_id, with PUMA-560's alias 1 reported as 0."""
+        try:
+            return canonical_case(self.model, self.case_id)
+        except ModelInputError:
+            return self.case_id
 
     def minimize_kwargs(self, model: BalancingModel) -> dict[str, object]:
         """Keyword arguments of ``minimize`` (all but model, method and seed)."""
@@ -117,7 +122,7 @@ def check_config(config: RunConfig, settings: ModelSettings) -> BalancingModel:
     if config.criterion not in CRITERIA:
         choices = ", ".join(CRITERIA)
         raise ValueError(f"criterion must be one of {choices}, got {config.criterion!r}")
-    model = build_model(settings, config.model, config.effective_case)
+    model = build_model(settings, config.model, config.case_id)
     validate_options(model, config.algorithm, **config.minimize_kwargs(model))
     return model
 

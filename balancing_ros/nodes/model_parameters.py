@@ -16,6 +16,9 @@ from rclpy.parameter import Parameter
 from balancing_ros.model_service import ModelSettings, params_type
 from balancing_ros.models import MODELS, ModelInputError
 
+# The value of a fixed parameter that the requested case sets (APR 20's d and m7).
+FROM_CASE = "case"
+
 
 def descriptor(description: str, **ranges: object) -> ParameterDescriptor:
     """A parameter descriptor with a description and optional integer/floating-point ranges."""
@@ -74,15 +77,46 @@ def declare_model_parameters(node: Node) -> None:
     )
     for model_name in MODELS:
         for field in dataclasses.fields(params_type(model_name)):
-            from_case = field.default is None
-            node.declare_parameter(
-                f"{model_name}.params.{field.name}",
-                math.nan if from_case else float(field.default),
-                descriptor(
-                    f"{model_name} fixed parameter {field.name} (SI units)"
-                    + ("; NaN takes the value of the requested case" if from_case else "")
-                ),
-            )
+            name = f"{model_name}.params.{field.name}"
+            description = f"{model_name} fixed parameter {field.name} (SI units)"
+            if field.default is None:
+                node.declare_parameter(
+                    name,
+                    FROM_CASE,
+                    ParameterDescriptor(
+                        description=f"{description}: a number, or '{FROM_CASE}' for the value "
+                        "of the requested case",
+                        dynamic_typing=True,
+                    ),
+                )
+            else:
+                node.declare_parameter(name, float(field.default), descriptor(description))
+
+
+def fixed_parameter(name: str, value: object, from_case: bool) -> float | None:
+    """A fixed parameter's number, or None for "the requested case's value" (from_case only).
+
+    Besides FROM_CASE, a from-case parameter takes NaN (the older form) and numbers written as
+    text (how ``ros2 param load`` reads back a value such as 1e-05).
+    """
+    if isinstance(value, bool):
+        raise ModelInputError(f"{name} must be a number, got {value!r}")
+    if isinstance(value, int | float):
+        number = float(value)
+    elif from_case and isinstance(value, str):
+        if value.strip().lower() in (FROM_CASE, "nan", ".nan"):
+            return None
+        try:
+            number = float(value)
+        except ValueError:
+            raise ModelInputError(
+                f"{name} must be a number or '{FROM_CASE}', got {value!r}"
+            ) from None
+    else:
+        raise ModelInputError(f"{name} must be a number, got {value!r}")
+    if from_case and math.isnan(number):
+        return None
+    return number
 
 
 def model_settings(node: Node, pending: dict[str, Parameter] | None = None) -> ModelSettings:
@@ -97,8 +131,9 @@ def model_settings(node: Node, pending: dict[str, Parameter] | None = None) -> M
     for model_name in MODELS:
         params[model_name] = {}
         for field in dataclasses.fields(params_type(model_name)):
-            number = float(value(f"{model_name}.params.{field.name}"))
-            if not (field.default is None and math.isnan(number)):
+            name = f"{model_name}.params.{field.name}"
+            number = fixed_parameter(name, value(name), from_case=field.default is None)
+            if number is not None:
                 params[model_name][field.name] = number
     grid = int(value("apr20.grid"))
     if grid == 1:

@@ -26,7 +26,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from balancing_ros.model_service import ModelSettings
+from balancing_ros.model_service import CASE_RULE, ModelSettings
 from balancing_ros.models import BalancingModel, ModelInputError
 from balancing_ros.nodes.conversions import float_array
 from balancing_ros.nodes.model_parameters import (
@@ -70,7 +70,7 @@ class OptimizerNode(Node):
         defaults = RunConfig()
         self.declare_parameter("model", defaults.model, descriptor("'apr20' or 'puma560'"))
         self.declare_parameter(
-            "case_id", defaults.case_id, descriptor("APR 20 case 1-3", **integer_range(1, 3))
+            "case_id", defaults.case_id, descriptor(CASE_RULE, **integer_range(0, 3))
         )
         self.declare_parameter(
             "algorithm", defaults.algorithm, descriptor("optimiser: one of optimizers.METHODS")
@@ -228,9 +228,10 @@ class OptimizerNode(Node):
 
     def _config_from_goal(self, goal: Optimize.Goal) -> RunConfig:
         defaults = self._config_from({})
+        model = goal.model or defaults.model
         return RunConfig(
-            model=goal.model or defaults.model,
-            case_id=int(goal.case_id) or defaults.case_id,
+            model=model,
+            case_id=int(goal.case_id) or (0 if model == "puma560" else defaults.case_id),
             algorithm=goal.algorithm or defaults.algorithm,
             population_size=int(goal.population_size),
             generations=int(goal.generations),

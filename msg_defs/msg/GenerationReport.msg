@@ -1,25 +1,30 @@
-# The state of an optimisation run after one generation.
+# The state of an optimisation run after one generation. Generation 0 is the initial population,
+# so a run of N generations publishes N + 1 reports (with publish_every = k: the generations
+# that are multiples of k, and always the last).
 std_msgs/Header header
+# The run's id, as in the Trigger reply of ~/start and in its RunResult.
 string run_id
 # Model name: "apr20" or "puma560".
 string model
-# APR 20 case 1-3; 0 for models without cases.
+# APR 20 case 1-3; 0 for PUMA-560 (its one case).
 uint8 case_id
 string algorithm
-# Seed of the run's random number generator.
+# Seed of the run's random number generator (the drawn one when a negative seed was asked for).
 uint64 seed
-# Generation number, starting at 1.
+# Generation number: 0 for the initial population, then 1, 2, ...
 uint32 generation
-# Objective evaluations used so far (exact count).
+# Objective evaluations used so far, the initial population included (exact count).
 uint64 evaluations
-# Scalar fitness of the best design so far (APR 20: fav in N).
+# Scalar fitness of the best design so far (APR 20: fav in N; PUMA-560: the weighted fitness
+# of the run's criterion and weights).
 float64 best_fitness
-# Mean scalar fitness of the current population.
+# Mean scalar fitness of the current population's finite values (NaN for methods without one).
 float64 mean_fitness
-# Total constraint violation of the best design (0 when feasible).
+# Total constraint violation of the best design, bounds included (0 when feasible).
 float64 best_violation
+# The best design so far, one value per name in parameter_names (units: DescribeModel).
 float64[] best_parameters
 string[] parameter_names
-# All objective values of the best design (PUMA-560: f1..f4).
+# All objective values of the best design (APR 20: fav; PUMA-560: f1..f4).
 float64[] best_objectives
 string[] objective_names

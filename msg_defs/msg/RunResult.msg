@@ -1,25 +1,32 @@
-# The outcome of one optimisation run.
+# The outcome of one optimisation run, published once at its end (transient-local).
 string STATUS_SUCCEEDED=succeeded
 string STATUS_CANCELLED=cancelled
 string STATUS_FAILED=failed
 
 std_msgs/Header header
 string run_id
+# Model name: "apr20" or "puma560".
 string model
+# APR 20 case 1-3; 0 for PUMA-560 (its one case).
 uint8 case_id
 string algorithm
+# Seed of the run (the drawn one when a negative seed was asked for): same seed, same result.
 uint64 seed
 # One of the STATUS_* constants.
 string status
+# Why the run ended: the optimiser's stop reason, "cancelled on request", or what failed.
 string message
+# The best design found and its values. A run that failed before any result has NaN
+# best_fitness and best_violation and empty best_parameters and best_objectives.
 float64 best_fitness
 float64 best_violation
 float64[] best_parameters
 string[] parameter_names
 float64[] best_objectives
 string[] objective_names
-# Objective evaluations used (exact count).
+# Objective evaluations used, the initial population included (exact count).
 uint64 evaluations
+# Generations run after the initial population: the number of the last GenerationReport.
 uint32 generations
 # Wall time of the optimisation in seconds.
 float64 wall_time
