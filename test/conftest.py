@@ -20,6 +20,9 @@ import pytest
 from balancing_ros.tools.ros_env import isolated_env, reserve_domain
 
 BIN = Path(sys.executable).parent
+# How long a test waits for an event (a process serving, a reply, a message) before failing:
+# generous, since the suite shares two cores with other work; a passing test never waits it out.
+EVENT_TIMEOUT = 120.0
 
 
 def entry_point(name: str) -> str:
@@ -133,7 +136,7 @@ class Processes:
         self.started.append(proc)
         return proc
 
-    def stop(self, proc: subprocess.Popen, sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
+    def stop(self, proc: subprocess.Popen, sig: int = signal.SIGINT, timeout: float = 60.0) -> int:
         if proc.poll() is None:
             proc.send_signal(sig)
             try:
@@ -159,7 +162,9 @@ def processes(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Processes]:
     procs.stop_all()
 
 
-def wait_for_service(client: object, proc: subprocess.Popen | None = None, timeout: float = 20.0):
+def wait_for_service(
+    client: object, proc: subprocess.Popen | None = None, timeout: float = EVENT_TIMEOUT
+):
     """Wait until a service client sees its server; fail early if the server process died."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -170,13 +175,18 @@ def wait_for_service(client: object, proc: subprocess.Popen | None = None, timeo
     pytest.fail(f"service {client.srv_name} not available after {timeout} s")
 
 
-def call(node: object, client: object, request: object, timeout: float = 30.0) -> object:
+def call(node: object, client: object, request: object, timeout: float = EVENT_TIMEOUT) -> object:
     """Call a service and spin the node until the reply arrives."""
     future = client.call_async(request)
     spin_until(node, future.done, timeout)
     if not future.done():
         pytest.fail(f"no reply from {client.srv_name} within {timeout} s")
     return future.result()
+
+
+def subscriptions_matched(node: object) -> bool:
+    """True when every subscription of the node has matched at least one publisher."""
+    return all(s.get_publisher_count() > 0 for s in node.subscriptions)
 
 
 def spin_until(node: object, done: Callable[[], bool], timeout: float) -> bool:

@@ -8,7 +8,14 @@ import threading
 import time
 from collections.abc import Iterator
 
-from conftest import call, rclpy_context, spin_until, wait_for_service
+from conftest import (
+    EVENT_TIMEOUT,
+    call,
+    rclpy_context,
+    spin_until,
+    subscriptions_matched,
+    wait_for_service,
+)
 
 from balancing_ros.tools.load import LoadSpec, run_load
 
@@ -37,7 +44,7 @@ def test_concurrent_client_processes_each_get_exactly_one_correct_reply(processe
 def test_pipelined_requests_beyond_the_default_queue_depth_all_get_replies(processes, ros_env):
     """32 requests in flight at once: more than the ROS default service queue (10) holds."""
     processes.start("balancing-model-node")
-    spec = LoadSpec(clients=4, requests=16, batch=50, seed=12, window=8, timeout=5.0)
+    spec = LoadSpec(clients=4, requests=16, batch=50, seed=12, window=8, timeout=60.0)
     assert_exactly_one_correct_reply_each(run_load(ros_env, spec))
 
 
@@ -45,7 +52,8 @@ def test_pipelined_requests_beyond_the_default_queue_depth_all_get_replies(proce
 def slow_subscriber(env: dict[str, str], sleep: float) -> Iterator[list]:
     """A subscriber to ``~/generation`` in its own context and thread that sleeps per message.
 
-    Yields the list of the reports whose callback has started.
+    Yields the list of the reports whose callback has started, once its subscription has
+    matched the optimiser's publisher.
     """
     from balancing_interfaces.msg import GenerationReport
     from rclpy.executors import SingleThreadedExecutor
@@ -74,6 +82,9 @@ def slow_subscriber(env: dict[str, str], sleep: float) -> Iterator[list]:
         thread = threading.Thread(target=spin, daemon=True)
         thread.start()
         try:
+            deadline = time.monotonic() + EVENT_TIMEOUT
+            while not subscriptions_matched(node) and time.monotonic() < deadline:
+                time.sleep(0.05)
             yield handled
         finally:
             stop.set()
@@ -91,10 +102,14 @@ def timed_run(node, start_client) -> tuple[float, object, list]:
     reply = call(node, start_client, Trigger.Request())
     assert reply.success, reply.message
     run_id = reply.message
-    assert spin_until(node, lambda: any(r.run_id == run_id for r in node.results), 120.0)
+    assert spin_until(node, lambda: any(r.run_id == run_id for r in node.results), 300.0)
     elapsed = time.monotonic() - began
     result = next(r for r in node.results if r.run_id == run_id)
-    spin_until(node, lambda: len(node.reports) > GENERATIONS, 5.0)
+    spin_until(
+        node,
+        lambda: any(r.run_id == run_id and r.generation == GENERATIONS for r in node.reports),
+        EVENT_TIMEOUT,
+    )
     return elapsed, result, [r for r in node.reports if r.run_id == run_id]
 
 
@@ -118,12 +133,13 @@ def test_a_subscriber_that_falls_behind_does_not_slow_the_optimiser(processes, m
     node.create_subscription(RunResult, RESULT_TOPIC, node.results.append, RESULT_QOS)
     start = node.create_client(Trigger, "/balancing_optimizer/start")
     wait_for_service(start, server)
-    spin_until(node, lambda: False, 0.5)  # let the subscriptions match
+    assert spin_until(node, lambda: subscriptions_matched(node), EVENT_TIMEOUT)
     _, alone, alone_reports = timed_run(node, start)
 
     with slow_subscriber(ros_env, SLEEP) as handled:
-        assert spin_until(node, lambda: node.count_subscribers(GENERATION_TOPIC) >= 2, 20.0)
-        spin_until(node, lambda: False, 3.0)  # let the optimiser's publisher match it
+        assert spin_until(
+            node, lambda: node.count_subscribers(GENERATION_TOPIC) >= 2, EVENT_TIMEOUT
+        )
         elapsed, slowed, slowed_reports = timed_run(node, start)
         behind = len(handled)
         deadline = time.monotonic() + 10 * SLEEP + 5.0

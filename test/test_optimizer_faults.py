@@ -7,7 +7,7 @@ import signal
 
 import numpy as np
 import pytest
-from conftest import call, spin_until, wait_for_service
+from conftest import EVENT_TIMEOUT, call, spin_until, subscriptions_matched, wait_for_service
 from test_optimizer_node import optimizer_client_node, ros_args
 
 
@@ -21,7 +21,7 @@ def optimizer(processes, make_node):
         node.server = server
         wait_for_service(node.start, server)
         wait_for_service(node.set_params, server)
-        spin_until(node, lambda: False, 0.3)
+        assert spin_until(node, lambda: subscriptions_matched(node), EVENT_TIMEOUT)
         return node
 
     return start
@@ -51,7 +51,12 @@ def get_parameter(node, name):
     return parameter_value_to_python(reply.values[0])
 
 
-def result_of(node, run_id: str, timeout: float = 60.0):
+def reports_of(node, run_id: str) -> list:
+    """The reports of one run (the test ignores any other traffic)."""
+    return [r for r in node.reports if r.run_id == run_id]
+
+
+def result_of(node, run_id: str, timeout: float = 300.0):
     assert spin_until(node, lambda: any(r.run_id == run_id for r in node.results), timeout), (
         f"no result for {run_id}"
     )
@@ -100,7 +105,7 @@ def test_bad_goals_are_rejected_at_goal_time(optimizer) -> None:
 
     node = optimizer()
     client = ActionClient(node, Optimize, "/balancing_optimizer/optimize")
-    assert spin_until(node, client.server_is_ready, 20.0)
+    assert spin_until(node, client.server_is_ready, EVENT_TIMEOUT)
     bad_goals = [
         Optimize.Goal(model="apr20", case_id=1, algorithm="tlbo", population_size=1, generations=3),
         Optimize.Goal(model="apr20", case_id=9, algorithm="tlbo", generations=3),
@@ -112,13 +117,13 @@ def test_bad_goals_are_rejected_at_goal_time(optimizer) -> None:
     ]
     for goal in bad_goals:
         future = client.send_goal_async(goal)
-        assert spin_until(node, future.done, 20.0)
+        assert spin_until(node, future.done, EVENT_TIMEOUT)
         assert not future.result().accepted, goal
     good = client.send_goal_async(Optimize.Goal(population_size=6, generations=2, seed=5))
-    assert spin_until(node, good.done, 20.0)
+    assert spin_until(node, good.done, EVENT_TIMEOUT)
     assert good.result().accepted
     done = good.result().get_result_async()
-    assert spin_until(node, done.done, 60.0)
+    assert spin_until(node, done.done, 300.0)
     assert done.result().result.result.status == "succeeded"
     client.destroy()
 
@@ -131,7 +136,9 @@ def wait_for_model_nodes(node, servers: dict) -> None:
         wait_for_service(node.create_client(EvaluateDesigns, f"{name}/evaluate"), proc)
 
 
-REMOTE_RUN = ("-p", "evaluator:=remote", "-p", "remote_timeout:=2.0", "-p", "population_size:=20")
+# A killed model node is dropped after remote_timeout: long enough for a live one to answer on a
+# loaded machine.
+REMOTE_RUN = ("-p", "evaluator:=remote", "-p", "remote_timeout:=30.0", "-p", "population_size:=20")
 
 
 def test_a_killed_model_node_fails_the_run_clearly_and_the_next_start_is_served(
@@ -142,18 +149,19 @@ def test_a_killed_model_node_fails_the_run_clearly_and_the_next_start_is_served(
     wait_for_model_nodes(node, {"/balancing_model": model})
     reply = trigger(node, node.start)
     assert reply.success, reply.message
-    assert spin_until(node, lambda: len(node.reports) >= 5, 30.0)
+    assert spin_until(node, lambda: len(reports_of(node, reply.message)) >= 5, EVENT_TIMEOUT)
     model.kill()
     model.wait()
-    result = result_of(node, reply.message, timeout=30.0)
+    result = result_of(node, reply.message)
     assert result.status == "failed"
     assert "/balancing_model" in result.message and "answer" in result.message
     assert node.server.poll() is None
 
-    processes.start("balancing-model-node")
+    restarted = processes.start("balancing-model-node")
+    wait_for_model_nodes(node, {"/balancing_model": restarted})
     (ok,) = set_parameters(node, generations=3)
     assert ok.successful
-    for _ in range(40):  # the new model node takes a moment to be discovered
+    for _ in range(5):  # the optimiser may see the new model node a moment after the test
         again = trigger(node, node.start)
         assert again.success, again.message
         result = result_of(node, again.message)
@@ -173,7 +181,6 @@ def test_a_run_survives_losing_one_of_two_model_nodes_with_the_same_result(
     second = processes.start("balancing-model-node", *ros_args("-r", "__node:=model_b"))
     node = optimizer(
         *REMOTE_RUN,
-        *("-p", "remote_timeout:=5.0"),  # the surviving node may be slow on a loaded machine
         "-p",
         'model_nodes:=["/model_a", "/model_b"]',
         "-p",
@@ -184,10 +191,10 @@ def test_a_run_survives_losing_one_of_two_model_nodes_with_the_same_result(
     wait_for_model_nodes(node, {"/model_a": first, "/model_b": second})
     reply = trigger(node, node.start)
     assert reply.success, reply.message
-    assert spin_until(node, lambda: len(node.reports) >= 10, 30.0)
+    assert spin_until(node, lambda: len(reports_of(node, reply.message)) >= 10, EVENT_TIMEOUT)
     first.kill()
     first.wait()
-    result = result_of(node, reply.message, timeout=120.0)
+    result = result_of(node, reply.message)
     assert result.status == "succeeded", result.message
     assert result.generations == 300
 
@@ -203,5 +210,5 @@ def test_signals_during_a_run_shut_the_optimiser_down_cleanly(optimizer, process
     node = optimizer("-p", "generations:=1000000")
     reply = trigger(node, node.start)
     assert reply.success
-    assert spin_until(node, lambda: len(node.reports) >= 3, 30.0)
+    assert spin_until(node, lambda: len(reports_of(node, reply.message)) >= 3, EVENT_TIMEOUT)
     assert processes.stop(node.server, sig) == 0

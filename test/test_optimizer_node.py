@@ -6,7 +6,7 @@ import itertools
 
 import numpy as np
 import pytest
-from conftest import call, spin_until, wait_for_service
+from conftest import EVENT_TIMEOUT, call, spin_until, subscriptions_matched, wait_for_service
 
 SMALL_RUN = ["-p", "population_size:=10", "-p", "generations:=8", "-p", "seed:=7"]
 
@@ -52,11 +52,11 @@ def run_complete(node, run_id: str) -> bool:
     )
 
 
-def run_once(node, server, timeout: float = 60.0):
+def run_once(node, server, timeout: float = 300.0):
     from std_srvs.srv import Trigger
 
     wait_for_service(node.start, server)
-    spin_until(node, lambda: False, 0.5)  # let the subscriptions match
+    assert spin_until(node, lambda: subscriptions_matched(node), EVENT_TIMEOUT)
     reply = call(node, node.start, Trigger.Request())
     assert reply.success, reply.message
     run_id = reply.message
@@ -112,12 +112,14 @@ def test_start_refuses_while_running_and_cancel_stops_the_run(processes, optimiz
     second = call(node, node.start, Trigger.Request())
     assert not second.success and first.message in second.message
 
-    assert spin_until(node, lambda: len(node.reports) >= 3, 20.0)
+    run_id = first.message
+    assert spin_until(
+        node, lambda: sum(r.run_id == run_id for r in node.reports) >= 3, EVENT_TIMEOUT
+    )
     stop = call(node, node.cancel, Trigger.Request())
     assert stop.success
-    assert spin_until(node, lambda: bool(node.results), 20.0)
-    result = node.results[-1]
-    assert result.run_id == first.message
+    assert spin_until(node, lambda: any(r.run_id == run_id for r in node.results), EVENT_TIMEOUT)
+    result = next(r for r in node.results if r.run_id == run_id)
     assert result.status == "cancelled"
     assert 0 < result.generations < 100000
 
@@ -133,18 +135,18 @@ def test_action_runs_the_goal_configuration_and_rejects_bad_goals(processes, mak
     server = processes.start("balancing-optimizer-node")
     node = make_node("action_client")
     client = ActionClient(node, Optimize, "/balancing_optimizer/optimize")
-    assert spin_until(node, lambda: client.server_is_ready(), 20.0), "no action server"
+    assert spin_until(node, lambda: client.server_is_ready(), EVENT_TIMEOUT), "no action server"
 
     feedback = []
     goal = Optimize.Goal(
         model="apr20", case_id=2, algorithm="tlbo", population_size=8, generations=5, seed=11
     )
     future = client.send_goal_async(goal, feedback_callback=lambda f: feedback.append(f.feedback))
-    assert spin_until(node, future.done, 20.0)
+    assert spin_until(node, future.done, EVENT_TIMEOUT)
     handle = future.result()
     assert handle.accepted
     result_future = handle.get_result_async()
-    assert spin_until(node, result_future.done, 60.0)
+    assert spin_until(node, result_future.done, 300.0)
     result = result_future.result().result.result
     assert result.status == "succeeded" and result.case_id == 2 and result.seed == 11
     assert [f.report.generation for f in feedback] == list(range(6))
@@ -152,7 +154,7 @@ def test_action_runs_the_goal_configuration_and_rejects_bad_goals(processes, mak
 
     bad = Optimize.Goal(model="apr20", case_id=1, algorithm="no_such_method", generations=5)
     future = client.send_goal_async(bad)
-    assert spin_until(node, future.done, 20.0)
+    assert spin_until(node, future.done, EVENT_TIMEOUT)
     assert not future.result().accepted
     assert server.poll() is None
     client.destroy()
