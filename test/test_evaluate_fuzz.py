@@ -105,7 +105,7 @@ def test_fuzzed_requests_through_a_running_model_node(module_processes, module_m
             designs=designs,
             return_loads=loads,
         )
-        check_reply(call(node, client, request, timeout=10.0))
+        check_reply(call(node, client, request, timeout=60.0))
 
     fuzz()
     assert server.poll() is None

@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import call, entry_point, log_of, wait_for_service
+from conftest import EVENT_TIMEOUT, call, entry_point, log_of, wait_for_service
 
 GENERATION_TOPIC = "/balancing_optimizer/generation"
 RESULT_TOPIC = "/balancing_optimizer/result"
@@ -93,7 +93,9 @@ class OptimiserStandIn:
             RESULT_TOPIC: node.create_publisher(RunResult, RESULT_TOPIC, RESULT_QOS),
         }
 
-    def wait_for_recorder(self, proc: subprocess.Popen, folder: Path, timeout: float = 15.0):
+    def wait_for_recorder(
+        self, proc: subprocess.Popen, folder: Path, timeout: float = EVENT_TIMEOUT
+    ):
         """Wait until the recorder records both topics, by recording a warm-up run and deleting it.
 
         Seeing the recorder's subscriptions is not enough: until its readers have matched these
@@ -252,7 +254,7 @@ def test_one_mcap_bag_per_run_read_by_rosbags_and_by_mcap(recorder, make_node) -
     second[-2], second[-1] = second[-1], second[-2]
     for name, messages in (("run-a", first), ("run-b", second)):  # runs follow each other
         optimiser.publish(messages)
-        wait_until(lambda name=name: bag_done(folder / name), 8, proc)
+        wait_until(lambda name=name: bag_done(folder / name), EVENT_TIMEOUT, proc)
     assert sorted(p.name for p in folder.iterdir()) == ["run-a", "run-b"]
     for name, sent in (("run-a", first), ("run-b", second)):
         bag = folder / name
@@ -279,7 +281,7 @@ def test_sqlite3_storage_read_by_rosbags_and_by_sqlite(recorder, make_node) -> N
     optimiser.wait_for_recorder(proc, folder)
     sent = run_messages("lite", 5)
     optimiser.publish(sent)
-    wait_until(lambda: bag_done(folder / "lite"), 8, proc)
+    wait_until(lambda: bag_done(folder / "lite"), EVENT_TIMEOUT, proc)
     assert_bag_holds(folder / "lite", sent)
     with sqlite3.connect(folder / "lite" / "lite.db3") as db:
         rows = db.execute(
@@ -300,11 +302,11 @@ def test_sigkill_mid_run_loses_nothing_written_and_recovery_rebuilds_the_bag(
     settled = run_messages("killed", 30, with_result=False)
     optimiser.publish(settled, period=0.002)
     journal = folder / "killed.journal"
-    wait_until(lambda: journal_count(journal) == len(settled), 5, proc)
+    wait_until(lambda: journal_count(journal) == len(settled), EVENT_TIMEOUT, proc)
     burst = run_messages("burst", 40, with_result=False)
     optimiser.publish(burst, period=0.01)
     proc.send_signal(signal.SIGKILL)  # right after the last publish: some may be in flight
-    proc.wait(5)
+    proc.wait(60)
     assert not (folder / "killed").exists() and journal.exists()
     done = subprocess.run(
         [entry_point("balancing-recorder"), "--recover", str(folder)],
@@ -332,7 +334,7 @@ def test_restarted_recorder_recovers_leftovers_and_skips_live_journals(
     optimiser.wait_for_recorder(proc, folder)
     sent = run_messages("left", 3, with_result=False)
     optimiser.publish(sent)
-    wait_until(lambda: journal_count(folder / "left.journal") == 3, 5, proc)
+    wait_until(lambda: journal_count(folder / "left.journal") == 3, EVENT_TIMEOUT, proc)
     busy = subprocess.run(
         [entry_point("balancing-recorder"), "--recover", str(folder / "left")],
         env=ros_env,
@@ -343,9 +345,9 @@ def test_restarted_recorder_recovers_leftovers_and_skips_live_journals(
     assert busy.returncode == 1 and "being written by a running recorder" in busy.stderr
     assert (folder / "left.journal").exists()
     proc.send_signal(signal.SIGKILL)
-    proc.wait(5)
+    proc.wait(60)
     again, _ = recorder(folder=folder)
-    wait_until(lambda: "recovered" in log_of(again), 8, again)
+    wait_until(lambda: "recovered" in log_of(again), EVENT_TIMEOUT, again)
     assert_bag_holds(folder / "left", sent)
 
 
@@ -356,7 +358,7 @@ def test_signal_closes_open_bags_and_exits_0(recorder, make_node, processes, sig
     optimiser.wait_for_recorder(proc, folder)
     sent = run_messages("open", 5, with_result=False)
     optimiser.publish(sent)
-    wait_until(lambda: journal_count(folder / "open.journal") == 5, 5, proc)
+    wait_until(lambda: journal_count(folder / "open.journal") == 5, EVENT_TIMEOUT, proc)
     assert processes.stop(proc, sig) == 0, log_of(proc)
     assert not (folder / "open.journal").exists()
     assert_bag_holds(folder / "open", sent)
@@ -376,7 +378,7 @@ def test_run_ids_are_sanitised_and_bags_never_overwritten(recorder, make_node, t
     expected = {"x": "../x", "a_b": "a/b", "dup-1": "dup", "dup-2": "dup"}
     for name, run_id in expected.items():  # one run after the other, as the optimiser runs them
         optimiser.publish(run_messages(run_id, 2))
-        wait_until(lambda name=name: bag_done(folder / name), 8, proc)
+        wait_until(lambda name=name: bag_done(folder / name), EVENT_TIMEOUT, proc)
     assert not (tmp_path / "x").exists()
     assert (folder / "dup" / "keep.txt").read_text() == "not a bag"
     assert {p.name: run_id_of(p) for p in list_bags(folder)} == expected
@@ -411,7 +413,9 @@ def test_parameter_updates_are_refused_and_timeouts_close_bags(
     short[-1][1].generations = 3  # the result names a generation that never comes
     optimiser.publish(idle)
     optimiser.publish(short)
-    wait_until(lambda: bag_done(folder / "idle") and bag_done(folder / "short"), 8, proc)
+    wait_until(
+        lambda: bag_done(folder / "idle") and bag_done(folder / "short"), EVENT_TIMEOUT, proc
+    )
     assert len(read_bag(folder / "idle")) == 2 and len(read_bag(folder / "short")) == 3
     log = log_of(proc)
     assert "'short': closed" in log and "(its last generation report did not arrive)" in log

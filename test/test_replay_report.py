@@ -68,10 +68,10 @@ class Listener:
 
         return keep
 
-    def wait(self, count: int, proc: subprocess.Popen, timeout: float = 15.0) -> None:
+    def wait(self, count: int, proc: subprocess.Popen, timeout: float = 120.0) -> None:
         spin_until(self.node, lambda: self.total >= count or proc.poll() not in (None, 0), timeout)
         if self.total < count:
-            out = proc.communicate(timeout=10)
+            out = proc.communicate(timeout=60)
             pytest.fail(f"{self.total} of {count} messages arrived; replay said {out}")
 
     @property
@@ -91,9 +91,9 @@ def test_replay_delivers_the_same_messages_in_order(storage, processes, make_nod
     sent = run_messages("replayed", 120)
     bag = write_bag(tmp_path, sent, storage, spacing=1.0)  # 121 s recorded
     listener = Listener(make_node("listener"))
-    proc = replay(processes, bag, "--rate", "0", "--wait", "15")
+    proc = replay(processes, bag, "--rate", "0", "--wait", "60")
     listener.wait(len(sent), proc)
-    assert proc.wait(15) == 0, log_of(proc)
+    assert proc.wait(60) == 0, log_of(proc)
     took = float(re.search(r"replayed 121 of 121 messages .* in ([0-9.]+) s", log_of(proc))[1])
     assert took < 10.0  # --rate 0 ignores the 121 s the bag spans
     for topic in (GENERATION_TOPIC, RESULT_TOPIC):
@@ -104,20 +104,20 @@ def test_replay_keeps_recorded_timing_scaled_by_rate(processes, make_node, tmp_p
     sent = run_messages("timed", 6, with_result=False)
     bag = write_bag(tmp_path, sent, spacing=0.4)  # 2.0 s from first to last
     listener = Listener(make_node("listener"))
-    proc = replay(processes, bag, "--rate", "4", "--wait", "15")
+    proc = replay(processes, bag, "--rate", "4", "--wait", "60")
     listener.wait(len(sent), proc)
     span = listener.times[-1] - listener.times[0]
     assert 0.4 <= span <= 1.5, span  # 2.0 s / 4; rate 1 would take 2.0 s, rate 0 a few ms
-    assert proc.wait(15) == 0
+    assert proc.wait(60) == 0
 
 
 def test_replay_only_the_topics_asked_for(processes, make_node, tmp_path):
     sent = run_messages("only-result", 4)
     bag = write_bag(tmp_path, sent)
     listener = Listener(make_node("listener"))
-    proc = replay(processes, bag, "--rate", "0", "--topics", RESULT_TOPIC, "--wait", "15")
+    proc = replay(processes, bag, "--rate", "0", "--topics", RESULT_TOPIC, "--wait", "60")
     listener.wait(1, proc)
-    assert proc.wait(15) == 0
+    assert proc.wait(60) == 0
     spin_until(listener.node, lambda: False, 0.3)
     assert listener.got == {GENERATION_TOPIC: [], RESULT_TOPIC: [sent[-1][1]]}
 

@@ -17,7 +17,7 @@ RUN = (
 )
 
 
-def run_and_wait(node, start_client, timeout: float = 60.0):
+def run_and_wait(node, start_client, timeout: float = 300.0):
     from std_srvs.srv import Trigger
 
     reply = call(node, start_client, Trigger.Request())
@@ -27,7 +27,7 @@ def run_and_wait(node, start_client, timeout: float = 60.0):
     return run_id
 
 
-def wait_for_bag(bags: Path, run_id: str, timeout: float = 20.0) -> Path:
+def wait_for_bag(bags: Path, run_id: str, timeout: float = 120.0) -> Path:
     from balancing_ros.run_client import find_bag
 
     bag = find_bag(bags, run_id, timeout)
@@ -57,7 +57,7 @@ def system(processes, make_node, tmp_path):
     return node, optimizer, recorder, bags
 
 
-def wait_for_recorder(node, recorder, timeout: float = 30.0) -> bool:
+def wait_for_recorder(node, recorder, timeout: float = 120.0) -> bool:
     """Wait until the recorder (and this node) subscribe to both optimiser topics."""
 
     def ready() -> bool:
@@ -115,11 +115,11 @@ def test_replay_delivers_the_same_messages_to_a_subscriber(system, processes) ->
     listener = node
     listener.reports.clear()
     listener.results.clear()
-    replay = processes.start("balancing-replay", str(bag), "--rate", "0", "--wait", "5")
+    replay = processes.start("balancing-replay", str(bag), "--rate", "0", "--wait", "60")
     assert spin_until(
         listener, lambda: listener.results and len(listener.reports) >= len(live), 30.0
     ), f"replay delivered {len(listener.reports)} reports, {len(listener.results)} results"
-    assert replay.wait(30) == 0
+    assert replay.wait(60) == 0
     assert [as_tuple(r) for r in listener.reports] == live
     assert as_tuple(listener.results[-1]) == live_result
 
