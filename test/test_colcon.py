@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 # The README's command, run in the workspace folder with this repository in src/balancing_ros.
 COLCON_BUILD = ["build", "--base-paths", "src", "src/balancing_ros/msg_defs"]
-NOT_SOURCES = (".venv", ".git", "build", "install", "log", "bags", "__pycache__", "*.egg-info")
+NOT_SOURCES = (".*", "build", "install", "log", "bags", "__pycache__", "*.egg-info")
 
 
 def colcon_env(ros_env: dict[str, str]) -> dict[str, str]:

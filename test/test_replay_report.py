@@ -45,14 +45,16 @@ def foreign_bag(folder: Path) -> Path:
 
 
 class Listener:
-    """Subscribes to both topics with the optimiser's QoS and keeps what arrives, with times."""
+    """Subscribes to both topics with the optimiser's QoS and keeps what arrives of one run
+    (other traffic is ignored), with times."""
 
-    def __init__(self, node: object) -> None:
+    def __init__(self, node: object, run_id: str) -> None:
         from balancing_interfaces.msg import GenerationReport, RunResult
 
         from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS
 
         self.node = node
+        self.run_id = run_id
         self.got: dict[str, list] = {GENERATION_TOPIC: [], RESULT_TOPIC: []}
         self.times: list[float] = []
         for topic, kind, qos in (
@@ -63,6 +65,8 @@ class Listener:
 
     def _keep(self, topic: str):
         def keep(msg: object) -> None:
+            if msg.run_id != self.run_id:
+                return
             self.got[topic].append(msg)
             self.times.append(time.monotonic())
 
@@ -90,7 +94,7 @@ def test_replay_delivers_the_same_messages_in_order(storage, processes, make_nod
     # More reports than the subscriber's keep-last depth (50): replay must not flood it.
     sent = run_messages("replayed", 120)
     bag = write_bag(tmp_path, sent, storage, spacing=1.0)  # 121 s recorded
-    listener = Listener(make_node("listener"))
+    listener = Listener(make_node("listener"), "replayed")
     proc = replay(processes, bag, "--rate", "0", "--wait", "60")
     listener.wait(len(sent), proc)
     assert proc.wait(60) == 0, log_of(proc)
@@ -103,7 +107,7 @@ def test_replay_delivers_the_same_messages_in_order(storage, processes, make_nod
 def test_replay_keeps_recorded_timing_scaled_by_rate(processes, make_node, tmp_path):
     sent = run_messages("timed", 6, with_result=False)
     bag = write_bag(tmp_path, sent, spacing=0.4)  # 2.0 s from first to last
-    listener = Listener(make_node("listener"))
+    listener = Listener(make_node("listener"), "timed")
     proc = replay(processes, bag, "--rate", "4", "--wait", "60")
     listener.wait(len(sent), proc)
     span = listener.times[-1] - listener.times[0]
@@ -114,7 +118,7 @@ def test_replay_keeps_recorded_timing_scaled_by_rate(processes, make_node, tmp_p
 def test_replay_only_the_topics_asked_for(processes, make_node, tmp_path):
     sent = run_messages("only-result", 4)
     bag = write_bag(tmp_path, sent)
-    listener = Listener(make_node("listener"))
+    listener = Listener(make_node("listener"), "only-result")
     proc = replay(processes, bag, "--rate", "0", "--topics", RESULT_TOPIC, "--wait", "60")
     listener.wait(1, proc)
     assert proc.wait(60) == 0
