@@ -140,6 +140,8 @@ def test_a_subscriber_that_falls_behind_does_not_slow_the_optimiser(processes, m
         assert spin_until(
             node, lambda: node.count_subscribers(GENERATION_TOPIC) >= 2, EVENT_TIMEOUT
         )
+        # its reader has matched the optimiser's writer; give the writer side a margin too
+        spin_until(node, lambda: False, 3.0)
         elapsed, slowed, slowed_reports = timed_run(node, start)
         behind = len(handled)
         deadline = time.monotonic() + 10 * SLEEP + 5.0
