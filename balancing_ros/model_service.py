@@ -7,6 +7,8 @@ malformed request gives ``success=False`` and a message that says what was wrong
 
 from __future__ import annotations
 
+import hashlib
+import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -56,6 +58,7 @@ class EvaluationReply:
     loads: np.ndarray = field(default_factory=lambda: np.zeros(0))
     loads_shape: list[int] = field(default_factory=list)
     load_names: list[str] = field(default_factory=list)
+    settings_hash: str = ""
 
 
 @dataclass
@@ -73,6 +76,8 @@ class DescriptionReply:
     n_points: int = 0
     fixed_parameter_names: list[str] = field(default_factory=list)
     fixed_parameter_values: list[float] = field(default_factory=list)
+    settings_hash: str = ""
+    settings: str = ""
 
 
 def params_type(model_name: str) -> type:
@@ -113,11 +118,51 @@ def model_kwargs(settings: ModelSettings, model_name: str, case_id: int) -> dict
 
 
 def build_model(settings: ModelSettings, model_name: str, case_id: int) -> BalancingModel:
-    """Build the model a request names, with the node's settings; raises ModelInputError."""
+    """Build the model a request names, with the node's settings; raises ModelInputError.
+
+    Settings under which the model cannot be built (a value too large to square, ...) or under
+    which the centre of its bounds does not evaluate to finite numbers are refused.
+    """
     try:
-        return get_model(model_name, **model_kwargs(settings, model_name, case_id))
-    except TypeError as exc:
-        raise ModelInputError(f"invalid settings for {model_name!r}: {exc}") from None
+        model = get_model(model_name, **model_kwargs(settings, model_name, case_id))
+        probe = (np.asarray(model.lower_bounds) + np.asarray(model.upper_bounds)) / 2.0
+        with np.errstate(all="ignore"):
+            evaluation = model.evaluate(probe[None, :])
+    except ModelInputError:
+        raise
+    except (TypeError, ValueError, ArithmeticError) as exc:
+        raise ModelInputError(
+            f"invalid settings for {model_name!r}: {type(exc).__name__}: {exc}"
+        ) from None
+    if not (np.isfinite(evaluation.objectives).all() and np.isfinite(evaluation.violations).all()):
+        raise ModelInputError(
+            f"invalid settings for {model_name!r}: the centre of the bounds evaluates to "
+            f"{evaluation.objectives.ravel().tolist()} (not finite); a parameter is out of range"
+        )
+    return model
+
+
+def check_settings(settings: ModelSettings) -> None:
+    """Raise ModelInputError unless every model (every APR 20 case) builds with the settings."""
+    for name, cases in (("apr20", APR20_CASES), ("puma560", PUMA560_CASES)):
+        for case in cases:
+            build_model(settings, name, case)
+
+
+def model_fingerprint(model: BalancingModel) -> dict[str, object]:
+    """Everything that decides a built model's evaluations, as plain JSON values."""
+    described: dict[str, object] = {"model": model.name, "n_points": int(model.n_points)}
+    for attribute in ("case", "grid", "constraints", "step_deg", "profile", "variant"):
+        if hasattr(model, attribute):
+            described[attribute] = getattr(model, attribute)
+    described["fixed_parameters"] = {k: repr(float(v)) for k, v in model.fixed_parameters().items()}
+    return described
+
+
+def settings_hash(settings: Mapping[str, object]) -> str:
+    """A short, stable hash of JSON-able settings (sorted keys)."""
+    text = json.dumps(settings, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 class ModelService:
@@ -126,6 +171,7 @@ class ModelService:
     def __init__(self, settings: ModelSettings | None = None) -> None:
         self._settings = settings or ModelSettings()
         self._models: dict[tuple[str, int], BalancingModel] = {}
+        self._hashes: dict[tuple[str, int], str] = {}
 
     @property
     def settings(self) -> ModelSettings:
@@ -136,16 +182,23 @@ class ModelService:
 
         Raises ModelInputError (and keeps the old settings) when one does not.
         """
-        for name, cases in (("apr20", APR20_CASES), ("puma560", PUMA560_CASES)):
-            build_model(settings, name, cases[0])
+        check_settings(settings)
         self._settings = settings
         self._models.clear()
+        self._hashes.clear()
 
     def model(self, model_name: str, case_id: int) -> BalancingModel:
         key = (model_name, int(case_id))
         if key not in self._models:
-            self._models[key] = build_model(self._settings, model_name, int(case_id))
+            model = build_model(self._settings, model_name, int(case_id))
+            self._models[key] = model
+            self._hashes[key] = settings_hash(model_fingerprint(model))
         return self._models[key]
+
+    def settings_hash(self, model_name: str, case_id: int) -> str:
+        """``settings_hash(model_fingerprint(...))`` of a model as it is evaluated now."""
+        self.model(model_name, case_id)
+        return self._hashes[(model_name, int(case_id))]
 
     def describe(self, model_name: str, case_id: int) -> DescriptionReply:
         try:
@@ -165,6 +218,8 @@ class ModelService:
             n_points=int(model.n_points),
             fixed_parameter_names=list(fixed),
             fixed_parameter_values=[float(v) for v in fixed.values()],
+            settings_hash=self.settings_hash(model_name, case_id),
+            settings=json.dumps(model_fingerprint(model), sort_keys=True),
         )
 
     def evaluate(
@@ -202,6 +257,7 @@ class ModelService:
             objective_names=list(model.objective_names),
             violations=result.violations.tolist(),
             load_names=list(model.load_names),
+            settings_hash=self.settings_hash(model_name, case_id),
         )
         if return_loads and result.loads is not None:
             reply.loads = np.ascontiguousarray(result.loads, dtype=np.float64).ravel()

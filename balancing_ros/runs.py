@@ -6,6 +6,7 @@ through ``execute_run``, so a run through ROS and a run in a script do the same 
 
 from __future__ import annotations
 
+import math
 import re
 import secrets
 import threading
@@ -15,9 +16,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from balancing_ros.interruptible import InterruptibleModel, RunInterrupted
 from balancing_ros.model_service import ModelSettings, build_model
-from balancing_ros.models import BalancingModel, ModelInputError
+from balancing_ros.models import BalancingModel
 from balancing_ros.optimizers import GenerationInfo, OptimizeResult, minimize, validate_options
+from balancing_ros.optimizers.memory import check_memory
 from balancing_ros.optimizers.minmax import CRITERIA, check_weights
 
 STATUS_SUCCEEDED = "succeeded"
@@ -34,7 +37,8 @@ class RunConfig:
 
     case_id: APR 20 case 1-3 (ignored for PUMA-560, reported as 0); generations 0 means "until
     max_evaluations"; max_evaluations 0 means no evaluation limit; seed < 0 draws a fresh seed
-    (the outcome reports it); weights and criterion apply to PUMA-560's min-max fitness only.
+    (the outcome reports it); weights and criterion apply to PUMA-560's min-max fitness only;
+    wall_time_limit in seconds, 0 for none (the run ends with the best design so far).
     """
 
     model: str = "apr20"
@@ -47,6 +51,7 @@ class RunConfig:
     weights: tuple[float, ...] = (0.25, 0.25, 0.25, 0.25)
     criterion: str = "weighted_sum"
     options: dict[str, object] = field(default_factory=dict)
+    wall_time_limit: float = 0.0
 
     @property
     def effective_case(self) -> int:
@@ -113,12 +118,17 @@ def check_config(config: RunConfig, settings: ModelSettings) -> BalancingModel:
         raise ValueError("give generations > 0 or max_evaluations > 0: a run needs a budget")
     if config.seed > MAX_SEED:
         raise ValueError(f"seed must be at most {MAX_SEED}")
+    if not (math.isfinite(config.wall_time_limit) and config.wall_time_limit >= 0):
+        raise ValueError(f"wall_time_limit must be >= 0 seconds, got {config.wall_time_limit}")
     check_weights(config.weights, PUMA560_OBJECTIVES)
     if config.criterion not in CRITERIA:
         choices = ", ".join(CRITERIA)
         raise ValueError(f"criterion must be one of {choices}, got {config.criterion!r}")
     model = build_model(settings, config.model, config.effective_case)
-    validate_options(model, config.algorithm, **config.minimize_kwargs(model))
+    run = validate_options(model, config.algorithm, **config.minimize_kwargs(model))
+    check_memory(
+        config.algorithm, run.population_size, model.n_variables, model.n_objectives, model.n_points
+    )
     return model
 
 
@@ -143,13 +153,24 @@ def execute_run(
     on_generation: Callable[[GenerationInfo], None] | None = None,
     cancel: threading.Event | None = None,
 ) -> RunOutcome:
-    """Run ``minimize`` on a checked config; never raises for a failing run (status failed)."""
+    """Run ``minimize`` on a checked config; never raises (a failing run has status failed).
+
+    ``cancel`` and the config's wall-time limit are checked between evaluation chunks, so
+    either ends the run within one chunk; the run then reports the best design of its last
+    complete generation and every evaluation it made.
+    """
     cancelled = cancel or threading.Event()
+    start = time.perf_counter()
+    limit = config.wall_time_limit
+    guarded = InterruptibleModel(model, cancelled, time.monotonic() + limit if limit else None)
+    last: list[tuple[GenerationInfo, int]] = []
 
     def callback(info: GenerationInfo) -> bool:
+        last[:] = [(info, guarded.evaluations)]
         if on_generation is not None:
             on_generation(info)
-        return cancelled.is_set()
+        guarded.check()
+        return False
 
     outcome = RunOutcome(
         run_id=run_id,
@@ -162,21 +183,45 @@ def execute_run(
         parameter_names=tuple(model.variable_names),
         objective_names=tuple(model.objective_names),
     )
-    start = time.perf_counter()
     try:
         result = minimize(
-            model, config.algorithm, seed=seed, callback=callback, **config.minimize_kwargs(model)
+            guarded, config.algorithm, seed=seed, callback=callback, **config.minimize_kwargs(model)
         )
-    except (ModelInputError, ValueError, RuntimeError, TimeoutError) as exc:
+    except RunInterrupted as stop:
+        outcome.wall_time = time.perf_counter() - start
+        _interrupted(outcome, stop.reason, last, guarded.evaluations)
+        return outcome
+    except Exception as exc:  # any failure ends the run with its reason, never the process
         outcome.wall_time = time.perf_counter() - start
         outcome.message = f"{type(exc).__name__}: {exc}"
         return outcome
     outcome.wall_time = time.perf_counter() - start
     outcome.result = result
-    if cancelled.is_set():
-        outcome.status = STATUS_CANCELLED
-        outcome.message = "cancelled on request"
-    else:
-        outcome.status = STATUS_SUCCEEDED
-        outcome.message = str(result.message)
+    outcome.status = STATUS_SUCCEEDED
+    outcome.message = str(result.message)
     return outcome
+
+
+def _interrupted(
+    outcome: RunOutcome, reason: str, last: list[tuple[GenerationInfo, int]], evaluated: int
+) -> None:
+    """Fill an outcome stopped by cancel ("cancelled") or the wall-time limit ("time")."""
+    limit = outcome.config.wall_time_limit
+    if reason == "cancelled":
+        outcome.status, outcome.message = STATUS_CANCELLED, "cancelled on request"
+    else:
+        outcome.status = STATUS_SUCCEEDED if last else STATUS_FAILED
+        outcome.message = f"wall-time limit of {limit:g} s reached"
+    if not last:
+        outcome.message += " before the first population was evaluated"
+        return
+    info, evaluated_then = last[0]
+    outcome.result = OptimizeResult(
+        x=info.x,
+        fun=info.fun,
+        violation=info.violation,
+        objectives=info.objectives,
+        nfev=info.nfev + evaluated - evaluated_then,
+        nit=info.generation,
+    )
+    outcome.message += f" (the best design of generation {info.generation})"

@@ -94,32 +94,56 @@ def test_invalid_parameters_are_refused_with_a_reason_and_runs_use_the_old_value
     assert node.server.poll() is None
 
 
-def test_bad_goals_are_rejected_at_goal_time(optimizer) -> None:
+BAD_GOALS = [
+    (dict(population_size=1, generations=3), "population"),
+    (dict(case_id=9, generations=3), "case"),
+    (dict(model="nope", generations=3), "unknown model"),
+    (dict(model="puma560", algorithm="minmax_ga", generations=3, weights=[1.0, 1.0]), "weights"),
+    (
+        dict(model="puma560", algorithm="ga", generations=3, weights=[0.7, 0.7, -0.4, 0.0]),
+        "weights",
+    ),
+    (dict(algorithm="no_such_method", generations=3), "unknown method"),
+    (dict(generations=0, max_evaluations=0), "budget"),
+    (dict(population_size=4_000_000_000, generations=1), "population_size"),
+    (dict(generations=4_000_000_000), "generations"),
+    (dict(generations=3, wall_time_limit=-1.0), "wall_time_limit"),
+    (dict(generations=3, wall_time_limit=math.nan), "wall_time_limit"),
+    (dict(algorithm="de", population_size=1_000_000, generations=1), "memory"),
+]
+
+
+def send_goal(node, client, goal, timeout: float = 60.0):
+    """Send a goal; return (goal status, RunResult) once its result arrived."""
+    future = client.send_goal_async(goal)
+    assert spin_until(node, future.done, 20.0)
+    assert future.result().accepted, goal
+    result = future.result().get_result_async()
+    assert spin_until(node, result.done, timeout)
+    return result.result().status, result.result().result.result
+
+
+def test_bad_goals_are_refused_with_the_reason_in_the_result(optimizer) -> None:
+    from action_msgs.msg import GoalStatus
     from balancing_interfaces.action import Optimize
     from rclpy.action import ActionClient
 
     node = optimizer()
     client = ActionClient(node, Optimize, "/balancing_optimizer/optimize")
     assert spin_until(node, client.server_is_ready, 20.0)
-    bad_goals = [
-        Optimize.Goal(model="apr20", case_id=1, algorithm="tlbo", population_size=1, generations=3),
-        Optimize.Goal(model="apr20", case_id=9, algorithm="tlbo", generations=3),
-        Optimize.Goal(model="nope", algorithm="tlbo", generations=3),
-        Optimize.Goal(model="puma560", algorithm="minmax_ga", generations=3, weights=[1.0, 1.0]),
-        Optimize.Goal(
-            model="puma560", algorithm="ga", generations=3, weights=[0.7, 0.7, -0.4, 0.0]
-        ),
-    ]
-    for goal in bad_goals:
-        future = client.send_goal_async(goal)
-        assert spin_until(node, future.done, 20.0)
-        assert not future.result().accepted, goal
-    good = client.send_goal_async(Optimize.Goal(population_size=6, generations=2, seed=5))
-    assert spin_until(node, good.done, 20.0)
-    assert good.result().accepted
-    done = good.result().get_result_async()
-    assert spin_until(node, done.done, 60.0)
-    assert done.result().result.result.status == "succeeded"
+    for fields, fragment in BAD_GOALS:
+        goal = Optimize.Goal(**{"model": "apr20", "algorithm": "tlbo", **fields})
+        status, result = send_goal(node, client, goal)
+        assert status == GoalStatus.STATUS_ABORTED, fields
+        assert result.status == "failed", fields
+        assert fragment in result.message, (fields, result.message)
+        assert result.run_id == "", fields
+    status, result = send_goal(
+        node, client, Optimize.Goal(population_size=6, generations=2, seed=5)
+    )
+    assert status == GoalStatus.STATUS_SUCCEEDED
+    assert result.status == "succeeded"
+    assert node.server.poll() is None
     client.destroy()
 
 

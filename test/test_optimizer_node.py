@@ -126,7 +126,10 @@ def test_start_refuses_while_running_and_cancel_stops_the_run(processes, optimiz
     call(node, node.cancel, Trigger.Request())
 
 
-def test_action_runs_the_goal_configuration_and_rejects_bad_goals(processes, make_node):
+def test_action_runs_the_goal_configuration_and_refuses_bad_goals_with_a_reason(
+    processes, make_node
+):
+    from action_msgs.msg import GoalStatus
     from balancing_interfaces.action import Optimize
     from rclpy.action import ActionClient
 
@@ -153,7 +156,11 @@ def test_action_runs_the_goal_configuration_and_rejects_bad_goals(processes, mak
     bad = Optimize.Goal(model="apr20", case_id=1, algorithm="no_such_method", generations=5)
     future = client.send_goal_async(bad)
     assert spin_until(node, future.done, 20.0)
-    assert not future.result().accepted
+    refused = future.result().get_result_async()
+    assert spin_until(node, refused.done, 20.0)
+    assert refused.result().status == GoalStatus.STATUS_ABORTED
+    assert refused.result().result.result.status == "failed"
+    assert "unknown method 'no_such_method'" in refused.result().result.result.message
     assert server.poll() is None
     client.destroy()
 

@@ -16,7 +16,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from balancing_ros.model_service import EvaluationReply, ModelService
+from balancing_ros.model_service import DescriptionReply, EvaluationReply, ModelService
 from balancing_ros.models import ModelInputError
 from balancing_ros.nodes.conversions import float_array, uint_array
 from balancing_ros.nodes.model_parameters import declare_model_parameters, model_settings
@@ -40,7 +40,7 @@ class ModelNode(Node):
         self._service = ModelService()
         try:
             self._service.configure(model_settings(self))
-        except ModelInputError as exc:
+        except (ModelInputError, TypeError, ValueError) as exc:
             raise StartupError(f"invalid model parameters: {exc}") from None
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_service(
@@ -56,8 +56,12 @@ class ModelNode(Node):
                 return SetParametersResult(successful=False, reason=f"{param.name} cannot be unset")
         try:
             self._service.configure(model_settings(self, pending))
-        except (ModelInputError, TypeError, ValueError) as exc:
+        except (ModelInputError, TypeError, ValueError, ArithmeticError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        except Exception as exc:  # an update is refused, never the node's end
+            return SetParametersResult(
+                successful=False, reason=f"cannot apply the update: {type(exc).__name__}: {exc}"
+            )
         return SetParametersResult(successful=True)
 
     def _on_evaluate(
@@ -84,12 +88,16 @@ class ModelNode(Node):
         response.loads = float_array(reply.loads)
         response.loads_shape = uint_array(reply.loads_shape)
         response.load_names = reply.load_names
+        response.settings_hash = reply.settings_hash
         return response
 
     def _on_describe(
         self, request: DescribeModel.Request, response: DescribeModel.Response
     ) -> DescribeModel.Response:
-        reply = self._service.describe(request.model, request.case_id)
+        try:
+            reply = self._service.describe(request.model, request.case_id)
+        except Exception as exc:  # the node keeps serving whatever a request holds
+            reply = DescriptionReply(False, f"internal error: {type(exc).__name__}: {exc}")
         for name, value in dataclasses.asdict(reply).items():
             setattr(response, name, value)
         return response

@@ -113,3 +113,14 @@ def model_settings(node: Node, pending: dict[str, Parameter] | None = None) -> M
         max_designs=int(value("max_designs")),
         max_load_values=int(value("max_load_values")),
     )
+
+
+def check_in_range(node: Node, name: str, value: float, what: str) -> None:
+    """Raise ValueError unless value lies in the declared range of the node's parameter name."""
+    described = node.describe_parameter(name)
+    for bounds in (*described.integer_range, *described.floating_point_range):
+        if not (bounds.from_value <= value <= bounds.to_value):
+            raise ValueError(
+                f"{what} = {value} is outside the range of the parameter {name}: "
+                f"{bounds.from_value} to {bounds.to_value}"
+            )

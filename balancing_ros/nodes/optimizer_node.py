@@ -13,7 +13,6 @@ from __future__ import annotations
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
 
 from balancing_interfaces.action import Optimize
 from balancing_interfaces.msg import GenerationReport, RunResult
@@ -26,10 +25,12 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from balancing_ros.model_service import ModelSettings
-from balancing_ros.models import BalancingModel, ModelInputError
+from balancing_ros.model_service import ModelSettings, check_settings
+from balancing_ros.models import BalancingModel
+from balancing_ros.nodes.accepted_run import AcceptedRun, Evaluator, RunSlot
 from balancing_ros.nodes.conversions import float_array
 from balancing_ros.nodes.model_parameters import (
+    check_in_range,
     declare_model_parameters,
     descriptor,
     float_range,
@@ -37,7 +38,7 @@ from balancing_ros.nodes.model_parameters import (
     model_settings,
 )
 from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS
-from balancing_ros.nodes.remote_model import RemoteEvaluationError, RemoteModel
+from balancing_ros.nodes.remote_model import RemoteModel
 from balancing_ros.nodes.runner import StartupError, run_node
 from balancing_ros.optimizers import GenerationInfo
 from balancing_ros.runs import (
@@ -52,14 +53,6 @@ from balancing_ros.runs import (
 
 NODE_NAME = "balancing_optimizer"
 EVALUATORS = ("local", "remote")
-
-
-@dataclass
-class ActiveRun:
-    """The run in progress: its id and the event that cancels it."""
-
-    run_id: str
-    cancel: threading.Event = field(default_factory=threading.Event)
 
 
 class OptimizerNode(Node):
@@ -146,15 +139,23 @@ class OptimizerNode(Node):
             10.0,
             descriptor("seconds to wait for min_subscribers", **float_range(0.0, 3600.0)),
         )
+        self.declare_parameter(
+            "wall_time_limit",
+            defaults.wall_time_limit,
+            descriptor(
+                "seconds a run may take; it then ends with its best design (0: no limit)",
+                **float_range(0.0, 1e7),
+            ),
+        )
         declare_model_parameters(self)
         try:
+            check_settings(model_settings(self))
             self._check(self._config_from({}), model_settings(self), self._evaluator_from({}))
-        except (ValueError, ModelInputError) as exc:
+        except (ValueError, TypeError, ArithmeticError) as exc:
             raise StartupError(f"invalid optimiser parameters: {exc}") from None
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self._lock = threading.Lock()
-        self._active: ActiveRun | None = None
+        self._slot = RunSlot()
         self._worker: threading.Thread | None = None
         services = MutuallyExclusiveCallbackGroup()
         self._remote_group = ReentrantCallbackGroup()
@@ -192,23 +193,23 @@ class OptimizerNode(Node):
             seed=int(value("seed")),
             weights=tuple(float(w) for w in value("weights")),
             criterion=str(value("criterion")),
+            wall_time_limit=float(value("wall_time_limit")),
         )
 
-    def _evaluator_from(self, pending: dict[str, Parameter]) -> tuple[str, list[str], float]:
-        return (
+    def _evaluator_from(self, pending: dict[str, Parameter]) -> Evaluator:
+        return Evaluator(
             str(self._value("evaluator", pending)),
-            [str(n) for n in self._value("model_nodes", pending)],
+            tuple(str(n) for n in self._value("model_nodes", pending)),
             float(self._value("remote_timeout", pending)),
         )
 
     @staticmethod
-    def _check(
-        config: RunConfig, settings: ModelSettings, evaluator: tuple[str, list[str], float]
-    ) -> BalancingModel:
-        kind, model_nodes, _ = evaluator
-        if kind not in EVALUATORS:
-            raise ValueError(f"evaluator must be one of {', '.join(EVALUATORS)}, got {kind!r}")
-        if kind == "remote" and not model_nodes:
+    def _check(config: RunConfig, settings: ModelSettings, evaluator: Evaluator) -> BalancingModel:
+        if evaluator.kind not in EVALUATORS:
+            raise ValueError(
+                f"evaluator must be one of {', '.join(EVALUATORS)}, got {evaluator.kind!r}"
+            )
+        if evaluator.kind == "remote" and not evaluator.model_nodes:
             raise ValueError("evaluator 'remote' needs at least one name in model_nodes")
         return check_config(config, settings)
 
@@ -217,16 +218,21 @@ class OptimizerNode(Node):
         if any(p.type_ == ParameterType.PARAMETER_NOT_SET for p in params):
             return SetParametersResult(successful=False, reason="parameters cannot be unset")
         try:
-            self._check(
-                self._config_from(pending),
-                model_settings(self, pending),
-                self._evaluator_from(pending),
-            )
-        except (ValueError, TypeError, ModelInputError) as exc:
+            settings = model_settings(self, pending)
+            check_settings(settings)
+            self._check(self._config_from(pending), settings, self._evaluator_from(pending))
+        except (ValueError, TypeError, ArithmeticError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        except Exception as exc:  # an update is refused, never the node's end
+            return SetParametersResult(
+                successful=False, reason=f"cannot apply the update: {type(exc).__name__}: {exc}"
+            )
         return SetParametersResult(successful=True)
 
     def _config_from_goal(self, goal: Optimize.Goal) -> RunConfig:
+        """The goal's run; its numbers must lie in the ranges of the same-named parameters."""
+        for name in ("population_size", "generations", "max_evaluations", "wall_time_limit"):
+            check_in_range(self, name, getattr(goal, name), f"goal {name}")
         defaults = self._config_from({})
         return RunConfig(
             model=goal.model or defaults.model,
@@ -236,87 +242,110 @@ class OptimizerNode(Node):
             generations=int(goal.generations),
             max_evaluations=int(goal.max_evaluations),
             seed=int(goal.seed),
-            weights=tuple(goal.weights) or defaults.weights,
+            weights=tuple(float(w) for w in goal.weights) or defaults.weights,
             criterion=defaults.criterion,
+            wall_time_limit=float(goal.wall_time_limit) or defaults.wall_time_limit,
+        )
+
+    def _accept(self, config: RunConfig, goal_id: bytes | None = None) -> AcceptedRun:
+        """Fix a run's whole configuration now; raise ValueError when it cannot run."""
+        model = self._check(config, model_settings(self), self._evaluator_from({}))
+        seed = resolve_seed(config.seed)
+        return AcceptedRun(
+            run_id=new_run_id(config, seed),
+            seed=seed,
+            config=config,
+            model=model,
+            evaluator=self._evaluator_from({}),
+            publish_every=int(self.get_parameter("publish_every").value),
+            min_subscribers=int(self.get_parameter("min_subscribers").value),
+            subscriber_timeout=float(self.get_parameter("subscriber_timeout").value),
+            goal_id=goal_id,
         )
 
     # Runs ----------------------------------------------------------------------------------
 
-    def _reserve(self, config: RunConfig) -> tuple[ActiveRun, int] | str:
-        """Claim the run slot; return the run and its seed, or why it cannot start."""
-        with self._lock:
-            if self._active is not None:
-                return f"a run is going ({self._active.run_id}); cancel it or wait for its result"
-            seed = resolve_seed(config.seed)
-            self._active = ActiveRun(new_run_id(config, seed))
-            return self._active, seed
+    def _run(self, run: AcceptedRun, feedback: object | None = None) -> RunResult:
+        """Execute a reserved run, publishing reports; publish and return its RunResult.
 
-    def _release(self) -> None:
-        with self._lock:
-            self._active = None
-
-    def _run(
-        self,
-        config: RunConfig,
-        active: ActiveRun,
-        seed: int,
-        feedback: object | None = None,
-    ) -> RunResult:
-        """Execute a reserved run, publishing reports; publish and return its RunResult."""
-        self._wait_for_subscribers()
-        kind, model_nodes, timeout = self._evaluator_from({})
-        remote: RemoteModel | None = None
-        last: list[GenerationReport] = []
-        every = int(self.get_parameter("publish_every").value)
+        Whatever happens in the run, it ends with a result and frees the slot.
+        """
         try:
-            model = check_config(config, model_settings(self))
-            if kind == "remote":
+            outcome = self._execute(run, feedback)
+        except Exception as exc:  # any failure ends the run, not the node
+            outcome = self._failed(run, f"{type(exc).__name__}: {exc}")
+        finally:
+            self._slot.release(run)
+        try:
+            result = self._result_message(outcome, run)
+        except Exception as exc:  # a result goes out whatever the outcome holds
+            result = self._result_message(self._failed(run, f"cannot report: {exc}"), run)
+        self._publish(self._result_pub, result)
+        self.get_logger().info(
+            f"run {outcome.run_id} {outcome.status}: best {result.best_fitness:.6g} after "
+            f"{result.evaluations} evaluations in {outcome.wall_time:.3f} s"
+            + ("" if outcome.status != STATUS_FAILED else f": {outcome.message}")
+        )
+        return result
+
+    @staticmethod
+    def _failed(run: AcceptedRun, message: str) -> RunOutcome:
+        return RunOutcome(run.run_id, run.config, run.seed, STATUS_FAILED, message, None, 0.0)
+
+    def _execute(self, run: AcceptedRun, feedback: object | None) -> RunOutcome:
+        self._wait_for_subscribers(run)
+        config, remote = run.config, None
+        last: list[GenerationReport] = []
+        first = [True]
+        try:
+            model = run.model
+            if run.evaluator.kind == "remote":
                 remote = RemoteModel(
-                    self, model_nodes, config.model, config.effective_case, timeout
+                    self,
+                    list(run.evaluator.model_nodes),
+                    config.model,
+                    config.effective_case,
+                    run.evaluator.timeout,
+                    settings_hash=run.model_hash,
                 )
                 model = remote
 
             def on_generation(info: GenerationInfo) -> None:
-                report = self._report(config, active.run_id, seed, model, info)
+                report = self._report(run, model, info)
                 last[:] = [report]
-                if info.generation % every == 0:
+                if info.generation % run.publish_every == 0:
+                    if first[0]:
+                        report.settings = run.settings_json
+                        first[0] = False
                     self._publish_report(report, feedback)
                     last.clear()
 
             outcome = execute_run(
                 config,
                 model,
-                seed=seed,
-                run_id=active.run_id,
+                seed=run.seed,
+                run_id=run.run_id,
                 on_generation=on_generation,
-                cancel=active.cancel,
+                cancel=run.cancel,
             )
-        except (ValueError, ModelInputError, RemoteEvaluationError) as exc:
-            outcome = RunOutcome(active.run_id, config, seed, STATUS_FAILED, str(exc), None, 0.0)
         finally:
             if remote is not None:
                 remote.close()
         if last:
             self._publish_report(last[0], feedback)
-        result = self._result_message(outcome)
-        self._release()
-        self._publish(self._result_pub, result)
-        self.get_logger().info(
-            f"run {outcome.run_id} {outcome.status}: best {result.best_fitness:.6g} after "
-            f"{result.evaluations} evaluations in {outcome.wall_time:.3f} s"
-        )
-        return result
+        return outcome
 
-    def _wait_for_subscribers(self) -> None:
+    def _wait_for_subscribers(self, run: AcceptedRun) -> None:
         """Hold a run until its topics have min_subscribers matched subscriptions (or timeout)."""
-        wanted = int(self.get_parameter("min_subscribers").value)
-        deadline = time.monotonic() + float(self.get_parameter("subscriber_timeout").value)
+        wanted = run.min_subscribers
+        deadline = time.monotonic() + run.subscriber_timeout
         publishers = (self._generation_pub, self._result_pub)
         while any(p.get_subscription_count() < wanted for p in publishers):
             if time.monotonic() > deadline:
                 self.get_logger().warning(f"starting with fewer than {wanted} subscribers")
                 return
-            time.sleep(0.02)
+            if run.cancel.wait(0.02):
+                return
 
     def _publish(self, publisher: object, msg: object) -> None:
         """Publish unless the node is shutting down (a run cancelled by SIGINT ends quietly)."""
@@ -332,15 +361,16 @@ class OptimizerNode(Node):
             feedback(report)
 
     def _report(
-        self, config: RunConfig, run_id: str, seed: int, model: BalancingModel, info: GenerationInfo
+        self, run: AcceptedRun, model: BalancingModel, info: GenerationInfo
     ) -> GenerationReport:
         msg = GenerationReport()
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.run_id = run_id
-        msg.model = config.model
-        msg.case_id = config.effective_case
-        msg.algorithm = config.algorithm
-        msg.seed = seed
+        msg.run_id = run.run_id
+        msg.model = run.config.model
+        msg.case_id = run.config.effective_case
+        msg.algorithm = run.config.algorithm
+        msg.seed = run.seed
+        msg.settings_hash = run.settings_hash
         msg.generation = int(info.generation)
         msg.evaluations = int(info.nfev)
         msg.best_fitness = float(info.fun)
@@ -352,76 +382,66 @@ class OptimizerNode(Node):
         msg.objective_names = list(model.objective_names)
         return msg
 
-    def _result_message(self, outcome: RunOutcome) -> RunResult:
+    def _result_message(self, outcome: RunOutcome, run: AcceptedRun | None = None) -> RunResult:
         msg = RunResult(**outcome.summary())
         msg.header.stamp = self.get_clock().now().to_msg()
+        if run is not None:
+            msg.settings_hash = run.settings_hash
+            msg.settings = run.settings_json
         return msg
 
     # Services and action ---------------------------------------------------------------------
 
     def _on_start(self, _: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         try:
-            config = self._config_from({})
-            self._check(config, model_settings(self), self._evaluator_from({}))
-        except (ValueError, ModelInputError) as exc:
+            run = self._accept(self._config_from({}))
+        except (ValueError, TypeError, ArithmeticError) as exc:
             response.success, response.message = False, f"invalid configuration: {exc}"
             return response
-        reserved = self._reserve(config)
-        if isinstance(reserved, str):
-            response.success, response.message = False, reserved
+        refused = self._slot.reserve(run)
+        if refused is not None:
+            response.success, response.message = False, refused
             return response
-        active, seed = reserved
         self._worker = threading.Thread(
-            target=self._run, args=(config, active, seed), name=f"run-{active.run_id}", daemon=True
+            target=self._run, args=(run,), name=f"run-{run.run_id}", daemon=True
         )
         self._worker.start()
-        response.success, response.message = True, active.run_id
+        response.success, response.message = True, run.run_id
         return response
 
     def _on_cancel(self, _: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        with self._lock:
-            active = self._active
-            if active is None:
-                response.success, response.message = False, "no run is going"
-                return response
-            active.cancel.set()
-        response.success, response.message = True, f"cancelling {active.run_id}"
+        run = self._slot.cancel()
+        if run is None:
+            response.success, response.message = False, "no run is going"
+        else:
+            response.success, response.message = True, f"cancelling {run.run_id}"
         return response
 
-    def _on_goal(self, goal: Optimize.Goal) -> GoalResponse:
-        try:
-            self._check(
-                self._config_from_goal(goal), model_settings(self), self._evaluator_from({})
-            )
-        except (ValueError, ModelInputError) as exc:
-            self.get_logger().warning(f"rejected goal: invalid configuration: {exc}")
-            return GoalResponse.REJECT
-        with self._lock:
-            if self._active is not None:
-                self.get_logger().warning(f"rejected goal: run {self._active.run_id} is going")
-                return GoalResponse.REJECT
+    def _on_goal(self, _: Optimize.Goal) -> GoalResponse:
+        """Accept every goal: one that cannot run is aborted with the reason in its result."""
         return GoalResponse.ACCEPT
 
-    def _on_cancel_goal(self, _: ServerGoalHandle) -> CancelResponse:
-        with self._lock:
-            if self._active is not None:
-                self._active.cancel.set()
+    def _on_cancel_goal(self, goal_handle: ServerGoalHandle) -> CancelResponse:
+        """Cancel the goal's own run (a goal that has none yet is cancelled when it starts)."""
+        self._slot.cancel(bytes(goal_handle.goal_id.uuid))
         return CancelResponse.ACCEPT
 
     def _execute_goal(self, goal_handle: ServerGoalHandle) -> Optimize.Result:
-        config = self._config_from_goal(goal_handle.request)
-        reserved = self._reserve(config)
-        if isinstance(reserved, str):
-            goal_handle.abort()
-            return Optimize.Result(result=RunResult(status=STATUS_FAILED, message=reserved))
-        active, seed = reserved
+        goal = goal_handle.request
+        try:
+            run = self._accept(self._config_from_goal(goal), bytes(goal_handle.goal_id.uuid))
+        except (ValueError, TypeError, ArithmeticError) as exc:
+            return self._refuse_goal(goal_handle, f"invalid goal: {exc}")
+        refused = self._slot.reserve(run)
+        if refused is not None:
+            return self._refuse_goal(goal_handle, refused)
+        if goal_handle.is_cancel_requested:
+            run.cancel.set()
 
         def feedback(report: GenerationReport) -> None:
-            if goal_handle.is_cancel_requested:
-                active.cancel.set()
             goal_handle.publish_feedback(Optimize.Feedback(report=report))
 
-        result = self._run(config, active, seed, feedback)
+        result = self._run(run, feedback)
         if result.status == RunResult.STATUS_SUCCEEDED:
             goal_handle.succeed()
         elif result.status == RunResult.STATUS_CANCELLED and goal_handle.is_cancel_requested:
@@ -430,11 +450,26 @@ class OptimizerNode(Node):
             goal_handle.abort()
         return Optimize.Result(result=result)
 
+    def _refuse_goal(self, goal_handle: ServerGoalHandle, reason: str) -> Optimize.Result:
+        """Abort a goal that cannot run: status failed, the reason in its message."""
+        goal = goal_handle.request
+        self.get_logger().warning(f"refused goal: {reason}")
+        goal_handle.abort()
+        return Optimize.Result(
+            result=RunResult(
+                model=goal.model,
+                case_id=goal.case_id,
+                algorithm=goal.algorithm,
+                status=STATUS_FAILED,
+                message=reason,
+                best_fitness=float("nan"),
+                best_violation=float("nan"),
+            )
+        )
+
     def close(self) -> None:
         """Cancel a running run and wait for it to publish its result."""
-        with self._lock:
-            if self._active is not None:
-                self._active.cancel.set()
+        self._slot.cancel()
         if self._worker is not None:
             self._worker.join(timeout=10.0)
         self._action.destroy()

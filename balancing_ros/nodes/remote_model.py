@@ -4,6 +4,10 @@ The optimiser node hands this to ``minimize`` like any other model: each populat
 into contiguous chunks, one per live model node, sent concurrently and stitched back in order,
 so the result is the same as local evaluation. A node that fails or does not answer within the
 timeout is dropped and its chunk re-sent to the others; with none left the run fails.
+
+Every model node must evaluate with the run's settings: with ``settings_hash`` given, a node
+whose ``~/describe`` reports other settings fails the run at its start, and a reply evaluated
+with other settings (the node's parameters changed during the run) fails it clearly.
 """
 
 from __future__ import annotations
@@ -55,12 +59,14 @@ class RemoteModel(BalancingModel):
         model_name: str,
         case_id: int,
         timeout: float = 10.0,
+        settings_hash: str | None = None,
     ) -> None:
         if not model_nodes:
             raise ValueError("remote evaluation needs at least one model node name")
         self.name = model_name
         self.case_id = case_id
         self.timeout = timeout
+        self.settings_hash = settings_hash
         self._node = node
         group = ReentrantCallbackGroup()
         self._clients: dict[str, Client] = {}
@@ -84,8 +90,10 @@ class RemoteModel(BalancingModel):
         self._describers.clear()
 
     def _describe(self) -> None:
+        """Describe the model on every node; keep the nodes that answer with the run's settings."""
         deadline = time.monotonic() + self.timeout
         reasons = []
+        described = None
         for name in list(self._live):
             client = self._describers[name]
             if not client.wait_for_service(timeout_sec=max(0.0, deadline - time.monotonic())):
@@ -100,20 +108,56 @@ class RemoteModel(BalancingModel):
             reply = future.result()
             if not reply.success:
                 raise RemoteEvaluationError(f"{name} cannot describe {self.name}: {reply.message}")
-            self.variable_names = tuple(reply.variable_names)
-            self.units = tuple(reply.units)
-            self.objective_names = tuple(reply.objective_names)
-            self.load_names = tuple(reply.load_names)
-            self.lower_bounds = np.asarray(reply.lower_bounds, dtype=np.float64)
-            self.upper_bounds = np.asarray(reply.upper_bounds, dtype=np.float64)
-            self._n_points = int(reply.n_points)
-            self._fixed = dict(
-                zip(reply.fixed_parameter_names, reply.fixed_parameter_values, strict=True)
+            self._check_description(name, reply)
+            if described is None:
+                described = reply
+                self._adopt(reply)
+            elif reply.settings_hash != described.settings_hash:
+                raise RemoteEvaluationError(
+                    f"model nodes disagree on the settings of {self.name}: {self._live[0]} has "
+                    f"{described.settings}, {name} has {reply.settings}"
+                )
+        if described is None:
+            raise RemoteEvaluationError(
+                f"no model node answered within {self.timeout} s ({'; '.join(reasons)})"
             )
-            if self._live:
-                return
-        raise RemoteEvaluationError(
-            f"no model node answered within {self.timeout} s ({'; '.join(reasons)})"
+
+    def _check_description(self, name: str, reply: DescribeModel.Response) -> None:
+        m = len(reply.variable_names)
+        lower = np.asarray(reply.lower_bounds, dtype=np.float64)
+        upper = np.asarray(reply.upper_bounds, dtype=np.float64)
+        if (
+            m == 0
+            or not reply.objective_names
+            or len(reply.units) != m
+            or lower.shape != (m,)
+            or upper.shape != (m,)
+            or not (np.isfinite(lower).all() and np.isfinite(upper).all())
+            or np.any(lower > upper)
+            or len(reply.fixed_parameter_names) != len(reply.fixed_parameter_values)
+        ):
+            raise RemoteEvaluationError(
+                f"{name} described {self.name} inconsistently ({m} variables, "
+                f"{len(reply.objective_names)} objectives, {lower.size} lower and {upper.size} "
+                "upper bounds)"
+            )
+        if self.settings_hash is not None and reply.settings_hash != self.settings_hash:
+            raise RemoteEvaluationError(
+                f"{name} evaluates {self.name} with settings other than the run's: the node has "
+                f"{reply.settings or 'unknown settings'}; set the same model parameters on both "
+                "nodes"
+            )
+
+    def _adopt(self, reply: DescribeModel.Response) -> None:
+        self.variable_names = tuple(reply.variable_names)
+        self.units = tuple(reply.units)
+        self.objective_names = tuple(reply.objective_names)
+        self.load_names = tuple(reply.load_names)
+        self.lower_bounds = np.asarray(reply.lower_bounds, dtype=np.float64)
+        self.upper_bounds = np.asarray(reply.upper_bounds, dtype=np.float64)
+        self._n_points = int(reply.n_points)
+        self._fixed = dict(
+            zip(reply.fixed_parameter_names, reply.fixed_parameter_values, strict=True)
         )
 
     @property
@@ -151,13 +195,37 @@ class RemoteModel(BalancingModel):
                     chunks.append(rows)
                     continue
                 reply = future.result()
-                if not reply.success:
-                    raise RemoteEvaluationError(f"{name} refused the batch: {reply.message}")
+                self._check_reply(name, reply, len(rows), loads is not None)
                 objectives[rows] = to_numpy(reply.objectives).reshape(len(rows), -1)
                 violations[rows] = to_numpy(reply.violations)
                 if loads is not None:
                     loads[rows] = to_numpy(reply.loads).reshape(loads[rows].shape)
         return Evaluation(objectives, violations, loads)
+
+    def _check_reply(
+        self, name: str, reply: EvaluateDesigns.Response, n: int, with_loads: bool
+    ) -> None:
+        """Raise RemoteEvaluationError unless a reply holds n designs evaluated as described."""
+        if not reply.success:
+            raise RemoteEvaluationError(f"{name} refused the batch: {reply.message}")
+        if self.settings_hash is not None and reply.settings_hash != self.settings_hash:
+            raise RemoteEvaluationError(
+                f"the settings of {self.name} on {name} changed during the run (now "
+                f"{reply.settings_hash or 'unknown'}, the run's {self.settings_hash}): the run "
+                "stops rather than mix evaluations of two models"
+            )
+        shape = (n, self.n_points, len(self.load_names))
+        if (
+            len(reply.objectives) != n * self.n_objectives
+            or len(reply.violations) != n
+            or (with_loads and len(reply.loads) != int(np.prod(shape)))
+        ):
+            raise RemoteEvaluationError(
+                f"{name} answered {len(reply.objectives)} objectives, {len(reply.violations)} "
+                f"violations and {len(reply.loads)} load values for {n} designs, not the "
+                f"{n * self.n_objectives}, {n} and {int(np.prod(shape)) if with_loads else 0} "
+                f"of {self.name} as described (loads {shape})"
+            )
 
     def _send(self, name: str, designs: np.ndarray, return_loads: bool) -> object:
         request = EvaluateDesigns.Request(

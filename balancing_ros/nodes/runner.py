@@ -6,6 +6,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
@@ -17,8 +18,9 @@ def run_node(
 ) -> int:
     """Create a node, spin it until SIGINT/SIGTERM, destroy it; return the exit code.
 
-    A clean shutdown by signal exits with 0; errors while building the node exit with 2 after
-    printing the reason.
+    A clean shutdown by signal exits with 0; errors while building the node (invalid
+    parameters, including values outside a parameter's declared range or of the wrong type)
+    exit with 2 after printing the reason on one line.
     """
     rclpy.init(args=list(args) if args is not None else sys.argv)
     node = None
@@ -32,6 +34,10 @@ def run_node(
         pass
     except StartupError as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except ParameterException as exc:
+        reason = " ".join(str(exc).split())
+        print(f"error: invalid parameters: {reason}", file=sys.stderr)
         return 2
     finally:
         if node is not None:

@@ -23,3 +23,7 @@ string[] parameter_names
 # All objective values of the best design (PUMA-560: f1..f4).
 float64[] best_objectives
 string[] objective_names
+# Hash of the run's whole configuration, fixed when the run was accepted (in every report).
+string settings_hash
+# That configuration as JSON (run options, evaluator, model settings); in the first report only.
+string settings

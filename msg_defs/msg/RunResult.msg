@@ -23,3 +23,7 @@ uint64 evaluations
 uint32 generations
 # Wall time of the optimisation in seconds.
 float64 wall_time
+# Hash of the run's whole configuration, fixed when the run was accepted.
+string settings_hash
+# That configuration as JSON: run options, evaluator, publish_every and the model's settings.
+string settings

@@ -1,0 +1,114 @@
+"""A run as the optimiser node accepted it, and the one slot runs take (no rclpy objects).
+
+Everything a run uses is fixed when it is accepted: its options, evaluator, reporting and the
+model built with the node's model settings at that moment; later parameter changes do not
+touch it. ``settings`` describes all of it as JSON values, ``settings_hash`` identifies it, and
+``model_hash`` identifies the model settings alone (a remote model node must match it).
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from dataclasses import dataclass, field
+
+from balancing_ros.model_service import model_fingerprint, settings_hash
+from balancing_ros.models import BalancingModel
+from balancing_ros.runs import RunConfig
+
+
+@dataclass(frozen=True)
+class Evaluator:
+    """Where a run's designs are evaluated: "local", or "remote" on the model nodes."""
+
+    kind: str = "local"
+    model_nodes: tuple[str, ...] = ("/balancing_model",)
+    timeout: float = 10.0
+
+
+@dataclass
+class AcceptedRun:
+    """A run with its whole configuration fixed; ``cancel`` stops it, ``goal_id`` owns it."""
+
+    run_id: str
+    seed: int
+    config: RunConfig
+    model: BalancingModel
+    evaluator: Evaluator
+    publish_every: int
+    min_subscribers: int = 0
+    subscriber_timeout: float = 0.0
+    goal_id: bytes | None = None
+    cancel: threading.Event = field(default_factory=threading.Event)
+
+    @property
+    def settings(self) -> dict[str, object]:
+        c = self.config
+        return {
+            "run": {
+                "model": c.model,
+                "case_id": c.effective_case,
+                "algorithm": c.algorithm,
+                "population_size": c.population_size,
+                "generations": c.generations,
+                "max_evaluations": c.max_evaluations,
+                "seed": self.seed,
+                "weights": [float(w) for w in c.weights],
+                "criterion": c.criterion,
+                "wall_time_limit": c.wall_time_limit,
+            },
+            "evaluator": {
+                "kind": self.evaluator.kind,
+                "model_nodes": list(self.evaluator.model_nodes),
+                "remote_timeout": self.evaluator.timeout,
+            },
+            "publish_every": self.publish_every,
+            "model_settings": model_fingerprint(self.model),
+        }
+
+    @property
+    def settings_json(self) -> str:
+        return json.dumps(self.settings, sort_keys=True)
+
+    @property
+    def settings_hash(self) -> str:
+        return settings_hash(self.settings)
+
+    @property
+    def model_hash(self) -> str:
+        return settings_hash(model_fingerprint(self.model))
+
+
+class RunSlot:
+    """The one run the node executes at a time; reserve and release are atomic."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._active: AcceptedRun | None = None
+
+    @property
+    def active(self) -> AcceptedRun | None:
+        return self._active
+
+    def reserve(self, run: AcceptedRun) -> str | None:
+        """Take the slot for a run; None when taken, else why not."""
+        with self._lock:
+            if self._active is not None:
+                return f"a run is going ({self._active.run_id}); cancel it or wait for its result"
+            self._active = run
+            return None
+
+    def release(self, run: AcceptedRun) -> None:
+        """Free the slot if this run holds it."""
+        with self._lock:
+            if self._active is run:
+                self._active = None
+
+    def cancel(self, goal_id: bytes | None = None) -> AcceptedRun | None:
+        """Cancel the active run (only the run of ``goal_id`` when one is given); return it."""
+        with self._lock:
+            run = self._active
+            if run is None or (goal_id is not None and run.goal_id != goal_id):
+                return None
+            run.cancel.set()
+            return run
