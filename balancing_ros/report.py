@@ -4,12 +4,17 @@
 ``<name>-convergence.png`` (best fitness against generation and against evaluations, log scale
 when every value is positive) and, for runs with several objectives (PUMA-560),
 ``<name>-objectives.png`` (each generation's best design in every pair of objectives). DIR
-defaults to the bag's folder. An unreadable bag or one without the project's topics exits 2.
+defaults to the bag's folder; in a bag of several runs each run's name is its id, made
+file-safe, with a hash of the id when that changed it (so ids "a b" and "a_b" never share a
+file). Values that cannot be plotted (not finite, or beyond +-1e300) are left out of the
+figures and counted in the summary. Every bag that cannot be shown (unreadable, without the
+project's topics, or with messages that cannot be plotted) exits 2 with a one-line reason.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import itertools
 import math
 import sys
@@ -21,9 +26,35 @@ from matplotlib.figure import Figure
 
 from balancing_ros.bag import BagError, Run, read_runs, safe_name
 
+PLOTTABLE = 1e300
+"""Largest magnitude plotted: beyond it matplotlib cannot place ticks."""
+
+
+class ReportError(Exception):
+    """A run that cannot be shown."""
+
 
 def _fmt(value: float) -> str:
     return f"{value:.10g}"
+
+
+def _plottable(values: np.ndarray) -> np.ndarray:
+    """Mask of values that can be plotted: finite and within +-PLOTTABLE."""
+    return np.isfinite(values) & (np.abs(values) <= PLOTTABLE)
+
+
+def _names(given: list[str], count: int, prefix: str) -> list[str]:
+    """The recorded names of count values, numbered names for values without one."""
+    names = list(given)[:count]
+    return names + [f"{prefix}{i + 1}" for i in range(len(names), count)]
+
+
+def figure_name(run_id: str) -> str:
+    """A file-safe name for a run id, distinct for distinct ids."""
+    name = safe_name(run_id)
+    if name == run_id:
+        return name
+    return f"{name}-{hashlib.sha256(run_id.encode()).hexdigest()[:8]}"
 
 
 def summary(run: Run, bag: Path | None = None) -> str:
@@ -43,21 +74,23 @@ def summary(run: Run, bag: Path | None = None) -> str:
         rows.append(("status", "incomplete (no result in the bag)"))
     rows.append(("best fitness", _fmt(last.best_fitness)))
     rows.append(("violation", _fmt(last.best_violation)))
-    names = list(last.parameter_names) or [f"x{i + 1}" for i in range(len(last.best_parameters))]
     rows.append(("parameters", ""))
-    rows += [
-        (f"  {name}", _fmt(value)) for name, value in zip(names, last.best_parameters, strict=False)
-    ]
+    values = list(last.best_parameters)
+    names = _names(last.parameter_names, len(values), "x")
+    rows += [(f"  {name}", _fmt(value)) for name, value in zip(names, values, strict=True)]
     if len(last.best_objectives):
         rows.append(("objectives", ""))
-        rows += [
-            (f"  {name}", _fmt(value))
-            for name, value in zip(last.objective_names, last.best_objectives, strict=False)
-        ]
+        values = list(last.best_objectives)
+        names = _names(last.objective_names, len(values), "f")
+        rows += [(f"  {name}", _fmt(value)) for name, value in zip(names, values, strict=True)]
     rows.append(("evaluations", str(last.evaluations)))
     generations = result.generations if result is not None else last.generation
     rows.append(("generations", f"{generations} ({len(run.generations)} reports recorded)"))
     rows.append(("wall time", f"{result.wall_time:.3f} s" if result is not None else "unknown"))
+    fitness = np.array([r.best_fitness for r in run.generations], dtype=float)
+    unplotted = int(np.count_nonzero(~_plottable(fitness)))
+    if unplotted:
+        rows.append(("not plotted", f"{unplotted} fitness values (not finite or beyond 1e300)"))
     width = max(len(key) for key, _ in rows)
     return "\n".join(f"{key:<{width}}  {value}".rstrip() for key, value in rows)
 
@@ -74,8 +107,9 @@ def convergence_figure(run: Run) -> Figure:
     generation = np.array([r.generation for r in reports], dtype=float)
     evaluations = np.array([r.evaluations for r in reports], dtype=float)
     best = np.array([r.best_fitness for r in reports], dtype=float)
-    finite = best[np.isfinite(best)]
-    log = finite.size > 0 and bool(np.all(finite > 0))
+    keep = _plottable(best)
+    generation, evaluations, best = generation[keep], evaluations[keep], best[keep]
+    log = best.size > 0 and bool(np.all(best > 0))
     fig = Figure(figsize=(10, 4), layout="constrained")
     FigureCanvasAgg(fig)
     for ax, x, label in zip(
@@ -99,11 +133,17 @@ def objectives_figure(run: Run) -> Figure | None:
     reports = sorted(run.generations, key=lambda r: r.generation)
     if not reports or len(reports[-1].best_objectives) < 2:
         return None
-    names = list(reports[-1].objective_names) or [
-        f"f{i + 1}" for i in range(len(reports[-1].best_objectives))
+    k = len(reports[-1].best_objectives)
+    names = _names(reports[-1].objective_names, k, "f")
+    kept = [
+        r
+        for r in reports
+        if len(r.best_objectives) == k and bool(np.all(_plottable(np.asarray(r.best_objectives))))
     ]
-    values = np.array([r.best_objectives for r in reports if len(r.best_objectives) == len(names)])
-    generation = [r.generation for r in reports if len(r.best_objectives) == len(names)]
+    if not kept:
+        return None
+    values = np.array([r.best_objectives for r in kept], dtype=float)
+    generation = [r.generation for r in kept]
     pairs = list(itertools.combinations(range(len(names)), 2))
     cols = min(3, len(pairs))
     rows = math.ceil(len(pairs) / cols)
@@ -135,14 +175,23 @@ def write_report(bag: Path, output: Path | None = None) -> tuple[list[Run], list
     base = bag.name if bag.is_dir() else bag.stem
     written = []
     for run in runs:
-        stem = base if len(runs) == 1 else f"{base}-{safe_name(run.run_id)}"
-        figures = {"convergence": convergence_figure(run) if run.generations else None}
-        figures["objectives"] = objectives_figure(run)
-        for kind, fig in figures.items():
-            if fig is not None:
-                path = folder / f"{stem}-{kind}.png"
-                fig.savefig(path, dpi=110)
-                written.append(path)
+        stem = base if len(runs) == 1 else f"{base}-{figure_name(run.run_id)}"
+        try:
+            summary(run)
+            figures = {"convergence": convergence_figure(run) if run.generations else None}
+            figures["objectives"] = objectives_figure(run)
+            rendered = {}
+            for kind, fig in figures.items():
+                if fig is not None:
+                    fig.canvas.draw()
+                    rendered[kind] = fig
+        except (ValueError, TypeError, IndexError, OverflowError, RuntimeError) as exc:
+            reason = " ".join(f"{type(exc).__name__}: {exc}".split())
+            raise ReportError(f"{bag}: cannot plot run {run.run_id!r}: {reason}") from None
+        for kind, fig in rendered.items():
+            path = folder / f"{stem}-{kind}.png"
+            fig.savefig(path, dpi=110)
+            written.append(path)
     return runs, written
 
 
@@ -155,8 +204,8 @@ def main(args: list[str] | None = None) -> int:
     options = parser.parse_args(args)  # args: after the program name; None: sys.argv
     try:
         runs, written = write_report(options.bag, options.output)
-    except BagError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except (BagError, ReportError) as exc:
+        print("error: " + " ".join(str(exc).split()), file=sys.stderr)
         return 2
     except OSError as exc:
         print(f"error: cannot write the figures: {exc}", file=sys.stderr)

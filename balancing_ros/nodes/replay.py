@@ -8,8 +8,9 @@ not throttle a burst, and one would overflow a keep-last subscriber's queue).
 
 It first waits up to ``--wait`` seconds for a subscriber on every topic, at the end waits for
 every subscriber to acknowledge every message (DDS acknowledges on its heartbeat, so this can
-take a few seconds), and exits 0. A path that is not a readable bag of the project's topics
-exits 2 with the reason, before anything is published.
+take a few seconds), and exits 0. A path that is not a readable bag of the project's topics,
+or a bag with a topic that is not a valid ROS name, exits 2 with a one-line reason, before
+anything is published.
 """
 
 from __future__ import annotations
@@ -21,9 +22,11 @@ from pathlib import Path
 
 import rclpy
 from rclpy.duration import Duration
+from rclpy.exceptions import InvalidTopicNameException
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.utilities import remove_ros_args
+from rclpy.validate_full_topic_name import validate_full_topic_name
 
 from balancing_ros.bag import BagError, BagMessage, read_bag
 from balancing_ros.nodes.qos import kind_of_type
@@ -84,6 +87,28 @@ class ReplayNode(Node):
         return True
 
 
+def replayable(bag: Path, topics: list[str] | None = None) -> list[BagMessage]:
+    """The bag's messages to replay; BagError when there are none or a topic name is invalid."""
+    messages = read_bag(bag, topics)
+    if not messages:
+        raise BagError(f"{bag}: no messages to replay")
+    types: dict[str, set[str]] = {}
+    for message in messages:
+        types.setdefault(message.topic, set()).add(message.msgtype)
+    for topic, kinds in sorted(types.items()):
+        if len(kinds) > 1:
+            listed = ", ".join(sorted(kinds))
+            raise BagError(f"{bag}: topic {topic!r} holds several message types: {listed}")
+        try:
+            validate_full_topic_name(topic)
+        except InvalidTopicNameException as exc:
+            reason = " ".join(str(exc).split())
+            raise BagError(
+                f"{bag}: topic {topic!r} is not a valid ROS topic name ({reason})"
+            ) from None
+    return messages
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="balancing-replay", description="Republish a recorded optimisation run."
@@ -116,12 +141,9 @@ def main(args: list[str] | None = None) -> int:
     if min(options.rate, options.max_rate, options.wait, options.linger) < 0:
         parser.error("--rate, --max-rate, --wait and --linger must not be negative")
     try:
-        messages = read_bag(options.bag, options.topics)
+        messages = replayable(options.bag, options.topics)
     except BagError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    if not messages:
-        print(f"error: {options.bag}: no messages to replay", file=sys.stderr)
+        print("error: " + " ".join(str(exc).split()), file=sys.stderr)
         return 2
     rclpy.init(args=argv)
     node = ReplayNode(messages)
