@@ -1,7 +1,8 @@
 """Fixtures for tests that run real ROS 2 nodes in real processes over DDS.
 
 Every test gets its own ROS_DOMAIN_ID and localhost-only discovery, so tests never see each
-other or other machines.
+other or other machines. At teardown a test fails when a process it started (or one of theirs)
+is still alive, or when the log of a process it started holds a Python traceback.
 """
 
 from __future__ import annotations
@@ -69,11 +70,44 @@ def node_factory(context: object) -> Iterator[Callable[[str], object]]:
             node.destroy_node()
 
 
+SESSION_KEY = "BALANCING_TEST_ENV"
+
+
+def leftover_processes(marker: str) -> list[int]:
+    """Pids of live processes (not this one) whose environment holds SESSION_KEY=marker."""
+    wanted = f"{SESSION_KEY}={marker}".encode()
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            environ = (entry / "environ").read_bytes().split(b"\0")
+            state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if wanted in environ and state != "Z":
+            found.append(int(entry.name))
+    return found
+
+
+@contextlib.contextmanager
+def marked_env(domain: int) -> Iterator[dict[str, str]]:
+    """The environment of a test's processes; at exit, fail if one of them is still alive."""
+    marker = f"{os.getpid()}-{domain}-{time.monotonic_ns()}"
+    yield isolated_env(domain, **{SESSION_KEY: marker})
+    left = leftover_processes(marker)
+    for pid in left:
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGKILL)
+    if left:
+        pytest.fail(f"processes left behind (killed): {left}")
+
+
 @pytest.fixture
 def ros_env() -> Iterator[dict[str, str]]:
     """A ROS domain of the test's own: reserved, and unused by any other participant."""
-    with reserve_domain() as reservation:
-        yield isolated_env(reservation.domain)
+    with reserve_domain() as reservation, marked_env(reservation.domain) as env:
+        yield env
 
 
 @pytest.fixture
@@ -92,8 +126,8 @@ def make_node(ros_context: object) -> Iterator[Callable[[str], object]]:
 @pytest.fixture(scope="module")
 def module_ros_env() -> Iterator[dict[str, str]]:
     """A ROS domain shared by the tests of one module (for a server they all use)."""
-    with reserve_domain() as reservation:
-        yield isolated_env(reservation.domain)
+    with reserve_domain() as reservation, marked_env(reservation.domain) as env:
+        yield env
 
 
 @pytest.fixture(scope="module")
@@ -108,7 +142,7 @@ def module_processes(
 ) -> Iterator[Processes]:
     procs = Processes(module_ros_env, tmp_path_factory.mktemp("processes"))
     yield procs
-    procs.stop_all()
+    stop_and_check(procs)
 
 
 class Processes:
@@ -147,6 +181,19 @@ class Processes:
         for proc in reversed(self.started):
             self.stop(proc)
 
+    def tracebacks(self) -> list[str]:
+        """The logs of started processes that hold a Python traceback."""
+        return [str(p.log_path) for p in self.started if "Traceback" in log_of(p)]
+
+
+def stop_and_check(procs: Processes) -> None:
+    """Stop every started process; fail when a log holds a traceback."""
+    procs.stop_all()
+    broken = procs.tracebacks()
+    if broken:
+        logs = "\n\n".join(f"{path}:\n{Path(path).read_text()[-3000:]}" for path in broken)
+        pytest.fail(f"a process logged a traceback:\n{logs}")
+
 
 def log_of(proc: subprocess.Popen) -> str:
     return Path(proc.log_path).read_text()  # type: ignore[attr-defined]
@@ -156,7 +203,7 @@ def log_of(proc: subprocess.Popen) -> str:
 def processes(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Processes]:
     procs = Processes(ros_env, tmp_path)
     yield procs
-    procs.stop_all()
+    stop_and_check(procs)
 
 
 def wait_for_service(client: object, proc: subprocess.Popen | None = None, timeout: float = 20.0):

@@ -11,9 +11,9 @@ from conftest import call, spin_until, wait_for_service
 from test_optimizer_node import optimizer_client_node, ros_args
 
 
-@pytest.fixture
-def optimizer(processes, make_node):
-    """A running optimiser node and a client node with its services and subscriptions."""
+def optimizer_starter(processes, make_node):
+    """start(*params): a running optimiser node and a client node with its services and
+    subscriptions."""
 
     def start(*params: str):
         server = processes.start("balancing-optimizer-node", *ros_args(*params))
@@ -25,6 +25,11 @@ def optimizer(processes, make_node):
         return node
 
     return start
+
+
+@pytest.fixture
+def optimizer(processes, make_node):
+    return optimizer_starter(processes, make_node)
 
 
 def trigger(node, client):
