@@ -43,6 +43,11 @@ def _plottable(values: np.ndarray) -> np.ndarray:
     return np.isfinite(values) & (np.abs(values) <= PLOTTABLE)
 
 
+def _text(label: str) -> str:
+    """A label matplotlib shows as written (a ``$`` would start mathtext)."""
+    return label.replace("$", r"\$")
+
+
 def _names(given: list[str], count: int, prefix: str) -> list[str]:
     """The recorded names of count values, numbered names for values without one."""
     names = list(given)[:count]
@@ -98,7 +103,7 @@ def summary(run: Run, bag: Path | None = None) -> str:
 def _title(run: Run) -> str:
     last = run.last
     case = f" case {last.case_id}" if last.case_id else ""
-    return f"{last.model}{case}, {last.algorithm}, seed {last.seed}"
+    return _text(f"{last.model}{case}, {last.algorithm}, seed {last.seed}")
 
 
 def convergence_figure(run: Run) -> Figure:
@@ -154,8 +159,8 @@ def objectives_figure(run: Run) -> Figure | None:
     for ax, (i, j) in zip(axes, pairs, strict=False):
         points = ax.scatter(values[:, i], values[:, j], c=generation, cmap="viridis", s=14)
         ax.scatter(values[-1, i], values[-1, j], marker="*", s=160, c="red", label="final best")
-        ax.set_xlabel(names[i])
-        ax.set_ylabel(names[j])
+        ax.set_xlabel(_text(names[i]))
+        ax.set_ylabel(_text(names[j]))
         ax.grid(True, alpha=0.3)
     for ax in axes[len(pairs) :]:
         ax.set_visible(False)
