@@ -1,10 +1,12 @@
 """A model wrapper that lets a run be stopped in the middle of a generation (no ROS).
 
 ``InterruptibleModel`` evaluates a population in chunks of about
-``memory.CHUNK_POINT_EVALUATIONS`` designs x points and, before each chunk, checks a cancel
-event and a wall-time deadline; either raises ``RunInterrupted``, which ends ``minimize``
-within one chunk. It counts the designs it evaluated, so an interrupted run still reports its
-exact number of evaluations.
+``memory.CHUNK_POINT_EVALUATIONS`` designs x points (at least ``MIN_CHUNK`` designs, and of
+nearly equal sizes: numpy's results for a design can differ in the last bit between a batch of
+one or two designs and a larger one, never between the larger ones) and, before each chunk,
+checks a cancel event and a wall-time deadline; either raises ``RunInterrupted``, which ends
+``minimize`` within one chunk. It counts the designs it evaluated, so an interrupted run still
+reports its exact number of evaluations.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import time
 import numpy as np
 
 from balancing_ros.models.base import BalancingModel, Evaluation
-from balancing_ros.optimizers.memory import CHUNK_POINT_EVALUATIONS
+from balancing_ros.optimizers.memory import CHUNK_POINT_EVALUATIONS, MIN_CHUNK
 
 
 class RunInterrupted(Exception):
@@ -50,7 +52,7 @@ class InterruptibleModel(BalancingModel):
         self.load_names = model.load_names
         self.lower_bounds = model.lower_bounds
         self.upper_bounds = model.upper_bounds
-        self._chunk = max(1, chunk_point_evaluations // max(1, model.n_points))
+        self._chunk = max(MIN_CHUNK, chunk_point_evaluations // max(1, model.n_points))
 
     @property
     def n_points(self) -> int:
@@ -68,10 +70,11 @@ class InterruptibleModel(BalancingModel):
 
     def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
         parts = []
-        for start in range(0, len(designs), self._chunk):
+        count = -(-len(designs) // self._chunk)
+        for chunk in np.array_split(designs, count):
             self.check()
-            part = self.inner.evaluate(designs[start : start + self._chunk], return_loads)
-            self.evaluations += len(part.violations)
+            part = self.inner.evaluate(chunk, return_loads)
+            self.evaluations += len(chunk)
             parts.append(part)
         if len(parts) == 1:
             return parts[0]

@@ -240,7 +240,7 @@ def test_cancel_ends_a_run_in_the_middle_of_a_generation(optimizer):
     assert result.generations == 0  # the best design of the initial population
     assert result.best_fitness == node.reports[0].best_fitness
     assert 2000 <= result.evaluations < 6000  # the population, and part of the next generation
-    # a TLBO generation evaluates two populations; the cancel waits for one chunk of 49 designs
+    # a TLBO generation evaluates two populations; a cancel waits for one chunk (about 64 designs)
     assert latency < first_population / 4, (latency, first_population)
 
 

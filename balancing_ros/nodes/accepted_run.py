@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import threading
 from dataclasses import dataclass, field
+from functools import cached_property
 
 from balancing_ros.model_service import model_fingerprint, settings_hash
 from balancing_ros.models import BalancingModel
@@ -41,7 +42,7 @@ class AcceptedRun:
     goal_id: bytes | None = None
     cancel: threading.Event = field(default_factory=threading.Event)
 
-    @property
+    @cached_property
     def settings(self) -> dict[str, object]:
         c = self.config
         return {
@@ -66,15 +67,15 @@ class AcceptedRun:
             "model_settings": model_fingerprint(self.model),
         }
 
-    @property
+    @cached_property
     def settings_json(self) -> str:
         return json.dumps(self.settings, sort_keys=True)
 
-    @property
+    @cached_property
     def settings_hash(self) -> str:
         return settings_hash(self.settings)
 
-    @property
+    @cached_property
     def model_hash(self) -> str:
         return settings_hash(model_fingerprint(self.model))
 

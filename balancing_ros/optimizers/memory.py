@@ -15,7 +15,9 @@ FLOAT = 8
 POPULATION_COPIES = 12
 """Arrays of population size a generation holds at once (designs, trials, fitness, copies)."""
 CHUNK_POINT_EVALUATIONS = 2_000_000
-"""Designs x points evaluated in one chunk (see ``runs.InterruptibleModel``)."""
+"""Designs x points evaluated in one chunk (see ``interruptible.InterruptibleModel``)."""
+MIN_CHUNK = 64
+"""Fewest designs in a chunk."""
 WORK_ARRAYS = 24
 """Float arrays of (chunk designs x points) a model's evaluation holds at once."""
 
@@ -34,7 +36,7 @@ def estimate_run_memory(
     """Upper bound of the memory a run of ``method`` needs, in bytes."""
     p, m, k = int(population_size), int(n_variables), int(n_objectives)
     per_design = (m + k + 2) * FLOAT
-    chunk_designs = min(p, max(1, CHUNK_POINT_EVALUATIONS // max(1, n_points)))
+    chunk_designs = min(p, max(MIN_CHUNK, CHUNK_POINT_EVALUATIONS // max(1, n_points)))
     parts = {
         "population": p * per_design * POPULATION_COPIES,
         "evaluation": chunk_designs * max(1, n_points) * WORK_ARRAYS * FLOAT,
