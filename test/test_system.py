@@ -167,6 +167,7 @@ def test_the_main_job_runs_from_one_command(tmp_path, ros_env) -> None:
         timeout=180,
     )
     assert done.returncode == 0, done.stdout + done.stderr
+    assert "Traceback" not in done.stdout + done.stderr
     lines = dict(line.split(None, 1) for line in done.stdout.splitlines() if " " in line.strip())
     assert lines["status"].startswith("succeeded")
     bag = tmp_path / lines["bag"].strip()

@@ -93,7 +93,7 @@ class RemoteModel(BalancingModel):
         """Describe the model on every node; keep the nodes that answer with the run's settings."""
         deadline = time.monotonic() + self.timeout
         reasons = []
-        described = None
+        described, first = None, ""
         for name in list(self._live):
             client = self._describers[name]
             if not client.wait_for_service(timeout_sec=max(0.0, deadline - time.monotonic())):
@@ -110,11 +110,11 @@ class RemoteModel(BalancingModel):
                 raise RemoteEvaluationError(f"{name} cannot describe {self.name}: {reply.message}")
             self._check_description(name, reply)
             if described is None:
-                described = reply
+                described, first = reply, name
                 self._adopt(reply)
             elif reply.settings_hash != described.settings_hash:
                 raise RemoteEvaluationError(
-                    f"model nodes disagree on the settings of {self.name}: {self._live[0]} has "
+                    f"model nodes disagree on the settings of {self.name}: {first} has "
                     f"{described.settings}, {name} has {reply.settings}"
                 )
         if described is None:
