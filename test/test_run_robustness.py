@@ -198,6 +198,20 @@ def test_a_remote_run_fails_clearly_when_the_model_node_settings_change(processe
     assert model.poll() is None and node.server.poll() is None
 
 
+def test_a_remote_run_on_model_nodes_with_other_settings_fails_at_its_start(processes, optimizer):
+    first = processes.start("balancing-model-node", "--ros-args", "-r", "__node:=model_a")
+    other = ("-r", "__node:=model_b", "-p", "apr20.grid:=10")
+    second = processes.start("balancing-model-node", "--ros-args", *other)
+    node = optimizer(*REMOTE_RUN, "-p", 'model_nodes:=["/model_a", "/model_b"]')
+    wait_for_model_nodes(node, {"/model_a": first, "/model_b": second})
+    reply = trigger(node, node.start)
+    assert reply.success, reply.message
+    result = result_of(node, reply.message)
+    assert result.status == "failed" and result.generations == 0
+    assert "/model_b" in result.message and "settings other than the run's" in result.message
+    assert '"grid": 10' in result.message
+
+
 def test_hybrid_runs_remotely_with_the_local_result(processes, optimizer):
     from balancing_ros.models import get_model
     from balancing_ros.optimizers import minimize
