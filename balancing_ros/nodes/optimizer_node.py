@@ -5,7 +5,8 @@ action ``~/optimize`` (balancing_interfaces/action/Optimize) runs with the goal'
 Topics: ``~/generation`` (GenerationReport, every ``publish_every`` generations and the last) and
 ``~/result`` (RunResult, transient-local: a late subscriber still gets the last result).
 One run at a time; it runs on a worker thread while a multi-threaded executor keeps the services
-responsive.
+responsive. A run's configuration is fixed when it is accepted (``accepted_run``); every goal is
+accepted, and one that cannot run is aborted with the reason in its result.
 """
 
 from __future__ import annotations
