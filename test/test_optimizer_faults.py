@@ -7,13 +7,13 @@ import signal
 
 import numpy as np
 import pytest
-from conftest import call, spin_until, wait_for_service
+from conftest import EVENT_TIMEOUT, call, spin_until, subscriptions_matched, wait_for_service
 from test_optimizer_node import optimizer_client_node, ros_args
 
 
-@pytest.fixture
-def optimizer(processes, make_node):
-    """A running optimiser node and a client node with its services and subscriptions."""
+def optimizer_starter(processes, make_node):
+    """start(*params): a running optimiser node and a client node with its services and
+    subscriptions."""
 
     def start(*params: str):
         server = processes.start("balancing-optimizer-node", *ros_args(*params))
@@ -21,10 +21,15 @@ def optimizer(processes, make_node):
         node.server = server
         wait_for_service(node.start, server)
         wait_for_service(node.set_params, server)
-        spin_until(node, lambda: False, 0.3)
+        assert spin_until(node, lambda: subscriptions_matched(node), EVENT_TIMEOUT)
         return node
 
     return start
+
+
+@pytest.fixture
+def optimizer(processes, make_node):
+    return optimizer_starter(processes, make_node)
 
 
 def trigger(node, client):
@@ -51,7 +56,12 @@ def get_parameter(node, name):
     return parameter_value_to_python(reply.values[0])
 
 
-def result_of(node, run_id: str, timeout: float = 60.0):
+def reports_of(node, run_id: str) -> list:
+    """The reports of one run (the test ignores any other traffic)."""
+    return [r for r in node.reports if r.run_id == run_id]
+
+
+def result_of(node, run_id: str, timeout: float = 300.0):
     assert spin_until(node, lambda: any(r.run_id == run_id for r in node.results), timeout), (
         f"no result for {run_id}"
     )
@@ -94,32 +104,56 @@ def test_invalid_parameters_are_refused_with_a_reason_and_runs_use_the_old_value
     assert node.server.poll() is None
 
 
-def test_bad_goals_are_rejected_at_goal_time(optimizer) -> None:
+BAD_GOALS = [
+    (dict(population_size=1, generations=3), "population"),
+    (dict(case_id=9, generations=3), "case"),
+    (dict(model="nope", generations=3), "unknown model"),
+    (dict(model="puma560", algorithm="minmax_ga", generations=3, weights=[1.0, 1.0]), "weights"),
+    (
+        dict(model="puma560", algorithm="ga", generations=3, weights=[0.7, 0.7, -0.4, 0.0]),
+        "weights",
+    ),
+    (dict(algorithm="no_such_method", generations=3), "unknown method"),
+    (dict(generations=0, max_evaluations=0), "budget"),
+    (dict(population_size=4_000_000_000, generations=1), "population_size"),
+    (dict(generations=4_000_000_000), "generations"),
+    (dict(generations=3, wall_time_limit=-1.0), "wall_time_limit"),
+    (dict(generations=3, wall_time_limit=math.nan), "wall_time_limit"),
+    (dict(algorithm="de", population_size=1_000_000, generations=1), "memory"),
+]
+
+
+def send_goal(node, client, goal, timeout: float = 60.0):
+    """Send a goal; return (goal status, RunResult) once its result arrived."""
+    future = client.send_goal_async(goal)
+    assert spin_until(node, future.done, EVENT_TIMEOUT)
+    assert future.result().accepted, goal
+    result = future.result().get_result_async()
+    assert spin_until(node, result.done, timeout)
+    return result.result().status, result.result().result.result
+
+
+def test_bad_goals_are_refused_with_the_reason_in_the_result(optimizer) -> None:
+    from action_msgs.msg import GoalStatus
     from balancing_interfaces.action import Optimize
     from rclpy.action import ActionClient
 
     node = optimizer()
     client = ActionClient(node, Optimize, "/balancing_optimizer/optimize")
-    assert spin_until(node, client.server_is_ready, 20.0)
-    bad_goals = [
-        Optimize.Goal(model="apr20", case_id=1, algorithm="tlbo", population_size=1, generations=3),
-        Optimize.Goal(model="apr20", case_id=9, algorithm="tlbo", generations=3),
-        Optimize.Goal(model="nope", algorithm="tlbo", generations=3),
-        Optimize.Goal(model="puma560", algorithm="minmax_ga", generations=3, weights=[1.0, 1.0]),
-        Optimize.Goal(
-            model="puma560", algorithm="ga", generations=3, weights=[0.7, 0.7, -0.4, 0.0]
-        ),
-    ]
-    for goal in bad_goals:
-        future = client.send_goal_async(goal)
-        assert spin_until(node, future.done, 20.0)
-        assert not future.result().accepted, goal
-    good = client.send_goal_async(Optimize.Goal(population_size=6, generations=2, seed=5))
-    assert spin_until(node, good.done, 20.0)
-    assert good.result().accepted
-    done = good.result().get_result_async()
-    assert spin_until(node, done.done, 60.0)
-    assert done.result().result.result.status == "succeeded"
+    assert spin_until(node, client.server_is_ready, EVENT_TIMEOUT)
+    for fields, fragment in BAD_GOALS:
+        goal = Optimize.Goal(**{"model": "apr20", "algorithm": "tlbo", **fields})
+        status, result = send_goal(node, client, goal)
+        assert status == GoalStatus.STATUS_ABORTED, fields
+        assert result.status == "failed", fields
+        assert fragment in result.message, (fields, result.message)
+        assert result.run_id == "", fields
+    status, result = send_goal(
+        node, client, Optimize.Goal(population_size=6, generations=2, seed=5)
+    )
+    assert status == GoalStatus.STATUS_SUCCEEDED
+    assert result.status == "succeeded"
+    assert node.server.poll() is None
     client.destroy()
 
 
@@ -131,7 +165,9 @@ def wait_for_model_nodes(node, servers: dict) -> None:
         wait_for_service(node.create_client(EvaluateDesigns, f"{name}/evaluate"), proc)
 
 
-REMOTE_RUN = ("-p", "evaluator:=remote", "-p", "remote_timeout:=2.0", "-p", "population_size:=20")
+# A killed model node is dropped after remote_timeout: long enough for a live one to answer on a
+# loaded machine.
+REMOTE_RUN = ("-p", "evaluator:=remote", "-p", "remote_timeout:=30.0", "-p", "population_size:=20")
 
 
 def test_a_killed_model_node_fails_the_run_clearly_and_the_next_start_is_served(
@@ -142,18 +178,19 @@ def test_a_killed_model_node_fails_the_run_clearly_and_the_next_start_is_served(
     wait_for_model_nodes(node, {"/balancing_model": model})
     reply = trigger(node, node.start)
     assert reply.success, reply.message
-    assert spin_until(node, lambda: len(node.reports) >= 5, 30.0)
+    assert spin_until(node, lambda: len(reports_of(node, reply.message)) >= 5, EVENT_TIMEOUT)
     model.kill()
     model.wait()
-    result = result_of(node, reply.message, timeout=30.0)
+    result = result_of(node, reply.message)
     assert result.status == "failed"
     assert "/balancing_model" in result.message and "answer" in result.message
     assert node.server.poll() is None
 
-    processes.start("balancing-model-node")
+    restarted = processes.start("balancing-model-node")
+    wait_for_model_nodes(node, {"/balancing_model": restarted})
     (ok,) = set_parameters(node, generations=3)
     assert ok.successful
-    for _ in range(40):  # the new model node takes a moment to be discovered
+    for _ in range(5):  # the optimiser may see the new model node a moment after the test
         again = trigger(node, node.start)
         assert again.success, again.message
         result = result_of(node, again.message)
@@ -173,7 +210,6 @@ def test_a_run_survives_losing_one_of_two_model_nodes_with_the_same_result(
     second = processes.start("balancing-model-node", *ros_args("-r", "__node:=model_b"))
     node = optimizer(
         *REMOTE_RUN,
-        *("-p", "remote_timeout:=5.0"),  # the surviving node may be slow on a loaded machine
         "-p",
         'model_nodes:=["/model_a", "/model_b"]',
         "-p",
@@ -184,10 +220,10 @@ def test_a_run_survives_losing_one_of_two_model_nodes_with_the_same_result(
     wait_for_model_nodes(node, {"/model_a": first, "/model_b": second})
     reply = trigger(node, node.start)
     assert reply.success, reply.message
-    assert spin_until(node, lambda: len(node.reports) >= 10, 30.0)
+    assert spin_until(node, lambda: len(reports_of(node, reply.message)) >= 10, EVENT_TIMEOUT)
     first.kill()
     first.wait()
-    result = result_of(node, reply.message, timeout=120.0)
+    result = result_of(node, reply.message)
     assert result.status == "succeeded", result.message
     assert result.generations == 300
 
@@ -203,5 +239,5 @@ def test_signals_during_a_run_shut_the_optimiser_down_cleanly(optimizer, process
     node = optimizer("-p", "generations:=1000000")
     reply = trigger(node, node.start)
     assert reply.success
-    assert spin_until(node, lambda: len(node.reports) >= 3, 30.0)
+    assert spin_until(node, lambda: len(reports_of(node, reply.message)) >= 3, EVENT_TIMEOUT)
     assert processes.stop(node.server, sig) == 0

@@ -148,6 +148,7 @@ def publish_description(processes, text_file: Path, topic: str = "/robot_descrip
         stdout=log.open("w"),
         stderr=subprocess.STDOUT,
     )
+    proc.log_path = log  # type: ignore[attr-defined]
     processes.started.append(proc)
     return proc
 

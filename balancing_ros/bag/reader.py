@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from rosbags.rosbag2 import Reader
 
@@ -22,7 +23,7 @@ class BagMessage:
     msgtype: str
     timestamp: int
     data: bytes
-    msg: object
+    msg: Any  # a rosbags message object
 
 
 @dataclass
@@ -30,11 +31,11 @@ class Run:
     """One run's messages from a bag, decoded (rosbags message objects)."""
 
     run_id: str
-    generations: list = field(default_factory=list)
-    result: object | None = None
+    generations: list[Any] = field(default_factory=list)
+    result: Any | None = None
 
     @property
-    def last(self) -> object | None:
+    def last(self) -> Any:
         """The result, or the last generation report of a run without one."""
         return self.result or (self.generations[-1] if self.generations else None)
 

@@ -437,6 +437,9 @@ SPEC = ModelSpec(
     construct=PUMA560Model,
     build=_build,
     cases=(0,),
+    # case_id 1 names the one case, so a configuration made for another model's default case 1
+    # stays valid when its model becomes this one
+    case_aliases={1: 0},
     settings=(
         Setting(
             "step_deg",

@@ -143,7 +143,10 @@ class ModelSpec:
         """The valid case ids in words, e.g. ``apr20: case_id 1, 2 or 3``."""
         cases = [str(c) for c in self.cases]
         text = cases[0] if len(cases) == 1 else f"{', '.join(cases[:-1])} or {cases[-1]}"
-        aliases = ", ".join(f"{a} names {c}" for a, c in self.case_aliases.items())
+        aliases = ", ".join(
+            f"{a} names the same case" if len(self.cases) == 1 else f"{a} names case {c}"
+            for a, c in self.case_aliases.items()
+        )
         return f"{self.name}: case_id {text}" + (f" ({aliases})" if aliases else "")
 
     def canonical_case(self, case_id: int) -> int:

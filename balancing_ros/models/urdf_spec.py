@@ -55,6 +55,7 @@ SPEC = ModelSpec(
     construct=_construct,
     build=_build,
     cases=(0,),
+    case_aliases={1: 0},  # as the puma560 model's
     ready=_ready,
     check=_check,
     topic_setting=("description_topic", "description"),

@@ -1,5 +1,5 @@
 """Old home of ``OptimizerClient`` (kept for callers): it lives in ``balancing_ros.cli.client``."""
 
-from balancing_ros.cli.client import OptimizerClient
+from balancing_ros.cli.client import GONE_AFTER, OptimizerClient, OptimizerGone
 
-__all__ = ["OptimizerClient"]
+__all__ = ["GONE_AFTER", "OptimizerClient", "OptimizerGone"]

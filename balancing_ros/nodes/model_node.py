@@ -27,7 +27,7 @@ from balancing_ros.nodes.conversions import float_array, uint_array
 from balancing_ros.nodes.parameters import declare_model_parameters, model_settings
 from balancing_ros.nodes.qos import DESCRIPTION_QOS, SERVICE_QOS
 from balancing_ros.nodes.runner import StartupError, run_node
-from balancing_ros.service.model_service import EvaluationReply, ModelService
+from balancing_ros.service.model_service import DescriptionReply, EvaluationReply, ModelService
 
 NODE_NAME = "balancing_model"
 
@@ -42,7 +42,7 @@ class ModelNode(Node):
         self._topics: dict[str, tuple[str, Subscription]] = {}
         try:
             self._service.configure(model_settings(self))
-        except ModelInputError as exc:
+        except (ModelInputError, TypeError, ValueError) as exc:
             raise StartupError(f"invalid model parameters: {exc}") from None
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(lambda _: self._follow_topics())
@@ -62,8 +62,12 @@ class ModelNode(Node):
                 return SetParametersResult(successful=False, reason=f"{param.name} cannot be unset")
         try:
             self._service.configure(model_settings(self, pending))
-        except (ModelInputError, TypeError, ValueError) as exc:
+        except (ModelInputError, TypeError, ValueError, ArithmeticError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        except Exception as exc:  # an update is refused, never the node's end
+            return SetParametersResult(
+                successful=False, reason=f"cannot apply the update: {type(exc).__name__}: {exc}"
+            )
         return SetParametersResult(successful=True)
 
     def _follow_topics(self) -> None:
@@ -87,7 +91,7 @@ class ModelNode(Node):
         self._service.feed(model_name, str(msg.data))
         try:
             self._service.model(model_name, REGISTRY[model_name].cases[0])
-        except ModelInputError as exc:
+        except Exception as exc:  # any text is input: its requests fail with the reason
             self.get_logger().error(f"{model_name}: the text on {topic} cannot be used: {exc}")
             return
         self.get_logger().info(f"{model_name}: built from the text on {topic}")
@@ -118,12 +122,16 @@ class ModelNode(Node):
         response.loads = float_array(reply.loads)
         response.loads_shape = uint_array(reply.loads_shape)
         response.load_names = reply.load_names
+        response.settings_hash = reply.settings_hash
         return response
 
     def _on_describe(
         self, request: DescribeModel.Request, response: DescribeModel.Response
     ) -> DescribeModel.Response:
-        reply = self._service.describe(request.model, request.case_id)
+        try:
+            reply = self._service.describe(request.model, request.case_id)
+        except Exception as exc:  # the node keeps serving whatever a request holds
+            reply = DescriptionReply(False, f"internal error: {type(exc).__name__}: {exc}")
         for name, value in dataclasses.asdict(reply).items():
             setattr(response, name, value)
         return response

@@ -5,7 +5,8 @@ action ``~/optimize`` (balancing_interfaces/action/Optimize) runs with the goal'
 Topics: ``~/generation`` (GenerationReport, every ``publish_every`` generations and the last) and
 ``~/result`` (RunResult, transient-local: a late subscriber still gets the last result).
 One run at a time; it runs on a worker thread while a multi-threaded executor keeps the services
-responsive.
+responsive. A run's configuration is fixed when it is accepted (``accepted_run``); every goal is
+accepted, and one that cannot run is aborted with the reason in its result.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from typing import Any
 
 from balancing_interfaces.action import Optimize
 from balancing_interfaces.msg import GenerationReport, RunResult
@@ -26,21 +27,24 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from balancing_ros.models import BalancingModel, ModelInputError
+from balancing_ros.models import BalancingModel
+from balancing_ros.models.registry import REGISTRY
 from balancing_ros.models.spec import Setting
+from balancing_ros.nodes.accepted_run import AcceptedRun, Evaluator, RunSlot
 from balancing_ros.nodes.conversions import float_array
 from balancing_ros.nodes.parameters import (
     Pending,
+    check_in_range,
     declare_model_parameters,
     declare_settings,
     model_settings,
     values_of,
 )
 from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS
-from balancing_ros.nodes.remote_model import RemoteEvaluationError, RemoteModel
+from balancing_ros.nodes.remote_model import RemoteModel
 from balancing_ros.nodes.runner import StartupError, run_node
 from balancing_ros.optimizers import GenerationInfo
-from balancing_ros.service.model_service import ModelSettings, local_input
+from balancing_ros.service.model_service import ModelSettings, check_settings, local_input
 from balancing_ros.service.runs import (
     RUN_PARAMETERS,
     STATUS_FAILED,
@@ -96,35 +100,6 @@ NODE_SETTINGS = (
 """The optimiser node's own parameters besides RUN_PARAMETERS and the model settings."""
 
 
-@dataclass(frozen=True)
-class Evaluator:
-    """Where a run's designs are evaluated: "local", or "remote" on the model nodes."""
-
-    kind: str
-    model_nodes: list[str]
-    timeout: float
-
-
-@dataclass
-class ActiveRun:
-    """The run in progress: its id and the event that cancels it."""
-
-    run_id: str
-    cancel: threading.Event = field(default_factory=threading.Event)
-
-
-@dataclass(frozen=True)
-class AcceptedRun:
-    """A run as it was accepted: config, slot, seed, the checked model, evaluator, reporting."""
-
-    config: RunConfig
-    active: ActiveRun
-    seed: int
-    model: BalancingModel | None
-    evaluator: Evaluator
-    publish_every: int
-
-
 class OptimizerNode(Node):
     """Runs one optimisation at a time and publishes per-generation reports and results."""
 
@@ -134,13 +109,13 @@ class OptimizerNode(Node):
         declare_settings(self, NODE_SETTINGS)
         declare_model_parameters(self)
         try:
+            check_settings(model_settings(self))
             self._check(self._config_from({}), model_settings(self), self._evaluator_from({}))
-        except (ValueError, TypeError, ModelInputError) as exc:
+        except (ValueError, TypeError, ArithmeticError) as exc:
             raise StartupError(f"invalid optimiser parameters: {exc}") from None
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self._lock = threading.Lock()
-        self._active: ActiveRun | None = None
+        self._slot = RunSlot()
         self._worker: threading.Thread | None = None
         services = MutuallyExclusiveCallbackGroup()
         self._remote_group = ReentrantCallbackGroup()
@@ -166,11 +141,15 @@ class OptimizerNode(Node):
     def _config_from(self, pending: Pending) -> RunConfig:
         return config_from_values(values_of(self, RUN_PARAMETERS, "", pending))
 
+    def _node_values(self, pending: Pending) -> dict[str, object]:
+        """The node's own parameters (NODE_SETTINGS), typed and checked."""
+        return values_of(self, NODE_SETTINGS, "", pending)
+
     def _evaluator_from(self, pending: Pending) -> Evaluator:
-        values = values_of(self, NODE_SETTINGS[:3], "", pending)
+        values = self._node_values(pending)
         return Evaluator(
             str(values["evaluator"]),
-            [str(n) for n in values["model_nodes"]],  # type: ignore[attr-defined]
+            tuple(str(n) for n in values["model_nodes"]),  # type: ignore[attr-defined]
             float(values["remote_timeout"]),  # type: ignore[arg-type]
         )
 
@@ -178,10 +157,10 @@ class OptimizerNode(Node):
     def _check(
         config: RunConfig, settings: ModelSettings, evaluator: Evaluator
     ) -> BalancingModel | None:
-        """The run's model, built and checked once; raises ValueError or ModelInputError.
+        """The run's model, built and checked once; raises ValueError.
 
-        None for a remote run of a model whose input the model nodes take from a topic: it is
-        described by them when the run starts (and the run fails with the reason if it cannot).
+        None for a remote run of a model whose input the model nodes take from a topic: they
+        describe it when the run starts (and the run fails with the reason if they cannot).
         """
         if evaluator.kind not in EVALUATORS:
             raise ValueError(
@@ -199,109 +178,140 @@ class OptimizerNode(Node):
         if any(p.type_ == ParameterType.PARAMETER_NOT_SET for p in params):
             return SetParametersResult(successful=False, reason="parameters cannot be unset")
         try:
-            self._check(
-                self._config_from(pending),
-                model_settings(self, pending),
-                self._evaluator_from(pending),
-            )
-        except (ValueError, TypeError, ModelInputError) as exc:
+            settings = model_settings(self, pending)
+            check_settings(settings)
+            self._node_values(pending)
+            self._check(self._config_from(pending), settings, self._evaluator_from(pending))
+        except (ValueError, TypeError, ArithmeticError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        except Exception as exc:  # an update is refused, never the node's end
+            return SetParametersResult(
+                successful=False, reason=f"cannot apply the update: {type(exc).__name__}: {exc}"
+            )
         return SetParametersResult(successful=True)
 
     def _config_from_goal(self, goal: Optimize.Goal) -> RunConfig:
+        """The goal's run; its numbers must lie in the ranges of the same-named parameters."""
+        for name in ("population_size", "generations", "max_evaluations", "wall_time_limit"):
+            check_in_range(self, name, getattr(goal, name), f"goal {name}")
         defaults = self._config_from({})
+        model = goal.model or defaults.model
         return RunConfig(
-            model=goal.model or defaults.model,
-            case_id=int(goal.case_id) or defaults.case_id,
+            model=model,
+            case_id=int(goal.case_id) or _default_case(model, defaults.case_id),
             algorithm=goal.algorithm or defaults.algorithm,
             population_size=int(goal.population_size),
             generations=int(goal.generations),
             max_evaluations=int(goal.max_evaluations),
             seed=int(goal.seed),
-            weights=tuple(goal.weights) or defaults.weights,
+            weights=tuple(float(w) for w in goal.weights) or defaults.weights,
             criterion=defaults.criterion,
+            wall_time_limit=float(goal.wall_time_limit) or defaults.wall_time_limit,
+        )
+
+    def _accept(self, config: RunConfig, goal_id: bytes | None = None) -> AcceptedRun:
+        """Fix a run's whole configuration now; raise ValueError when it cannot run."""
+        model = self._check(config, model_settings(self), self._evaluator_from({}))
+        seed = resolve_seed(config.seed)
+        values = self._node_values({})
+        return AcceptedRun(
+            run_id=new_run_id(config, seed),
+            seed=seed,
+            config=config,
+            model=model,
+            evaluator=self._evaluator_from({}),
+            publish_every=int(values["publish_every"]),  # type: ignore[call-overload]
+            min_subscribers=int(values["min_subscribers"]),  # type: ignore[call-overload]
+            subscriber_timeout=float(values["subscriber_timeout"]),  # type: ignore[arg-type]
+            goal_id=goal_id,
         )
 
     # Runs ----------------------------------------------------------------------------------
 
-    def _reserve(self, config: RunConfig) -> tuple[ActiveRun, int] | str:
-        """Claim the run slot; return the run and its seed, or why it cannot start."""
-        with self._lock:
-            if self._active is not None:
-                return f"a run is going ({self._active.run_id}); cancel it or wait for its result"
-            seed = resolve_seed(config.seed)
-            self._active = ActiveRun(new_run_id(config, seed))
-            return self._active, seed
-
-    def _release(self) -> None:
-        with self._lock:
-            self._active = None
-
-    def _run(self, run: AcceptedRun, feedback: object | None = None) -> RunResult:
+    def _run(self, run: AcceptedRun, feedback: Any | None = None) -> RunResult:
         """Execute a reserved run, publishing reports; publish and return its RunResult.
 
-        Everything the run uses was fixed when it was accepted (``AcceptedRun``).
+        Whatever happens in the run, it ends with a result and frees the slot.
         """
-        config, active, seed, every = run.config, run.active, run.seed, run.publish_every
-        self._wait_for_subscribers()
-        remote: RemoteModel | None = None
-        last: list[GenerationReport] = []
-        model = run.model
         try:
+            outcome = self._execute(run, feedback)
+        except Exception as exc:  # any failure ends the run, not the node
+            outcome = self._failed(run, f"{type(exc).__name__}: {exc}")
+        finally:
+            self._slot.release(run)
+        try:
+            result = self._result_message(outcome, run)
+        except Exception as exc:  # a result goes out whatever the outcome holds
+            result = self._result_message(self._failed(run, f"cannot report: {exc}"), run)
+        self._publish(self._result_pub, result)
+        self.get_logger().info(
+            f"run {outcome.run_id} {outcome.status}: best {result.best_fitness:.6g} after "
+            f"{result.evaluations} evaluations in {outcome.wall_time:.3f} s"
+            + ("" if outcome.status != STATUS_FAILED else f": {outcome.message}")
+        )
+        return result
+
+    @staticmethod
+    def _failed(run: AcceptedRun, message: str) -> RunOutcome:
+        return RunOutcome(run.run_id, run.config, run.seed, STATUS_FAILED, message, None, 0.0)
+
+    def _execute(self, run: AcceptedRun, feedback: Any | None) -> RunOutcome:
+        self._wait_for_subscribers(run)
+        config, remote = run.config, None
+        last: list[GenerationReport] = []
+        first = [True]
+        try:
+            model = run.model
             if run.evaluator.kind == "remote":
                 remote = RemoteModel(
                     self,
-                    run.evaluator.model_nodes,
+                    list(run.evaluator.model_nodes),
                     config.model,
                     config.effective_case,
                     run.evaluator.timeout,
+                    settings_hash=run.model_hash,
                 )
                 model = remote
             assert model is not None  # a local run's model was built when it was accepted
 
             def on_generation(info: GenerationInfo) -> None:
-                report = self._report(config, active.run_id, seed, model, info)
+                report = self._report(run, model, info)
                 last[:] = [report]
-                if info.generation % every == 0:
+                if info.generation % run.publish_every == 0:
+                    if first[0]:
+                        report.settings = run.settings_json
+                        first[0] = False
                     self._publish_report(report, feedback)
                     last.clear()
 
             outcome = execute_run(
                 config,
                 model,
-                seed=seed,
-                run_id=active.run_id,
+                seed=run.seed,
+                run_id=run.run_id,
                 on_generation=on_generation,
-                cancel=active.cancel,
+                cancel=run.cancel,
             )
-        except (ValueError, ModelInputError, RemoteEvaluationError) as exc:
-            outcome = RunOutcome(active.run_id, config, seed, STATUS_FAILED, str(exc), None, 0.0)
         finally:
             if remote is not None:
                 remote.close()
         if last:
             self._publish_report(last[0], feedback)
-        result = self._result_message(outcome)
-        self._release()
-        self._publish(self._result_pub, result)
-        self.get_logger().info(
-            f"run {outcome.run_id} {outcome.status}: best {result.best_fitness:.6g} after "
-            f"{result.evaluations} evaluations in {outcome.wall_time:.3f} s"
-        )
-        return result
+        return outcome
 
-    def _wait_for_subscribers(self) -> None:
+    def _wait_for_subscribers(self, run: AcceptedRun) -> None:
         """Hold a run until its topics have min_subscribers matched subscriptions (or timeout)."""
-        wanted = int(self.get_parameter("min_subscribers").value)
-        deadline = time.monotonic() + float(self.get_parameter("subscriber_timeout").value)
+        wanted = run.min_subscribers
+        deadline = time.monotonic() + run.subscriber_timeout
         publishers = (self._generation_pub, self._result_pub)
         while any(p.get_subscription_count() < wanted for p in publishers):
             if time.monotonic() > deadline:
                 self.get_logger().warning(f"starting with fewer than {wanted} subscribers")
                 return
-            time.sleep(0.02)
+            if run.cancel.wait(0.02):
+                return
 
-    def _publish(self, publisher: object, msg: object) -> None:
+    def _publish(self, publisher: Any, msg: Any) -> None:
         """Publish unless the node is shutting down (a run cancelled by SIGINT ends quietly)."""
         try:
             publisher.publish(msg)
@@ -309,21 +319,22 @@ class OptimizerNode(Node):
             if self.context.ok():
                 raise
 
-    def _publish_report(self, report: GenerationReport, feedback: object | None) -> None:
+    def _publish_report(self, report: GenerationReport, feedback: Any | None) -> None:
         self._publish(self._generation_pub, report)
         if feedback is not None and self.context.ok():
             feedback(report)
 
     def _report(
-        self, config: RunConfig, run_id: str, seed: int, model: BalancingModel, info: GenerationInfo
+        self, run: AcceptedRun, model: BalancingModel, info: GenerationInfo
     ) -> GenerationReport:
         msg = GenerationReport()
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.run_id = run_id
-        msg.model = config.model
-        msg.case_id = config.effective_case
-        msg.algorithm = config.algorithm
-        msg.seed = seed
+        msg.run_id = run.run_id
+        msg.model = run.config.model
+        msg.case_id = run.config.effective_case
+        msg.algorithm = run.config.algorithm
+        msg.seed = run.seed
+        msg.settings_hash = run.settings_hash
         msg.generation = int(info.generation)
         msg.evaluations = int(info.nfev)
         msg.best_fitness = float(info.fun)
@@ -335,80 +346,63 @@ class OptimizerNode(Node):
         msg.objective_names = list(model.objective_names)
         return msg
 
-    def _result_message(self, outcome: RunOutcome) -> RunResult:
+    def _result_message(self, outcome: RunOutcome, run: AcceptedRun | None = None) -> RunResult:
         msg = RunResult(**outcome.summary())
         msg.header.stamp = self.get_clock().now().to_msg()
+        if run is not None:
+            msg.settings_hash = run.settings_hash
+            msg.settings = run.settings_json
         return msg
 
     # Services and action ---------------------------------------------------------------------
 
-    def _accept(self, config: RunConfig) -> AcceptedRun | str:
-        """Check a run once and fix what it uses; return it, or why it cannot start."""
-        evaluator = self._evaluator_from({})
-        try:
-            model = self._check(config, model_settings(self), evaluator)
-        except (ValueError, TypeError, ModelInputError) as exc:
-            return f"invalid configuration: {exc}"
-        reserved = self._reserve(config)
-        if isinstance(reserved, str):
-            return reserved
-        active, seed = reserved
-        every = int(self.get_parameter("publish_every").value)
-        return AcceptedRun(config, active, seed, model, evaluator, every)
-
     def _on_start(self, _: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        run = self._accept(self._config_from({}))
-        if isinstance(run, str):
-            response.success, response.message = False, run
+        try:
+            run = self._accept(self._config_from({}))
+        except (ValueError, TypeError, ArithmeticError) as exc:
+            response.success, response.message = False, f"invalid configuration: {exc}"
             return response
-        active = run.active
+        refused = self._slot.reserve(run)
+        if refused is not None:
+            response.success, response.message = False, refused
+            return response
         self._worker = threading.Thread(
-            target=self._run, args=(run,), name=f"run-{active.run_id}", daemon=True
+            target=self._run, args=(run,), name=f"run-{run.run_id}", daemon=True
         )
         self._worker.start()
-        response.success, response.message = True, active.run_id
+        response.success, response.message = True, run.run_id
         return response
 
     def _on_cancel(self, _: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        with self._lock:
-            active = self._active
-            if active is None:
-                response.success, response.message = False, "no run is going"
-                return response
-            active.cancel.set()
-        response.success, response.message = True, f"cancelling {active.run_id}"
+        run = self._slot.cancel()
+        if run is None:
+            response.success, response.message = False, "no run is going"
+        else:
+            response.success, response.message = True, f"cancelling {run.run_id}"
         return response
 
-    def _on_goal(self, goal: Optimize.Goal) -> GoalResponse:
-        try:
-            self._check(
-                self._config_from_goal(goal), model_settings(self), self._evaluator_from({})
-            )
-        except (ValueError, TypeError, ModelInputError) as exc:
-            self.get_logger().warning(f"rejected goal: invalid configuration: {exc}")
-            return GoalResponse.REJECT
-        with self._lock:
-            if self._active is not None:
-                self.get_logger().warning(f"rejected goal: run {self._active.run_id} is going")
-                return GoalResponse.REJECT
+    def _on_goal(self, _: Optimize.Goal) -> GoalResponse:
+        """Accept every goal: one that cannot run is aborted with the reason in its result."""
         return GoalResponse.ACCEPT
 
-    def _on_cancel_goal(self, _: ServerGoalHandle) -> CancelResponse:
-        with self._lock:
-            if self._active is not None:
-                self._active.cancel.set()
+    def _on_cancel_goal(self, goal_handle: ServerGoalHandle) -> CancelResponse:
+        """Cancel the goal's own run (a goal that has none yet is cancelled when it starts)."""
+        self._slot.cancel(bytes(goal_handle.goal_id.uuid))
         return CancelResponse.ACCEPT
 
     def _execute_goal(self, goal_handle: ServerGoalHandle) -> Optimize.Result:
-        run = self._accept(self._config_from_goal(goal_handle.request))
-        if isinstance(run, str):
-            goal_handle.abort()
-            return Optimize.Result(result=RunResult(status=STATUS_FAILED, message=run))
-        active = run.active
+        goal = goal_handle.request
+        try:
+            run = self._accept(self._config_from_goal(goal), bytes(goal_handle.goal_id.uuid))
+        except (ValueError, TypeError, ArithmeticError) as exc:
+            return self._refuse_goal(goal_handle, f"invalid goal: {exc}")
+        refused = self._slot.reserve(run)
+        if refused is not None:
+            return self._refuse_goal(goal_handle, refused)
+        if goal_handle.is_cancel_requested:
+            run.cancel.set()
 
         def feedback(report: GenerationReport) -> None:
-            if goal_handle.is_cancel_requested:
-                active.cancel.set()
             goal_handle.publish_feedback(Optimize.Feedback(report=report))
 
         result = self._run(run, feedback)
@@ -420,14 +414,35 @@ class OptimizerNode(Node):
             goal_handle.abort()
         return Optimize.Result(result=result)
 
+    def _refuse_goal(self, goal_handle: ServerGoalHandle, reason: str) -> Optimize.Result:
+        """Abort a goal that cannot run: status failed, the reason in its message."""
+        goal = goal_handle.request
+        self.get_logger().warning(f"refused goal: {reason}")
+        goal_handle.abort()
+        return Optimize.Result(
+            result=RunResult(
+                model=goal.model,
+                case_id=goal.case_id,
+                algorithm=goal.algorithm,
+                status=STATUS_FAILED,
+                message=reason,
+                best_fitness=float("nan"),
+                best_violation=float("nan"),
+            )
+        )
+
     def close(self) -> None:
         """Cancel a running run and wait for it to publish its result."""
-        with self._lock:
-            if self._active is not None:
-                self._active.cancel.set()
+        self._slot.cancel()
         if self._worker is not None:
             self._worker.join(timeout=10.0)
         self._action.destroy()
+
+
+def _default_case(model_name: str, node_case: int) -> int:
+    """A goal's case when it gives none: a one-case model's case, else the node's case_id."""
+    spec = REGISTRY.get(model_name)
+    return spec.cases[0] if spec is not None and len(spec.cases) == 1 else node_case
 
 
 def main(args: list[str] | None = None) -> int:

@@ -4,8 +4,9 @@ Every node parameter is declared here from a table of ``Setting``s: the models' 
 the model registry (``<model>.<setting>``, ``<model>.params.<field>``; declared by the model node,
 which serves evaluations, and by the optimiser node, whose local evaluator builds the same models,
 so both read a params file the same way) and the optimiser's run parameters (``RUN_PARAMETERS``).
-Numbers are typed dynamically so that ``1`` in a params file is a valid double, and checked
-here; arrays are declared with their type even when empty (an empty list has no type of its own).
+Numbers and arrays are typed dynamically, so that ``1`` in a params file is a valid double and
+an empty list (which has no type of its own) a valid list, and checked against their setting's
+type on every update; an array left empty is declared as an empty list of its type.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from balancing_ros.models import ModelInputError
 from balancing_ros.models.registry import REGISTRY
 from balancing_ros.models.spec import Setting
 from balancing_ros.service.model_service import (
@@ -27,6 +29,9 @@ from balancing_ros.service.model_service import (
 )
 
 Pending = Mapping[str, Parameter]
+
+# The value of a fixed parameter that the requested case sets (a parameter whose default is None).
+FROM_CASE = "case"
 
 SERVICE_SETTINGS = (
     Setting(
@@ -82,8 +87,10 @@ def setting_descriptor(setting: Setting, **fields: object) -> ParameterDescripto
             ranges = integer_range(int(max(low, -(2**63))), int(min(high, 2**63 - 1)))
         elif math.isfinite(low) and math.isfinite(high):
             ranges = float_range(float(low), float(high))
-    numeric = setting.type in ("double", "double_array")
-    return descriptor(setting.description, dynamic_typing=numeric, **ranges, **fields)
+    # typed on reading (Setting.coerce): an integer is a double too, and an empty list in a
+    # params file or a dump has no type of its own (rcl reads it as a boolean array)
+    dynamic = setting.type in ("double", "double_array") or setting.type.endswith("_array")
+    return descriptor(setting.description, dynamic_typing=dynamic, **ranges, **fields)
 
 
 def declare_settings(
@@ -104,31 +111,52 @@ def declare_settings(
             node.set_parameters([Parameter(name, _TYPES[setting.type], list(setting.default))])
 
 
-def model_setting_tables() -> list[tuple[str, tuple[Setting, ...]]]:
-    """(prefix, settings) of every registered model: its settings, then its fixed parameters."""
-    tables = []
-    for name, spec in REGISTRY.items():
-        tables.append((f"{name}.", spec.settings))
-        defaults = spec.defaults()
-        fixed = tuple(
-            Setting(
-                f.name,
-                "double",
-                defaults[f"params.{f.name}"],
-                f"{name} fixed parameter {f.name} (SI units)"
-                + ("; NaN takes the value of the requested case" if f.default is None else ""),
-            )
-            for f in spec.fixed_fields()
-        )
-        tables.append((f"{name}.params.", fixed))
-    return tables
+def fixed_settings(model_name: str) -> tuple[Setting, ...]:
+    """A model's fixed parameters as settings: numbers, FROM_CASE for those the case sets."""
+    out = []
+    for f in REGISTRY[model_name].fixed_fields():
+        description = f"{model_name} fixed parameter {f.name} (SI units)"
+        if f.default is None:
+            default: object = FROM_CASE
+            description += f": a number, or '{FROM_CASE}' for the value of the requested case"
+        else:
+            default = float(f.default)  # type: ignore[arg-type]
+        out.append(Setting(f.name, "double", default, description))
+    return tuple(out)
 
 
 def declare_model_parameters(node: Node) -> None:
     """Declare every model's settings (defaults: the papers' values) and the batch limits."""
-    for prefix, settings in model_setting_tables():
-        declare_settings(node, settings, prefix)
+    for name, spec in REGISTRY.items():
+        declare_settings(node, spec.settings, f"{name}.")
+        declare_settings(node, fixed_settings(name), f"{name}.params.")
     declare_settings(node, SERVICE_SETTINGS)
+
+
+def fixed_parameter(name: str, value: object, from_case: bool) -> float | None:
+    """A fixed parameter's number, or None for "the requested case's value" (from_case only).
+
+    Besides FROM_CASE, a from-case parameter takes NaN (the older form) and numbers written as
+    text (how ``ros2 param load`` reads back a value such as 1e-05).
+    """
+    if isinstance(value, bool):
+        raise ModelInputError(f"{name} must be a number, got {value!r}")
+    if isinstance(value, int | float):
+        number = float(value)
+    elif from_case and isinstance(value, str):
+        if value.strip().lower() in (FROM_CASE, "nan", ".nan"):
+            return None
+        try:
+            number = float(value)
+        except ValueError:
+            raise ModelInputError(
+                f"{name} must be a number or '{FROM_CASE}', got {value!r}"
+            ) from None
+    else:
+        raise ModelInputError(f"{name} must be a number, got {value!r}")
+    if from_case and math.isnan(number):
+        return None
+    return number
 
 
 def values_of(
@@ -146,15 +174,30 @@ def values_of(
 
 def model_settings(node: Node, pending: Pending | None = None) -> ModelSettings:
     """The model settings from the node's parameters, with pending (not yet set) updates applied."""
+    pending = pending or {}
     values: dict[str, dict[str, object]] = {}
-    for prefix, settings in model_setting_tables():
-        model = prefix.split(".", 1)[0]
-        sub = prefix[len(model) + 1 :]
-        for key, value in values_of(node, settings, prefix, pending).items():
-            values.setdefault(model, {})[sub + key] = value
+    for name, spec in REGISTRY.items():
+        values[name] = values_of(node, spec.settings, f"{name}.", pending)
+        for f in spec.fixed_fields():
+            key = f"{name}.params.{f.name}"
+            raw = (pending.get(key) or node.get_parameter(key)).value
+            number = fixed_parameter(key, raw, from_case=f.default is None)
+            if number is not None:
+                values[name][f"params.{f.name}"] = number
     limits = values_of(node, SERVICE_SETTINGS, "", pending)
     return ModelSettings(
         values=values,
         max_designs=int(limits["max_designs"]),  # type: ignore[call-overload]
         max_load_values=int(limits["max_load_values"]),  # type: ignore[call-overload]
     )
+
+
+def check_in_range(node: Node, name: str, value: float, what: str) -> None:
+    """Raise ValueError unless value lies in the declared range of the node's parameter name."""
+    described = node.describe_parameter(name)
+    for bounds in (*described.integer_range, *described.floating_point_range):
+        if not (bounds.from_value <= value <= bounds.to_value):
+            raise ValueError(
+                f"{what} = {value} is outside the range of the parameter {name}: "
+                f"{bounds.from_value} to {bounds.to_value}"
+            )

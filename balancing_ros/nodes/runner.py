@@ -6,6 +6,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
@@ -17,15 +18,18 @@ def run_node(
 ) -> int:
     """Create a node, spin it until SIGINT/SIGTERM, destroy it; return the exit code.
 
-    A clean shutdown by signal exits with 0; errors while building the node exit with 2 after
-    printing the reason.
+    A clean shutdown by signal exits with 0; errors while building the node (invalid
+    parameters, including values outside a parameter's declared range or of the wrong type)
+    exit with 2 after printing the reason on one line.
     """
     rclpy.init(args=list(args) if args is not None else sys.argv)
     node = None
     executor = None
     try:
-        node = make_node()
+        # the executor first: a signal that ends the context while the node is being built then
+        # interrupts only the node's construction, which ends quietly below
         executor = executor_factory()
+        node = make_node()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -33,6 +37,14 @@ def run_node(
     except StartupError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except ParameterException as exc:
+        reason = " ".join(str(exc).split())
+        print(f"error: invalid parameters: {reason}", file=sys.stderr)
+        return 2
+    except Exception:
+        if rclpy.ok():
+            raise
+        # SIGINT/SIGTERM arrived while the node was being built: a clean shutdown
     finally:
         if node is not None:
             close = getattr(node, "close", None)

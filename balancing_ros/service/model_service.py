@@ -7,6 +7,8 @@ malformed request gives ``success=False`` and a message that says what was wrong
 
 from __future__ import annotations
 
+import hashlib
+import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -15,6 +17,9 @@ import numpy as np
 from balancing_ros.models import BalancingModel, ModelInputError
 from balancing_ros.models.registry import REGISTRY, model_spec
 from balancing_ros.models.spec import Values
+
+CASE_RULE = "; ".join(spec.case_rule for spec in REGISTRY.values())
+"""Which case_id each model takes."""
 
 DEFAULT_MAX_DESIGNS = 100_000
 DEFAULT_MAX_LOAD_VALUES = 20_000_000
@@ -54,6 +59,7 @@ class EvaluationReply:
     loads: np.ndarray = field(default_factory=lambda: np.zeros(0))
     loads_shape: list[int] = field(default_factory=list)
     load_names: list[str] = field(default_factory=list)
+    settings_hash: str = ""
 
 
 @dataclass
@@ -71,6 +77,8 @@ class DescriptionReply:
     n_points: int = 0
     fixed_parameter_names: list[str] = field(default_factory=list)
     fixed_parameter_values: list[float] = field(default_factory=list)
+    settings_hash: str = ""
+    settings: str = ""
 
 
 def settings_from_flat(flat: Mapping[str, object], **limits: int) -> ModelSettings:
@@ -124,7 +132,11 @@ def local_input(settings: ModelSettings, model_name: str) -> bool:
 def build_model(
     settings: ModelSettings, model_name: str, case_id: int, fed: str | None = None
 ) -> BalancingModel:
-    """Build the model a request names, with the node's settings; raises ModelInputError."""
+    """Build the model a request names, with the node's settings; raises ModelInputError.
+
+    Settings under which the model cannot be built (a value too large to square, ...) or under
+    which the centre of its bounds does not evaluate to finite numbers are refused.
+    """
     spec = model_spec(model_name)
     values = model_values(settings, model_name, fed)
     spec.check(settings.of(model_name))
@@ -135,7 +147,23 @@ def build_model(
                 f"{topic_of(settings, model_name)}: nothing has arrived yet"
             )
         raise ModelInputError(f"model {model_name!r} is not configured: {missing(model_name)}")
-    return spec.model(case_id, values)
+    try:
+        with np.errstate(all="ignore"):  # an overflow is reported as the error below
+            model = spec.model(case_id, values)
+            probe = (np.asarray(model.lower_bounds) + np.asarray(model.upper_bounds)) / 2.0
+            evaluation = model.evaluate(probe[None, :])
+    except ModelInputError:
+        raise
+    except (TypeError, ValueError, ArithmeticError) as exc:
+        raise ModelInputError(
+            f"invalid settings for {model_name!r}: {type(exc).__name__}: {exc}"
+        ) from None
+    if not (np.isfinite(evaluation.objectives).all() and np.isfinite(evaluation.violations).all()):
+        raise ModelInputError(
+            f"invalid settings for {model_name!r}: the centre of the bounds evaluates to "
+            f"{evaluation.objectives.ravel().tolist()} (not finite); a parameter is out of range"
+        )
+    return model
 
 
 def missing(model_name: str) -> str:
@@ -151,12 +179,38 @@ def missing(model_name: str) -> str:
 
 
 def check_settings(settings: ModelSettings) -> None:
-    """Raise ModelInputError unless every model builds with the settings that can: those that
-    are ready and take no input from a topic (that input is checked when it arrives)."""
+    """Raise ModelInputError unless every model builds with the settings (in every case) that
+    can: those that are ready and take no input from a topic (checked when it arrives)."""
     for name, spec in REGISTRY.items():
         spec.check(settings.of(name))
         if not topic_of(settings, name) and spec.ready(settings.of(name)):
-            build_model(settings, name, spec.cases[0])
+            for case in spec.cases:
+                build_model(settings, name, case)
+
+
+def canonical_case(model_name: str, case_id: int) -> int:
+    """The case a request's case_id names (see CASE_RULE); raises ModelInputError otherwise."""
+    spec = model_spec(model_name)
+    try:
+        return spec.canonical_case(case_id)
+    except ModelInputError:
+        raise ModelInputError(f"{model_name} has no case_id {case_id} ({CASE_RULE})") from None
+
+
+def model_fingerprint(model: BalancingModel) -> dict[str, object]:
+    """Everything that decides a built model's evaluations, as plain JSON values."""
+    described: dict[str, object] = {"model": model.name, "n_points": int(model.n_points)}
+    for attribute in ("case", "grid", "constraints", "step_deg", "profile", "variant"):
+        if hasattr(model, attribute):
+            described[attribute] = getattr(model, attribute)
+    described["fixed_parameters"] = {k: repr(float(v)) for k, v in model.fixed_parameters().items()}
+    return described
+
+
+def settings_hash(settings: Mapping[str, object]) -> str:
+    """A short, stable hash of JSON-able settings (sorted keys)."""
+    text = json.dumps(settings, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 class ModelService:
@@ -166,6 +220,7 @@ class ModelService:
         self._settings = settings or ModelSettings()
         self._models: dict[tuple[str, int], BalancingModel] = {}
         self._fed: dict[str, str] = {}
+        self._hashes: dict[tuple[str, int], str] = {}
 
     def configure(self, settings: ModelSettings) -> None:
         """Replace the settings after checking them (``check_settings``: a model still waiting
@@ -178,6 +233,7 @@ class ModelService:
         self._settings = settings
         self._fed = {n: t for n, t in self._fed.items() if topic_of(settings, n) == old[n]}
         self._models.clear()
+        self._hashes.clear()
 
     def topics(self) -> dict[str, str]:
         """Model name -> the topic its settings take an input from, for those that name one."""
@@ -187,12 +243,20 @@ class ModelService:
         """The text arrived on a model's topic: the model is rebuilt from it when next used."""
         self._fed[model_name] = text
         self._models = {k: m for k, m in self._models.items() if k[0] != model_name}
+        self._hashes = {k: h for k, h in self._hashes.items() if k[0] != model_name}
 
     def model(self, model_name: str, case_id: int) -> BalancingModel:
-        key = (model_name, model_spec(model_name).canonical_case(case_id))
+        key = (model_name, canonical_case(model_name, case_id))
         if key not in self._models:
-            self._models[key] = build_model(self._settings, *key, self._fed.get(model_name))
+            model = build_model(self._settings, *key, self._fed.get(model_name))
+            self._models[key] = model
+            self._hashes[key] = settings_hash(model_fingerprint(model))
         return self._models[key]
+
+    def settings_hash(self, model_name: str, case_id: int) -> str:
+        """``settings_hash(model_fingerprint(...))`` of a model as it is evaluated now."""
+        self.model(model_name, case_id)
+        return self._hashes[(model_name, canonical_case(model_name, case_id))]
 
     def describe(self, model_name: str, case_id: int) -> DescriptionReply:
         try:
@@ -212,6 +276,8 @@ class ModelService:
             n_points=int(model.n_points),
             fixed_parameter_names=list(fixed),
             fixed_parameter_values=[float(v) for v in fixed.values()],
+            settings_hash=self.settings_hash(model_name, case_id),
+            settings=json.dumps(model_fingerprint(model), sort_keys=True),
         )
 
     def evaluate(
@@ -249,6 +315,7 @@ class ModelService:
             objective_names=list(model.objective_names),
             violations=result.violations.tolist(),
             load_names=list(model.load_names),
+            settings_hash=self.settings_hash(model_name, case_id),
         )
         if return_loads and result.loads is not None:
             reply.loads = np.ascontiguousarray(result.loads, dtype=np.float64).ravel()

@@ -7,6 +7,7 @@ through ``execute_run``, so a run through ROS and a run in a script do the same 
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 import secrets
 import threading
@@ -18,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from balancing_ros.models import BalancingModel, ModelInputError
-from balancing_ros.models.registry import REGISTRY, model_spec
+from balancing_ros.models.registry import REGISTRY
 from balancing_ros.models.spec import Setting
 from balancing_ros.optimizers import (
     METHODS,
@@ -27,8 +28,10 @@ from balancing_ros.optimizers import (
     minimize,
     validate_options,
 )
+from balancing_ros.optimizers.memory import check_memory
 from balancing_ros.optimizers.minmax import CRITERIA, check_weights
-from balancing_ros.service.model_service import ModelSettings, build_model
+from balancing_ros.service.interruptible import InterruptibleModel, RunInterrupted
+from balancing_ros.service.model_service import ModelSettings, build_model, canonical_case
 
 # The values of RunResult's status (balancing_interfaces/msg/RunResult: STATUS_* constants).
 STATUS_SUCCEEDED = "succeeded"
@@ -51,10 +54,11 @@ def _parameter(
 class RunConfig:
     """What to optimise and how; each field but options is an optimiser node parameter.
 
-    case_id: the model's case (a model with one case takes it whatever case_id says, reported as
-    that case); generations 0 means "until max_evaluations"; max_evaluations 0 means no
-    evaluation limit; seed < 0 draws a fresh seed (the outcome reports it); weights and
-    criterion apply to models with several objectives only.
+    case_id: see model_service.CASE_RULE (a model with one case reports it as that case);
+    generations 0 means "until max_evaluations"; max_evaluations 0 means no evaluation limit;
+    seed < 0 draws a fresh seed (the outcome reports it); weights and criterion apply to models
+    with several objectives only; wall_time_limit in seconds, 0 for none (the run ends with the
+    best design so far).
     """
 
     model: str = field(
@@ -108,14 +112,23 @@ class RunConfig:
         ),
     )
     options: dict[str, object] = field(default_factory=dict)
+    wall_time_limit: float = field(
+        default=0.0,
+        metadata=_parameter(
+            "double",
+            "seconds a run may take; it then ends with its best design (0: no limit)",
+            0.0,
+            1e7,
+        ),
+    )
 
     @property
     def effective_case(self) -> int:
-        """The case the run uses: case_id, or the one case of a model that has one."""
-        spec = REGISTRY.get(self.model)
-        if spec is None or len(spec.cases) > 1:
+        """The case the run uses: the case case_id names (an alias reported as its case)."""
+        try:
+            return canonical_case(self.model, self.case_id)
+        except ModelInputError:
             return self.case_id
-        return spec.cases[0]
 
     def minimize_kwargs(self, model: BalancingModel) -> dict[str, Any]:
         """Keyword arguments of ``minimize`` (all but model, method and seed)."""
@@ -174,13 +187,16 @@ def check_config(config: RunConfig, settings: ModelSettings) -> BalancingModel:
     """Build the run's model and validate the optimiser options; raise ValueError with a reason."""
     check_run(config)
     model = build_model(settings, config.model, config.effective_case)
-    validate_options(model, config.algorithm, **config.minimize_kwargs(model))
+    run = validate_options(model, config.algorithm, **config.minimize_kwargs(model))
+    check_memory(
+        config.algorithm, run.population_size, model.n_variables, model.n_objectives, model.n_points
+    )
     return model
 
 
 def check_run(config: RunConfig) -> None:
     """Check what can be checked without the model: budget, seed, weights, criterion, case."""
-    model_spec(config.model).canonical_case(config.effective_case)
+    canonical_case(config.model, config.case_id)
     if config.algorithm not in METHODS:
         known = ", ".join(METHODS)
         raise ValueError(f"unknown method {config.algorithm!r}; known methods: {known}")
@@ -190,6 +206,8 @@ def check_run(config: RunConfig) -> None:
         raise ValueError("give generations > 0 or max_evaluations > 0: a run needs a budget")
     if config.seed > MAX_SEED:
         raise ValueError(f"seed must be at most {MAX_SEED}")
+    if not (math.isfinite(config.wall_time_limit) and config.wall_time_limit >= 0):
+        raise ValueError(f"wall_time_limit must be >= 0 seconds, got {config.wall_time_limit}")
     # well-formed whatever the model; their number is the model's objectives' (validate_options)
     check_weights(config.weights, len(config.weights))
     if config.criterion not in CRITERIA:
@@ -218,13 +236,24 @@ def execute_run(
     on_generation: Callable[[GenerationInfo], None] | None = None,
     cancel: threading.Event | None = None,
 ) -> RunOutcome:
-    """Run ``minimize`` on a checked config; never raises for a failing run (status failed)."""
+    """Run ``minimize`` on a checked config; never raises (a failing run has status failed).
+
+    ``cancel`` and the config's wall-time limit are checked between evaluation chunks, so
+    either ends the run within one chunk; the run then reports the best design of its last
+    complete generation and every evaluation it made.
+    """
     cancelled = cancel or threading.Event()
+    start = time.perf_counter()
+    limit = config.wall_time_limit
+    guarded = InterruptibleModel(model, cancelled, time.monotonic() + limit if limit else None)
+    last: list[tuple[GenerationInfo, int]] = []
 
     def callback(info: GenerationInfo) -> bool:
+        last[:] = [(info, guarded.evaluations)]
         if on_generation is not None:
             on_generation(info)
-        return cancelled.is_set()
+        guarded.check()
+        return False
 
     outcome = RunOutcome(
         run_id=run_id,
@@ -237,24 +266,48 @@ def execute_run(
         parameter_names=tuple(model.variable_names),
         objective_names=tuple(model.objective_names),
     )
-    start = time.perf_counter()
     try:
         result = minimize(
-            model, config.algorithm, seed=seed, callback=callback, **config.minimize_kwargs(model)
+            guarded, config.algorithm, seed=seed, callback=callback, **config.minimize_kwargs(model)
         )
-    except (ModelInputError, ValueError, RuntimeError, TimeoutError) as exc:
+    except RunInterrupted as stop:
+        outcome.wall_time = time.perf_counter() - start
+        _interrupted(outcome, stop.reason, last, guarded.evaluations)
+        return outcome
+    except Exception as exc:  # any failure ends the run with its reason, never the process
         outcome.wall_time = time.perf_counter() - start
         outcome.message = f"{type(exc).__name__}: {exc}"
         return outcome
     outcome.wall_time = time.perf_counter() - start
     outcome.result = result
-    if cancelled.is_set():
-        outcome.status = STATUS_CANCELLED
-        outcome.message = "cancelled on request"
-    else:
-        outcome.status = STATUS_SUCCEEDED
-        outcome.message = str(result.message)
+    outcome.status = STATUS_SUCCEEDED
+    outcome.message = str(result.message)
     return outcome
+
+
+def _interrupted(
+    outcome: RunOutcome, reason: str, last: list[tuple[GenerationInfo, int]], evaluated: int
+) -> None:
+    """Fill an outcome stopped by cancel ("cancelled") or the wall-time limit ("time")."""
+    limit = outcome.config.wall_time_limit
+    if reason == "cancelled":
+        outcome.status, outcome.message = STATUS_CANCELLED, "cancelled on request"
+    else:
+        outcome.status = STATUS_SUCCEEDED if last else STATUS_FAILED
+        outcome.message = f"wall-time limit of {limit:g} s reached"
+    if not last:
+        outcome.message += " before the first population was evaluated"
+        return
+    info, evaluated_then = last[0]
+    outcome.result = OptimizeResult(
+        x=info.x,
+        fun=info.fun,
+        violation=info.violation,
+        objectives=info.objectives,
+        nfev=info.nfev + evaluated - evaluated_then,
+        nit=info.generation,
+    )
+    outcome.message += f" (the best design of generation {info.generation})"
 
 
 RUN_PARAMETERS: tuple[Setting, ...] = tuple(
