@@ -212,7 +212,7 @@ class ModelService:
     def settings_hash(self, model_name: str, case_id: int) -> str:
         """``settings_hash(model_fingerprint(...))`` of a model as it is evaluated now."""
         self.model(model_name, case_id)
-        return self._hashes[(model_name, int(case_id))]
+        return self._hashes[(model_name, canonical_case(model_name, case_id))]
 
     def describe(self, model_name: str, case_id: int) -> DescriptionReply:
         try:
