@@ -12,6 +12,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/RunResult.msg"
   "srv/EvaluateDesigns.srv"
   "srv/DescribeModel.srv"
+  "srv/GetReports.srv"
   "action/Optimize.action"
   DEPENDENCIES builtin_interfaces std_msgs action_msgs
 )

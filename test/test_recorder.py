@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import sqlite3
@@ -67,6 +68,7 @@ def result(run_id: str, generations: int, model: str = "puma560", status: str = 
         evaluations=last.evaluations,
         generations=generations,
         wall_time=1.5 + generations,
+        reports_published=generations,
     )
 
 
@@ -392,6 +394,7 @@ def test_parameter_updates_are_refused_and_timeouts_close_bags(
     from rcl_interfaces.srv import GetParameters, SetParameters
 
     from balancing_ros.bag import read_bag
+    from balancing_ros.bag.writer import custom_data
 
     proc, folder = recorder("idle_timeout:=1.0", "close_timeout:=0.3")
     node = make_node("parameter_client")
@@ -408,14 +411,18 @@ def test_parameter_updates_are_refused_and_timeouts_close_bags(
     assert kept.string_value == str(folder)
     idle = run_messages("idle", 2, with_result=False)
     short = run_messages("short", 2)
-    short[-1][1].generations = 3  # the result names a generation that never comes
+    short[-1][1].reports_published = 3  # the result names a report that never comes
     optimiser.publish(idle)
     optimiser.publish(short)
     wait_until(lambda: bag_done(folder / "idle") and bag_done(folder / "short"), 8, proc)
     assert len(read_bag(folder / "idle")) == 2 and len(read_bag(folder / "short")) == 3
     log = log_of(proc)
-    assert "'short': closed" in log and "(its last generation report did not arrive)" in log
-    assert "'idle': closed" in log and "(no message for 1 s)" in log
+    # No optimiser serves the reports: the loss is an error with its count, and in the bag.
+    assert re.search(r"\[ERROR\].*'short': \S+: 1 of 3 reports missing \(.*get_reports is not", log)
+    assert "'short': closed" in log and "'idle': closed" in log and "(no message for 1 s" in log
+    assert custom_data(folder / "short")["missing_reports"] == "1"
+    assert "missing_reports" not in custom_data(folder / "idle")  # no result: count unknown
+    assert custom_data(folder / "idle")["result_missing"] == "true"
 
 
 @pytest.mark.parametrize("case", ["missing", "file", "unwritable", "storage", "topic"])

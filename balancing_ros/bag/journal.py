@@ -2,11 +2,13 @@
 
 Layout: an 8-byte magic, then records of ``kind (u8) | length (u32) | crc32 (u32) | payload``.
 The first record is the header (JSON), connection records (JSON) precede the messages that use
-them, and a message record holds ``connection id (u16) | timestamp ns (i64) | CDR bytes``. Every
-record goes to the file in one ``write`` call before :meth:`JournalWriter.write` returns, so a
-killed process keeps every record it wrote; a record torn by a crash fails its length or CRC check
-and the reader stops there. While a writer holds the journal it keeps an exclusive ``flock`` on
-it, so recovery can tell a live journal from an orphaned one.
+them, a message record holds ``connection id (u16) | timestamp ns (i64) | CDR bytes``, and note
+records (JSON) hold facts for the bag's metadata (the last value of a key wins). Every record goes
+to the file in one ``write`` call before :meth:`JournalWriter.write` returns, so a killed process
+keeps every record it wrote; a record torn by a crash fails its length or CRC check and the reader
+stops there. A write that fails (a full disk) is cut off again, so later records stay readable.
+While a writer holds the journal it keeps an exclusive ``flock`` on it, so recovery can tell a
+live journal from an orphaned one.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ MAGIC = b"BALJRNL1"
 SUFFIX = ".journal"
 _RECORD = struct.Struct("<BII")
 _MESSAGE = struct.Struct("<Hq")
-HEADER, CONNECTION, MESSAGE = 1, 2, 3
+HEADER, CONNECTION, MESSAGE, NOTE = 1, 2, 3, 4
 
 
 class JournalError(Exception):
@@ -56,6 +58,7 @@ class Contents:
     header: dict
     connections: dict[int, Connection] = field(default_factory=dict)
     messages: list[Message] = field(default_factory=list)
+    notes: dict = field(default_factory=dict)
     valid_bytes: int = 0
     total_bytes: int = 0
 
@@ -74,17 +77,26 @@ class JournalWriter:
 
     ``sync_every`` > 0 also calls ``fdatasync`` every that many messages, so an operating-system
     crash or power cut loses at most that many; a killed process loses none that were written.
+    A journal whose header cannot be written (a full disk) is removed again and its descriptor
+    closed before the error is raised.
     """
 
     def __init__(self, path: Path, header: dict, sync_every: int = 1) -> None:
         self.path = path
         self.sync_every = sync_every
         self._unsynced = 0
+        self._size = 0
         self._connections: dict[tuple[str, str], int] = {}
         self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_APPEND, 0o644)
-        fcntl.flock(self._fd, fcntl.LOCK_EX)
-        self._append(MAGIC + _record(HEADER, json.dumps(header).encode()))
-        os.fdatasync(self._fd)
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX)
+            self._append(MAGIC + _record(HEADER, json.dumps(header).encode()))
+            os.fdatasync(self._fd)
+        except BaseException:
+            os.close(self._fd)
+            self._fd = -1
+            path.unlink(missing_ok=True)
+            raise
 
     def connection(self, topic: str, msgtype: str, qos: list[dict]) -> int:
         """The id of a topic's connection, journalled the first time it is asked for."""
@@ -96,6 +108,10 @@ class JournalWriter:
             self._connections[key] = conn_id
         return self._connections[key]
 
+    def note(self, facts: dict) -> None:
+        """Journal facts for the bag's ``custom_data`` (string keys; values become strings)."""
+        self._append(_record(NOTE, json.dumps(facts).encode()))
+
     def write(self, connection: int, timestamp: int, data: bytes) -> None:
         self._append(_record(MESSAGE, _MESSAGE.pack(connection, timestamp) + bytes(data)))
         self._unsynced += 1
@@ -104,15 +120,30 @@ class JournalWriter:
             self._unsynced = 0
 
     def close(self) -> None:
+        """Sync and close; the descriptor is closed (and the lock released) even if sync fails."""
         if self._fd >= 0:
-            os.fdatasync(self._fd)
-            os.close(self._fd)  # also releases the lock
-            self._fd = -1
+            fd, self._fd = self._fd, -1
+            try:
+                os.fdatasync(fd)
+            finally:
+                os.close(fd)
+
+    @property
+    def closed(self) -> bool:
+        return self._fd < 0
 
     def _append(self, blob: bytes) -> None:
+        """Write a whole record, or none of it: a failed write is truncated away again."""
+        if self._fd < 0:
+            raise ValueError(f"{self.path} is closed")
         view = memoryview(blob)
-        while view:
-            view = view[os.write(self._fd, view) :]
+        try:
+            while view:
+                view = view[os.write(self._fd, view) :]
+        except OSError:
+            os.ftruncate(self._fd, self._size)
+            raise
+        self._size += len(blob)
 
 
 def read_journal(path: Path) -> Contents:
@@ -136,6 +167,8 @@ def read_journal(path: Path) -> Contents:
         elif kind == CONNECTION:
             conn = Connection(**json.loads(payload))
             contents.connections[conn.id] = conn
+        elif kind == NOTE:
+            contents.notes.update(json.loads(payload))
         elif kind == MESSAGE:
             conn_id, stamp = _MESSAGE.unpack_from(payload)
             if conn_id not in contents.connections:

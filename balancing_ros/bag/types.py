@@ -48,21 +48,3 @@ def typestore() -> Typestore:
         types.update(get_types_from_msg(path.read_text(), f"{PACKAGE}/msg/{path.stem}"))
     store.register(types)
     return store
-
-
-def trim_cdr(data: bytes, msgtype: str) -> bytes:
-    """CDR bytes cut after the message's end (and its 4-byte padding).
-
-    Fast DDS can send a few bytes past the end of a message (seen with RunResult); rosbag2's C++
-    readers ignore them but rosbags refuses more than three, so the recorder stores the message
-    without them. Data that does not decode is returned unchanged.
-    """
-    store = typestore()
-    try:
-        msgdef = store.get_msgdef(msgtype)
-        decode = msgdef.deserialize_cdr_le if data[1] else msgdef.deserialize_cdr_be
-        _, pos = decode(data[4:], 0, msgdef.cls, store)
-    except Exception:
-        return data
-    end = 4 + pos
-    return data[: min(len(data), end + (-end % 4))]

@@ -3,8 +3,9 @@
 :class:`RunBag` reserves the run's bag name inside the output folder (the run id made safe for a
 file name, with ``-1``, ``-2``... when the name is taken; nothing is ever overwritten) and appends
 every message to ``<name>.journal``. :func:`finalise` turns a journal into a standard rosbag2 bag
-``<name>/`` (messages in time order; built in a hidden folder, synced to disk, then renamed into
-place) and only then deletes the journal; the same function makes a killed recorder's journal a
+``<name>/`` (messages in time order, the journal's notes as ``custom_data``, written as rosbag2
+Jazzy writes bags; built in a hidden folder, synced to disk, then renamed into place) and only
+then deletes the journal; the same function makes a killed recorder's journal a
 bag again, so a crash at any point loses at most what was never written to the journal.
 """
 
@@ -31,8 +32,10 @@ from rosbags.interfaces import (
     QosReliability,
     QosTime,
 )
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import StoragePlugin
 
+from balancing_ros.bag.cdr import trim
+from balancing_ros.bag.jazzy import JazzyWriter
 from balancing_ros.bag.journal import (
     SUFFIX,
     Contents,
@@ -41,10 +44,16 @@ from balancing_ros.bag.journal import (
     read_journal,
     try_lock,
 )
-from balancing_ros.bag.types import trim_cdr, typestore
+from balancing_ros.bag.types import typestore
 
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 RUN_ID_KEY = "balancing_ros.run_id"
+# custom_data the recorder writes at the end of a run (values are strings, as rosbag2 keeps them)
+MISSING_KEY = "missing_reports"  # reports the run published that the bag lacks
+PUBLISHED_KEY = "reports_published"
+RECORDED_KEY = "reports_recorded"
+RECOVERED_KEY = "reports_recovered"  # fetched from the optimiser after the run
+NO_RESULT_KEY = "result_missing"
 TOKEN_KEY = "balancing_ros.journal_token"
 MAX_NAME = 96
 
@@ -126,9 +135,14 @@ class RunBag:
         self.path = folder / name
 
     def write(self, topic: str, msgtype: str, qos: list[Qos], timestamp: int, data: bytes) -> None:
+        """Append one message (CDR bytes as received; trimmed when the bag is built)."""
         conn = self._journal.connection(topic, msgtype, [qos_dict(q) for q in qos])
-        self._journal.write(conn, timestamp, trim_cdr(data, msgtype))
+        self._journal.write(conn, timestamp, data)
         self.messages += 1
+
+    def note(self, **facts: object) -> None:
+        """Facts for the bag's ``custom_data`` (e.g. ``missing_reports=3``)."""
+        self._journal.note({key: str(value) for key, value in facts.items()})
 
     def close(self) -> Path | None:
         """Write the bag and remove the journal; returns the bag's path (None without messages)."""
@@ -187,11 +201,13 @@ def _build(folder: Path, contents: Contents) -> Path:
     try:
         target = next(_free_names(folder, header["name"], own_journal=True))
         built = staging / target
-        writer = Writer(
-            built, version=Writer.VERSION_LATEST, storage_plugin=STORAGES[header["storage"]]
+        writer = JazzyWriter(
+            built, version=JazzyWriter.VERSION_LATEST, storage_plugin=STORAGES[header["storage"]]
         )
         writer.set_custom_data(RUN_ID_KEY, header["run_id"])
         writer.set_custom_data(TOKEN_KEY, header["token"])
+        for key, value in contents.notes.items():
+            writer.set_custom_data(str(key), str(value))
         store = typestore()
         with writer:
             conns = {
@@ -203,8 +219,10 @@ def _build(folder: Path, contents: Contents) -> Path:
                 )
                 for c in contents.connections.values()
             }
+            types = {c.id: c.msgtype for c in contents.connections.values()}
             for message in sorted(contents.messages, key=lambda m: m.timestamp):
-                writer.write(conns[message.connection], message.timestamp, message.data)
+                data = trim(message.data, types[message.connection])
+                writer.write(conns[message.connection], message.timestamp, data)
         for item in built.iterdir():
             _sync(item)
         _sync(built)

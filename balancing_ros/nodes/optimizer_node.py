@@ -38,6 +38,7 @@ from balancing_ros.nodes.model_parameters import (
 )
 from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS
 from balancing_ros.nodes.remote_model import RemoteEvaluationError, RemoteModel
+from balancing_ros.nodes.report_archive import ReportArchive
 from balancing_ros.nodes.runner import StartupError, run_node
 from balancing_ros.optimizers import GenerationInfo
 from balancing_ros.runs import (
@@ -162,6 +163,7 @@ class OptimizerNode(Node):
             GenerationReport, "~/generation", GENERATION_QOS
         )
         self._result_pub = self.create_publisher(RunResult, "~/result", RESULT_QOS)
+        self._archive = ReportArchive(self)
         self.create_service(Trigger, "~/start", self._on_start, callback_group=services)
         self.create_service(Trigger, "~/cancel", self._on_cancel, callback_group=services)
         self._action = ActionServer(
@@ -299,6 +301,7 @@ class OptimizerNode(Node):
         if last:
             self._publish_report(last[0], feedback)
         result = self._result_message(outcome)
+        result.reports_published = self._archive.finish(outcome.run_id)
         self._release()
         self._publish(self._result_pub, result)
         self.get_logger().info(
@@ -327,6 +330,7 @@ class OptimizerNode(Node):
                 raise
 
     def _publish_report(self, report: GenerationReport, feedback: object | None) -> None:
+        self._archive.add(report)
         self._publish(self._generation_pub, report)
         if feedback is not None and self.context.ok():
             feedback(report)

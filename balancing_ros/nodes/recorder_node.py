@@ -25,14 +25,16 @@ import argparse
 import sys
 import tempfile
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from balancing_interfaces.srv import GetReports
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.client import Client
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
+from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.subscription import Subscription
 from rclpy.utilities import remove_ros_args
 from rosbags.interfaces import (
     Qos,
@@ -43,12 +45,15 @@ from rosbags.interfaces import (
     QosTime,
 )
 
-from balancing_ros.bag import RunBag, recover, typestore
+from balancing_ros.bag import RunBag, finalise, list_runs, recover, typestore
+from balancing_ros.bag.cdr import scan
+from balancing_ros.bag.journal import JournalError
 from balancing_ros.bag.recover import recover_command
-from balancing_ros.bag.writer import STORAGES
+from balancing_ros.bag.writer import MISSING_KEY, STORAGES, custom_data
 from balancing_ros.nodes.qos import (
     GENERATION,
     GENERATION_TOPIC,
+    RESULT,
     RESULT_TOPIC,
     TopicKind,
     kind_of_topic,
@@ -56,15 +61,30 @@ from balancing_ros.nodes.qos import (
 from balancing_ros.nodes.runner import StartupError, run_node
 
 NODE_NAME = "balancing_recorder"
+ARCHIVE_SERVICE = "get_reports"  # the optimiser's service next to its topics
+DRAIN = 500  # queued messages one callback takes at most
+INFINITE_NS = 2**63 - 1  # RMW_DURATION_INFINITE
+RETRY_SECONDS = 1.0  # between attempts to open a bag or build one after a write error
 
 
-def bag_qos(profile: QoSProfile) -> Qos:
-    """The rosbags form of an rclpy QoS profile (stored as the topic's offered QoS)."""
+def bag_qos(profile: QoSProfile, resolved: bool = False) -> Qos:
+    """The rosbags form of an rclpy QoS profile (stored as the topic's offered QoS).
+
+    A publisher's discovered profile is stored as it is; ``resolved`` fills in what rmw offers
+    for a profile's system defaults (automatic liveliness, infinite durations), for a topic whose
+    publisher is no longer seen.
+    """
 
     def duration(value: object) -> QosTime:
-        sec, nsec = divmod(int(value.nanoseconds), 1_000_000_000)
+        nanoseconds = int(value.nanoseconds)
+        if resolved and nanoseconds == 0:
+            nanoseconds = INFINITE_NS
+        sec, nsec = divmod(nanoseconds, 1_000_000_000)
         return QosTime(sec, nsec)
 
+    liveliness = profile.liveliness.name
+    if resolved and liveliness == "SYSTEM_DEFAULT":
+        liveliness = "AUTOMATIC"
     return Qos(
         history=QosHistory[profile.history.name],
         depth=profile.depth,
@@ -72,7 +92,7 @@ def bag_qos(profile: QoSProfile) -> Qos:
         durability=QosDurability[profile.durability.name],
         deadline=duration(profile.deadline),
         lifespan=duration(profile.lifespan),
-        liveliness=QosLiveliness[profile.liveliness.name],
+        liveliness=QosLiveliness[liveliness],
         liveliness_lease_duration=duration(profile.liveliness_lease_duration),
         avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions,
     )
@@ -80,11 +100,32 @@ def bag_qos(profile: QoSProfile) -> Qos:
 
 @dataclass
 class OpenRun:
-    bag: RunBag
+    """A run being recorded: its bag (None while it cannot be opened) and what it holds."""
+
+    run_id: str
+    bag: RunBag | None
     last_seen: float
-    last_generation: int = 0
-    result_generations: int | None = None
-    close_at: float | None = None
+    generation_topic: str | None = None
+    qos: dict[str, list[Qos]] = field(default_factory=dict)
+    have: set[int] = field(default_factory=set)  # generation numbers in the journal
+    duplicates: int = 0
+    result: object | None = None  # the RunResult, once it arrived
+    result_at: float = 0.0
+    pending_result: tuple | None = None  # (topic, stamp, data) of a result not yet written
+    recovered: int = 0
+    archive_published: int | None = None  # what the optimiser's archive said the run published
+    fetch_deadline: float | None = None  # set while a GetReports call is going
+    retry_at: float = 0.0
+    faulted: bool = False  # an error was logged for this run already
+    unwritten: int = 0  # messages that could not be written (full disk)
+
+    @property
+    def expected(self) -> int | None:
+        """Reports the run published, when known (from its result or the optimiser's archive)."""
+        result = self.result
+        if result is not None and (result.reports_published or result.generations == 0):
+            return int(result.reports_published)
+        return self.archive_published
 
 
 def _read_only(description: str, **ranges: object) -> ParameterDescriptor:
@@ -136,26 +177,27 @@ class RecorderNode(Node):
         ).value
         self._sync = self.declare_parameter(
             "journal_sync",
-            1,
+            1000,
             _read_only(
-                "Sync the journal to disk every N messages (0: never; a killed recorder still "
-                "loses nothing it wrote)",
+                "Sync the journal to disk every N messages, and at the end of each run (0: only "
+                "then); an operating-system crash loses at most N, a killed recorder none it wrote",
                 integer_range=[IntegerRange(from_value=0, to_value=1_000_000, step=1)],
             ),
         ).value
         depth = self.declare_parameter(
             "queue_depth",
-            1000,
+            100_000,
             _read_only(
                 "Messages each subscription queues while the recorder is busy",
-                integer_range=[IntegerRange(from_value=1, to_value=1_000_000, step=1)],
+                integer_range=[IntegerRange(from_value=1, to_value=10_000_000, step=1)],
             ),
         ).value
         self._close_timeout = self.declare_parameter(
             "close_timeout",
-            2.0,
+            1.0,
             _read_only(
-                "Seconds to wait after a run's result for its last generation report",
+                "Seconds without a message of a run, after its result, before the reports still "
+                "missing are fetched from the optimiser and the bag is closed",
                 floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0)],
             ),
         ).value
@@ -165,6 +207,14 @@ class RecorderNode(Node):
             _read_only(
                 "Close a run's bag after this many seconds without its messages (0: never)",
                 floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6)],
+            ),
+        ).value
+        self._fetch_timeout = self.declare_parameter(
+            "fetch_timeout",
+            10.0,
+            _read_only(
+                "Seconds to wait for each reply of the optimiser's ~/get_reports",
+                floating_point_range=[FloatingPointRange(from_value=0.1, to_value=3600.0)],
             ),
         ).value
         recover_on_start = self.declare_parameter(
@@ -190,6 +240,9 @@ class RecorderNode(Node):
         if recover_on_start:
             self._recover_leftovers()
         self._runs: dict[str, OpenRun] = {}
+        self._unfinished: list[Path] = []  # journals whose bag could not be built yet
+        self._retry_journals_at = 0.0
+        self._archive_clients: dict[str, Client] = {}
         self._records_generations = any(kind is GENERATION for _, kind in kinds)
         sub_qos = QoSProfile(
             history=HistoryPolicy.KEEP_LAST,
@@ -198,73 +251,281 @@ class RecorderNode(Node):
             durability=DurabilityPolicy.VOLATILE,
         )
         for topic, kind in kinds:
-            callback = self._callback(self.resolve_topic_name(topic), kind)
-            self.create_subscription(kind.msg_type, topic, callback, sub_qos, raw=True)
+            self._subscribe(self.resolve_topic_name(topic), kind, sub_qos)
         self.create_timer(0.2, self._on_timer)
-        self.get_logger().info(
+        self._info(
             f"recording {', '.join(t for t, _ in kinds)} into {self._folder} ({self._storage})"
         )
 
-    def _callback(self, topic: str, kind: TopicKind) -> Callable[[bytes, dict], None]:
-        qos = [bag_qos(kind.qos)]
+    # Message path ------------------------------------------------------------------------
+
+    def _subscribe(self, topic: str, kind: TopicKind, qos: QoSProfile) -> None:
+        """Subscribe for raw CDR bytes; each callback also takes what else is queued (up to
+        DRAIN messages), which saves the executor's work per message."""
+        subscription: list[Subscription] = []
 
         def on_message(data: bytes, info: dict) -> None:
-            stamp = info.get("source_timestamp") or self.get_clock().now().nanoseconds
-            try:
-                self._record(topic, kind, qos, data, stamp)
-            except Exception as exc:  # a bad message or a full disk must not stop the recorder
-                self.get_logger().error(f"cannot record a message on {topic}: {exc}")
+            self._on_message(topic, kind, data, info)
+            sub = subscription[0]
+            for _ in range(DRAIN):
+                with sub.handle:
+                    taken = sub.handle.take_message(sub.msg_type, True)
+                if taken is None:
+                    return
+                self._on_message(topic, kind, *taken)
 
-        return on_message
+        subscription.append(
+            self.create_subscription(kind.msg_type, topic, on_message, qos, raw=True)
+        )
 
-    def _record(self, topic: str, kind: TopicKind, qos: list[Qos], data: bytes, stamp: int) -> None:
-        msg = deserialize_message(data, kind.msg_type)
+    def _on_message(self, topic: str, kind: TopicKind, data: bytes, info: dict) -> None:
+        stamp = info.get("source_timestamp") or self.get_clock().now().nanoseconds
+        try:
+            self._record(topic, kind, data, stamp)
+        except Exception as exc:  # a malformed message must not stop the recorder
+            self._error(f"cannot record a message on {topic}: {exc}")
+
+    def _record(self, topic: str, kind: TopicKind, data: bytes, stamp: int) -> None:
         now = time.monotonic()
-        run = self._runs.get(msg.run_id)
+        if kind is GENERATION:
+            _, fields = scan(data, kind.type_name)
+            run_id, result = fields["run_id"], None
+        else:
+            result = deserialize_message(data, kind.msg_type)
+            run_id = result.run_id
+        run = self._runs.get(run_id)
         if run is None:
-            bag = RunBag(self._folder, msg.run_id, self._storage, self._sync)
-            run = self._runs[msg.run_id] = OpenRun(bag, now)
-            self.get_logger().info(f"run {msg.run_id!r}: recording to {bag.path}")
-        run.bag.write(topic, kind.type_name, qos, stamp, data)
+            if result is not None and self._recorded_before(run_id):
+                return  # a transient-local copy of a result whose run has its bag already
+            run = self._runs[run_id] = OpenRun(run_id, None, now)
         run.last_seen = now
         if kind is GENERATION:
-            run.last_generation = max(run.last_generation, msg.generation)
+            run.generation_topic = topic
+            generation = int(fields["generation"])
+            if generation in run.have:
+                run.duplicates += 1
+            elif self._write(run, topic, kind, stamp, data):
+                run.have.add(generation)
         else:
-            run.result_generations = msg.generations
-            run.close_at = now + self._close_timeout
-        if run.result_generations is not None and (
-            not self._records_generations or run.last_generation >= run.result_generations
-        ):
-            self._close_run(msg.run_id)
+            run.result, run.result_at = result, now
+            run.pending_result = (topic, stamp, data)
+            self._write_result(run)
+        if run.result is not None and run.fetch_deadline is None:
+            expected = run.expected
+            if expected is not None and len(run.have) >= expected and not run.pending_result:
+                self._close_run(run_id)
+
+    def _write(self, run: OpenRun, topic: str, kind: TopicKind, stamp: int, data: bytes) -> bool:
+        """Append to the run's journal; False (one error per run) when the disk refuses it."""
+        if run.bag is None and not self._open_bag(run):
+            run.unwritten += 1
+            return False
+        qos = run.qos.get(topic)
+        if qos is None:
+            qos = run.qos[topic] = self._offered_qos(topic, kind)
+        try:
+            run.bag.write(topic, kind.type_name, qos, stamp, data)
+        except OSError as exc:
+            run.unwritten += 1
+            self._fault(run, f"cannot write to {run.bag.journal_path}: {exc.strerror or exc}")
+            return False
+        return True
+
+    def _write_result(self, run: OpenRun) -> None:
+        if run.pending_result is not None:
+            topic, stamp, data = run.pending_result
+            if self._write(run, topic, RESULT, stamp, data):
+                run.pending_result = None
+
+    def _open_bag(self, run: OpenRun) -> bool:
+        now = time.monotonic()
+        if now < run.retry_at:
+            return False
+        try:
+            run.bag = RunBag(self._folder, run.run_id, self._storage, self._sync)
+        except OSError as exc:
+            run.retry_at = now + RETRY_SECONDS
+            self._fault(run, f"cannot open a bag in {self._folder}: {exc.strerror or exc}")
+            return False
+        resumed = " (resumed)" if run.faulted else ""
+        self._info(f"run {run.run_id!r}: recording to {run.bag.path}{resumed}")
+        return True
+
+    def _offered_qos(self, topic: str, kind: TopicKind) -> list[Qos]:
+        """The QoS profiles the topic's publishers offer (as rosbag2 records them)."""
+        offered = [bag_qos(info.qos_profile) for info in self.get_publishers_info_by_topic(topic)]
+        return offered or [bag_qos(kind.qos, resolved=True)]
+
+    def _recorded_before(self, run_id: str) -> bool:
+        """A bag of this run, closed after its result, is in the output folder already."""
+        return any(
+            rid == run_id and MISSING_KEY in custom_data(bag)
+            for bag, rid in list_runs(self._folder)
+        )
+
+    def _fault(self, run: OpenRun, text: str) -> None:
+        if not run.faulted:
+            run.faulted = True
+            self._error(f"run {run.run_id!r}: {text}; retrying, the count follows at its end")
+
+    # Completing runs ---------------------------------------------------------------------
 
     def _on_timer(self) -> None:
         now = time.monotonic()
         for run_id, run in list(self._runs.items()):
-            if run.close_at is not None and now >= run.close_at:
-                self._close_run(run_id, "its last generation report did not arrive")
-            elif self._idle_timeout > 0 and now - run.last_seen > self._idle_timeout:
-                self._close_run(run_id, f"no message for {self._idle_timeout:g} s")
+            try:
+                self._check_run(run_id, run, now)
+            except Exception as exc:  # the timer must keep running whatever a bag does
+                self._error(f"run {run_id!r}: {type(exc).__name__}: {exc}; dropped")
+                self._runs.pop(run_id, None)
+        if self._unfinished and now >= self._retry_journals_at:
+            self._retry_journals_at = now + RETRY_SECONDS
+            self._retry_unfinished()
+
+    def _check_run(self, run_id: str, run: OpenRun, now: float) -> None:
+        if run.fetch_deadline is not None:
+            if now > run.fetch_deadline:
+                run.fetch_deadline = None
+                self._close_run(run_id, "the optimiser did not answer ~/get_reports")
+            return
+        if run.pending_result is not None:
+            self._write_result(run)
+        if run.result is not None:
+            if now - max(run.last_seen, run.result_at) >= self._close_timeout:
+                self._complete(run)
+        elif self._idle_timeout > 0 and now - run.last_seen > self._idle_timeout:
+            self._complete(run, f"no message for {self._idle_timeout:g} s")
+
+    def _complete(self, run: OpenRun, why: str = "") -> None:
+        """Fetch the reports the run's bag lacks from the optimiser, then close the bag."""
+        expected = run.expected
+        if expected is not None and len(run.have) >= expected:
+            self._close_run(run.run_id, why)
+            return
+        service = self._service_of(run)
+        client = self._archive_clients.get(service) if service else None
+        if service and client is None:
+            client = self._archive_clients[service] = self.create_client(GetReports, service)
+        if client is None or not client.service_is_ready():
+            where = f"{service} is not available" if service else "no generation topic"
+            self._close_run(run.run_id, "; ".join(filter(None, [why, where])))
+            return
+        request = GetReports.Request(run_id=run.run_id, have=sorted(run.have))
+        run.fetch_deadline = time.monotonic() + self._fetch_timeout
+        future = client.call_async(request)
+        future.add_done_callback(lambda done: self._on_reports(run.run_id, done, why))
+
+    def _service_of(self, run: OpenRun) -> str | None:
+        topic = run.generation_topic
+        if topic is None and self._records_generations:
+            topic = next(iter(self._generation_topics()), None)
+        return f"{topic.rsplit('/', 1)[0]}/{ARCHIVE_SERVICE}" if topic else None
+
+    def _generation_topics(self) -> list[str]:
+        subs = self.subscriptions
+        return [s.topic_name for s in subs if kind_of_topic(s.topic_name) is GENERATION]
+
+    def _on_reports(self, run_id: str, future: object, why: str) -> None:
+        run = self._runs.get(run_id)
+        if run is None or run.fetch_deadline is None:
+            return  # closed meanwhile (timed out)
+        run.fetch_deadline = None
+        try:
+            reply = future.result()
+        except Exception as exc:
+            self._close_run(run_id, f"~/get_reports failed: {exc}")
+            return
+        if not reply.success:
+            self._close_run(run_id, reply.message)
+            return
+        run.archive_published = int(reply.published)
+        topic = run.generation_topic or self._generation_topics()[0]
+        added = 0
+        for report in reply.reports:
+            if report.generation in run.have or report.run_id != run_id:
+                continue
+            stamp = report.header.stamp.sec * 1_000_000_000 + report.header.stamp.nanosec
+            if self._write(run, topic, GENERATION, stamp, serialize_message(report)):
+                run.have.add(int(report.generation))
+                run.recovered += 1
+                added += 1
+        if reply.remaining and added:
+            self._complete(run, why)
+        elif not reply.finished and run.result is None:
+            run.last_seen = time.monotonic()  # the run goes on: look again later
+        else:
+            self._close_run(run_id, why or reply.message)
 
     def _close_run(self, run_id: str, why: str = "") -> None:
         run = self._runs.pop(run_id)
+        self._write_result(run)
+        expected = run.expected
+        facts: dict[str, object] = {"reports_recorded": len(run.have)}
+        if expected is not None:
+            facts["reports_published"] = expected
+            facts["missing_reports"] = max(0, expected - len(run.have))
+        if run.recovered:
+            facts["reports_recovered"] = run.recovered
+        if run.result is None:
+            facts["result_missing"] = "true"
+        missing = facts.get("missing_reports")
         note = f" ({why})" if why else ""
+        if run.bag is None:
+            self._loss(run, f"nothing recorded, {run.unwritten} messages lost{note}")
+            return
         try:
+            run.bag.note(**facts)
             path = run.bag.close()
         except Exception as exc:
-            self._log(
-                f"run {run_id!r}: cannot write the bag ({exc}); the journal "
-                f"{run.bag.journal_path} stays, see balancing-recorder --recover",
-                error=True,
+            self._unfinished.append(run.bag.journal_path)
+            self._loss(
+                run,
+                f"cannot write the bag ({exc}); the journal {run.bag.journal_path} stays and "
+                "is made a bag when space allows (or by balancing-recorder --recover)",
             )
             return
-        self._log(f"run {run_id!r}: closed {path} with {run.bag.messages} messages{note}")
+        recovered = f", {run.recovered} recovered from the optimiser" if run.recovered else ""
+        if missing:
+            self._loss(run, f"{path}: {missing} of {expected} reports missing{note}")
+        elif expected is None and run.result is None:
+            self._loss(run, f"{path}: closed without its result{note}")
+        self._info(
+            f"run {run_id!r}: closed {path} with {run.bag.messages} messages{recovered}{note}"
+        )
 
-    def _log(self, text: str, error: bool = False) -> None:
-        """Log through ROS while it runs, to stderr after shutdown (rosout is gone then)."""
+    def _loss(self, run: OpenRun, text: str) -> None:
+        """Report a loss: an error, or a warning when the run's error was logged already."""
+        (self._warn if run.faulted else self._error)(f"run {run.run_id!r}: {text}")
+        run.faulted = True
+
+    def _retry_unfinished(self) -> None:
+        for journal in list(self._unfinished):
+            try:
+                done = finalise(journal)
+            except (OSError, ValueError, JournalError):
+                continue
+            self._unfinished.remove(journal)
+            self._info(f"made {done.path} from {journal} ({done.messages} messages)")
+
+    # Logging -----------------------------------------------------------------------------
+
+    def _info(self, text: str) -> None:
         if self.context.ok():
-            (self.get_logger().error if error else self.get_logger().info)(text)
+            self.get_logger().info(text)
         else:
-            print(f"[{'ERROR' if error else 'INFO'}] [{NODE_NAME}]: {text}", file=sys.stderr)
+            _stderr("INFO", text)
+
+    def _warn(self, text: str) -> None:
+        if self.context.ok():
+            self.get_logger().warning(text)
+        else:
+            _stderr("WARN", text)
+
+    def _error(self, text: str) -> None:
+        if self.context.ok():
+            self.get_logger().error(text)
+        else:
+            _stderr("ERROR", text)
 
     def _recover_leftovers(self) -> None:
         for outcome in recover(self._folder):
@@ -276,9 +537,14 @@ class RecorderNode(Node):
                 )
 
     def close(self) -> None:
-        """Close every open bag (called at shutdown)."""
+        """Close every open bag (called at shutdown; no reports are fetched then)."""
         for run_id in list(self._runs):
             self._close_run(run_id, "recorder stopped")
+
+
+def _stderr(level: str, text: str) -> None:
+    """Log after shutdown, when rosout is gone."""
+    print(f"[{level}] [{NODE_NAME}]: {text}", file=sys.stderr)
 
 
 def main(args: list[str] | None = None) -> int:

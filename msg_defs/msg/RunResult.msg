@@ -23,3 +23,5 @@ uint64 evaluations
 uint32 generations
 # Wall time of the optimisation in seconds.
 float64 wall_time
+# GenerationReports this run published on ~/generation (a recorder checks its bag against it).
+uint32 reports_published
