@@ -5,6 +5,8 @@
 when every value is positive) and, for runs with several objectives (PUMA-560),
 ``<name>-objectives.png`` (each generation's best design in every pair of objectives). DIR
 defaults to the bag's folder. An unreadable bag or one without the project's topics exits 2.
+The summary says whether the bag holds every report the run published ("incomplete: 299 of 3001
+reports missing"); with ``--strict`` an incomplete run exits 1.
 """
 
 from __future__ import annotations
@@ -19,15 +21,17 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from balancing_ros.bag import BagError, Run, read_runs, safe_name
+from balancing_ros.bag import BagError, Completeness, Run, read_runs, safe_name
+from balancing_ros.bag.completeness import completeness
+from balancing_ros.bag.writer import custom_data
 
 
 def _fmt(value: float) -> str:
     return f"{value:.10g}"
 
 
-def summary(run: Run, bag: Path | None = None) -> str:
-    """The run's settings and outcome as aligned text lines."""
+def summary(run: Run, bag: Path | None = None, check: Completeness | None = None) -> str:
+    """The run's settings and outcome as aligned text lines (``check``: the bag's completeness)."""
     last = run.last
     if last is None:
         return f"run {run.run_id}: no messages"
@@ -41,6 +45,8 @@ def summary(run: Run, bag: Path | None = None) -> str:
         rows.append(("status", result.status + (f": {result.message}" if result.message else "")))
     else:
         rows.append(("status", "incomplete (no result in the bag)"))
+    if check is not None:
+        rows.append(("recording", check.describe()))
     rows.append(("best fitness", _fmt(last.best_fitness)))
     rows.append(("violation", _fmt(last.best_violation)))
     names = list(last.parameter_names) or [f"x{i + 1}" for i in range(len(last.best_parameters))]
@@ -152,6 +158,9 @@ def main(args: list[str] | None = None) -> int:
     )
     parser.add_argument("bag", type=Path, help="bag folder (or .mcap / .db3 file)")
     parser.add_argument("--output", type=Path, help="folder for the PNG files (default: the bag's)")
+    parser.add_argument(
+        "--strict", action="store_true", help="exit 1 when a run's bag lacks reports or its result"
+    )
     options = parser.parse_args(args)  # args: after the program name; None: sys.argv
     try:
         runs, written = write_report(options.bag, options.output)
@@ -161,10 +170,15 @@ def main(args: list[str] | None = None) -> int:
     except OSError as exc:
         print(f"error: cannot write the figures: {exc}", file=sys.stderr)
         return 2
-    print("\n\n".join(summary(run, options.bag) for run in runs))
+    metadata = custom_data(options.bag) if options.bag.is_dir() else {}
+    checks = [completeness(run, options.bag, metadata) for run in runs]
+    print("\n\n".join(summary(r, options.bag, c) for r, c in zip(runs, checks, strict=True)))
     for path in written:
         print(f"figure      {path}")
-    return 0
+    incomplete = [check for check in checks if not check.complete]
+    for check in incomplete:
+        print(f"warning: run {check.run_id}: {check.describe()}", file=sys.stderr)
+    return 1 if options.strict and incomplete else 0
 
 
 if __name__ == "__main__":

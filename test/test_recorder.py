@@ -241,9 +241,32 @@ def test_typestore_hashes_equal_the_built_interfaces() -> None:
         assert typestore().hash_rihs01(type_name) == hashes[type_name]
 
 
+def assert_written_as_jazzy_writes(bag: Path) -> None:
+    """metadata.yaml names the distro and the publishers' offered QoS (automatic liveliness)."""
+    import yaml
+
+    from balancing_ros.bag import typestore
+
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["ros_distro"] == "jazzy"
+    for topic in meta["topics_with_message_count"]:
+        data = topic["topic_metadata"]
+        assert data["type_description_hash"] == typestore().hash_rihs01(data["type"])
+        (offered,) = data["offered_qos_profiles"]  # the stand-in's publisher, as it offers
+        assert offered["liveliness"] == "automatic" and offered["reliability"] == "reliable"
+        assert offered["deadline"] == {"sec": 9223372036, "nsec": 854775807}  # infinite
+        durability = "transient_local" if data["name"] == RESULT_TOPIC else "volatile"
+        assert offered["durability"] == durability
+        # discovery does not tell a publisher's history: rosbag2 stores it as unknown, depth 0
+        assert (offered["history"], offered["depth"]) == ("unknown", 0)
+
+
 def test_one_mcap_bag_per_run_read_by_rosbags_and_by_mcap(recorder, make_node) -> None:
     from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
     from rclpy.serialization import deserialize_message
+
+    from balancing_ros.bag import typestore
 
     proc, folder = recorder()
     optimiser = OptimiserStandIn(make_node("optimiser_stand_in"))
@@ -259,17 +282,27 @@ def test_one_mcap_bag_per_run_read_by_rosbags_and_by_mcap(recorder, make_node) -
     for name, sent in (("run-a", first), ("run-b", second)):
         bag = folder / name
         assert_bag_holds(bag, sent)
+        assert_written_as_jazzy_writes(bag)
         with (bag / f"{name}.mcap").open("rb") as stream:
-            read = list(make_reader(stream).iter_messages())
-        assert [channel.topic for _, channel, _ in read] == [t for t, _ in sent]
-        for (schema, channel, message), (_, original) in zip(read, sent, strict=True):
+            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+            read = list(reader.iter_decoded_messages())
+            assert reader.get_header().profile == "ros2"
+        assert [channel.topic for _, channel, _, _ in read] == [t for t, _ in sent]
+        for (schema, channel, message, decoded), (_, original) in zip(read, sent, strict=True):
             assert channel.message_encoding == "cdr"
             assert schema.encoding == "ros2msg"
             assert schema.name == (
                 RESULT_TYPE if channel.topic == RESULT_TOPIC else GENERATION_TYPE
             )
             assert b"float64[] best_parameters" in schema.data
+            assert channel.metadata["topic_type_hash"] == typestore().hash_rihs01(schema.name)
+            assert "liveliness: automatic" in channel.metadata["offered_qos_profiles"]
             assert deserialize_message(message.data, type(original)) == original
+            # mcap-ros2-support decodes from the schema in the file, independently of rosbags
+            assert decoded.run_id == original.run_id
+            assert decoded.best_fitness == original.best_fitness
+            assert list(decoded.best_parameters) == list(original.best_parameters)
+            assert list(decoded.objective_names) == list(original.objective_names)
     assert "closed" in log_of(proc) and "(its last generation report" not in log_of(proc)
 
 
@@ -283,7 +316,10 @@ def test_sqlite3_storage_read_by_rosbags_and_by_sqlite(recorder, make_node) -> N
     optimiser.publish(sent)
     wait_until(lambda: bag_done(folder / "lite"), 8, proc)
     assert_bag_holds(folder / "lite", sent)
+    assert_written_as_jazzy_writes(folder / "lite")
     with sqlite3.connect(folder / "lite" / "lite.db3") as db:
+        (stored,) = db.execute("SELECT metadata FROM metadata").fetchone()
+        assert "ros_distro: jazzy" in stored
         rows = db.execute(
             "SELECT topics.name, messages.data FROM messages JOIN topics"
             " ON messages.topic_id = topics.id ORDER BY messages.timestamp, messages.id"

@@ -2,9 +2,11 @@
 
 ``types``: the project's messages in a rosbags typestore; ``journal`` and ``writer``: crash-safe
 recording (a journal per run, made a standard bag at the end of the run or by ``recover``);
-``reader``: messages and runs of a bag.
+``reader``: messages and runs of a bag; ``completeness``: whether a run's bag holds every report
+the run published.
 """
 
+from balancing_ros.bag.completeness import Completeness, check_bag, check_runs
 from balancing_ros.bag.reader import (
     BagError,
     BagMessage,
@@ -24,8 +26,11 @@ __all__ = [
     "RESULT_TYPE",
     "BagError",
     "BagMessage",
+    "Completeness",
     "Run",
     "RunBag",
+    "check_bag",
+    "check_runs",
     "finalise",
     "list_bags",
     "list_runs",

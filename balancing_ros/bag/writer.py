@@ -144,6 +144,11 @@ class RunBag:
         """Facts for the bag's ``custom_data`` (e.g. ``missing_reports=3``)."""
         self._journal.note({key: str(value) for key, value in facts.items()})
 
+    @property
+    def closed(self) -> bool:
+        """The journal is closed (a bag that failed to build can be built by another close)."""
+        return self._journal.closed
+
     def close(self) -> Path | None:
         """Write the bag and remove the journal; returns the bag's path (None without messages)."""
         self._journal.close()

@@ -32,7 +32,7 @@ from balancing_interfaces.srv import GetReports
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.client import Client
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.subscription import Subscription
 from rclpy.utilities import remove_ros_args
@@ -45,9 +45,8 @@ from rosbags.interfaces import (
     QosTime,
 )
 
-from balancing_ros.bag import RunBag, finalise, list_runs, recover, typestore
+from balancing_ros.bag import RunBag, list_runs, recover, typestore
 from balancing_ros.bag.cdr import scan
-from balancing_ros.bag.journal import JournalError
 from balancing_ros.bag.recover import recover_command
 from balancing_ros.bag.writer import MISSING_KEY, STORAGES, custom_data
 from balancing_ros.nodes.qos import (
@@ -115,9 +114,13 @@ class OpenRun:
     recovered: int = 0
     archive_published: int | None = None  # what the optimiser's archive said the run published
     fetch_deadline: float | None = None  # set while a GetReports call is going
+    fetch_below: int = 0  # 0: the end-of-run fetch; n: the early fetch of generations below n
+    early_fetch_at: float | None = None  # when to fetch what came before the first report seen
     retry_at: float = 0.0
     faulted: bool = False  # an error was logged for this run already
-    unwritten: int = 0  # messages that could not be written (full disk)
+    close_at: float | None = None  # when to try again to build a bag that could not be built
+    close_why: str = ""
+    unwritten: int = 0  # reports that could not be written (full disk)
 
     @property
     def expected(self) -> int | None:
@@ -240,17 +243,15 @@ class RecorderNode(Node):
         if recover_on_start:
             self._recover_leftovers()
         self._runs: dict[str, OpenRun] = {}
-        self._unfinished: list[Path] = []  # journals whose bag could not be built yet
-        self._retry_journals_at = 0.0
         self._archive_clients: dict[str, Client] = {}
         self._records_generations = any(kind is GENERATION for _, kind in kinds)
-        sub_qos = QoSProfile(
-            history=HistoryPolicy.KEEP_LAST,
-            depth=depth,
-            reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.VOLATILE,
-        )
         for topic, kind in kinds:
+            sub_qos = QoSProfile(
+                history=HistoryPolicy.KEEP_LAST,
+                depth=depth,
+                reliability=ReliabilityPolicy.RELIABLE,
+                durability=kind.qos.durability,  # transient-local results reach a late recorder
+            )
             self._subscribe(self.resolve_topic_name(topic), kind, sub_qos)
         self.create_timer(0.2, self._on_timer)
         self._info(
@@ -298,6 +299,8 @@ class RecorderNode(Node):
             if result is not None and self._recorded_before(run_id):
                 return  # a transient-local copy of a result whose run has its bag already
             run = self._runs[run_id] = OpenRun(run_id, None, now)
+            if kind is GENERATION and self._records_generations:
+                run.early_fetch_at = now + self._close_timeout
         run.last_seen = now
         if kind is GENERATION:
             run.generation_topic = topic
@@ -306,27 +309,31 @@ class RecorderNode(Node):
                 run.duplicates += 1
             elif self._write(run, topic, kind, stamp, data):
                 run.have.add(generation)
+            else:
+                run.unwritten += 1
         else:
             run.result, run.result_at = result, now
             run.pending_result = (topic, stamp, data)
             self._write_result(run)
+        self._record_done(run)
+
+    def _record_done(self, run: OpenRun) -> None:
+        """Close the run's bag once it holds its result and every report the run published."""
         if run.result is not None and run.fetch_deadline is None:
             expected = run.expected
             if expected is not None and len(run.have) >= expected and not run.pending_result:
-                self._close_run(run_id)
+                self._close_run(run.run_id)
 
     def _write(self, run: OpenRun, topic: str, kind: TopicKind, stamp: int, data: bytes) -> bool:
         """Append to the run's journal; False (one error per run) when the disk refuses it."""
-        if run.bag is None and not self._open_bag(run):
-            run.unwritten += 1
-            return False
+        if (run.bag is None and not self._open_bag(run)) or run.bag.closed:
+            return False  # no bag yet (full disk), or one being built
         qos = run.qos.get(topic)
         if qos is None:
             qos = run.qos[topic] = self._offered_qos(topic, kind)
         try:
             run.bag.write(topic, kind.type_name, qos, stamp, data)
         except OSError as exc:
-            run.unwritten += 1
             self._fault(run, f"cannot write to {run.bag.journal_path}: {exc.strerror or exc}")
             return False
         return True
@@ -366,7 +373,7 @@ class RecorderNode(Node):
     def _fault(self, run: OpenRun, text: str) -> None:
         if not run.faulted:
             run.faulted = True
-            self._error(f"run {run.run_id!r}: {text}; retrying, the count follows at its end")
+            self._error(f"run {run.run_id!r}: {text}; retrying")
 
     # Completing runs ---------------------------------------------------------------------
 
@@ -378,11 +385,12 @@ class RecorderNode(Node):
             except Exception as exc:  # the timer must keep running whatever a bag does
                 self._error(f"run {run_id!r}: {type(exc).__name__}: {exc}; dropped")
                 self._runs.pop(run_id, None)
-        if self._unfinished and now >= self._retry_journals_at:
-            self._retry_journals_at = now + RETRY_SECONDS
-            self._retry_unfinished()
 
     def _check_run(self, run_id: str, run: OpenRun, now: float) -> None:
+        if run.close_at is not None:
+            if now >= run.close_at:
+                self._close_run(run_id, run.close_why)
+            return
         if run.fetch_deadline is not None:
             if now > run.fetch_deadline:
                 run.fetch_deadline = None
@@ -390,6 +398,11 @@ class RecorderNode(Node):
             return
         if run.pending_result is not None:
             self._write_result(run)
+        if run.early_fetch_at is not None and now >= run.early_fetch_at and run.result is None:
+            run.early_fetch_at = None
+            if run.have and min(run.have) > 0:  # fetch what came before the first report seen
+                self._fetch(run, min(run.have), "")
+            return
         if run.result is not None:
             if now - max(run.last_seen, run.result_at) >= self._close_timeout:
                 self._complete(run)
@@ -402,18 +415,25 @@ class RecorderNode(Node):
         if expected is not None and len(run.have) >= expected:
             self._close_run(run.run_id, why)
             return
+        if not self._fetch(run, 0, why):
+            service = self._service_of(run)
+            where = f"{service} is not available" if service else "no generation topic"
+            self._close_run(run.run_id, "; ".join(filter(None, [why, where])))
+
+    def _fetch(self, run: OpenRun, below: int, why: str) -> bool:
+        """Ask the optimiser for the run's reports the bag lacks; False when it is not there."""
         service = self._service_of(run)
         client = self._archive_clients.get(service) if service else None
         if service and client is None:
             client = self._archive_clients[service] = self.create_client(GetReports, service)
         if client is None or not client.service_is_ready():
-            where = f"{service} is not available" if service else "no generation topic"
-            self._close_run(run.run_id, "; ".join(filter(None, [why, where])))
-            return
-        request = GetReports.Request(run_id=run.run_id, have=sorted(run.have))
+            return False
+        request = GetReports.Request(run_id=run.run_id, have=sorted(run.have), below=below)
         run.fetch_deadline = time.monotonic() + self._fetch_timeout
+        run.fetch_below = below
         future = client.call_async(request)
         future.add_done_callback(lambda done: self._on_reports(run.run_id, done, why))
+        return True
 
     def _service_of(self, run: OpenRun) -> str | None:
         topic = run.generation_topic
@@ -430,13 +450,16 @@ class RecorderNode(Node):
         if run is None or run.fetch_deadline is None:
             return  # closed meanwhile (timed out)
         run.fetch_deadline = None
+        early = run.fetch_below > 0
         try:
             reply = future.result()
         except Exception as exc:
-            self._close_run(run_id, f"~/get_reports failed: {exc}")
-            return
-        if not reply.success:
-            self._close_run(run_id, reply.message)
+            reply, failure = None, f"~/get_reports failed: {exc}"
+        else:
+            failure = "" if reply.success else reply.message
+        if failure:
+            if not early:
+                self._close_run(run_id, failure)
             return
         run.archive_published = int(reply.published)
         topic = run.generation_topic or self._generation_topics()[0]
@@ -450,15 +473,20 @@ class RecorderNode(Node):
                 run.recovered += 1
                 added += 1
         if reply.remaining and added:
-            self._complete(run, why)
+            if not self._fetch(run, run.fetch_below, why) and not early:
+                self._close_run(run_id, why)
+        elif early:
+            self._record_done(run)
         elif not reply.finished and run.result is None:
             run.last_seen = time.monotonic()  # the run goes on: look again later
         else:
             self._close_run(run_id, why or reply.message)
 
     def _close_run(self, run_id: str, why: str = "") -> None:
+        """Write the run's counts and build its bag; on a write error (a full disk) the run
+        stays, its journal kept, and the bag is built on a later timer tick."""
         run = self._runs.pop(run_id)
-        self._write_result(run)
+        run.close_at, run.close_why = None, why
         expected = run.expected
         facts: dict[str, object] = {"reports_recorded": len(run.have)}
         if expected is not None:
@@ -470,18 +498,27 @@ class RecorderNode(Node):
             facts["result_missing"] = "true"
         missing = facts.get("missing_reports")
         note = f" ({why})" if why else ""
+        if run.bag is None and run.pending_result is not None:
+            run.retry_at = 0.0
+            self._write_result(run)  # space may have come back since the last attempt
         if run.bag is None:
-            self._loss(run, f"nothing recorded, {run.unwritten} messages lost{note}")
+            lost = run.unwritten + (run.pending_result is not None)
+            self._loss(run, f"nothing recorded, {lost} messages lost{note}")
             return
         try:
-            run.bag.note(**facts)
+            if not run.bag.closed:
+                self._write_result(run)
+                if run.pending_result is not None:
+                    raise OSError("the result could not be written")
+                run.bag.note(**facts)
             path = run.bag.close()
-        except Exception as exc:
-            self._unfinished.append(run.bag.journal_path)
-            self._loss(
+        except (OSError, ValueError) as exc:
+            self._runs[run_id] = run
+            run.close_at = time.monotonic() + RETRY_SECONDS
+            self._fault(
                 run,
-                f"cannot write the bag ({exc}); the journal {run.bag.journal_path} stays and "
-                "is made a bag when space allows (or by balancing-recorder --recover)",
+                f"cannot write the bag ({exc}); the journal {run.bag.journal_path} stays "
+                "(balancing-recorder --recover makes it a bag)",
             )
             return
         recovered = f", {run.recovered} recovered from the optimiser" if run.recovered else ""
@@ -497,15 +534,6 @@ class RecorderNode(Node):
         """Report a loss: an error, or a warning when the run's error was logged already."""
         (self._warn if run.faulted else self._error)(f"run {run.run_id!r}: {text}")
         run.faulted = True
-
-    def _retry_unfinished(self) -> None:
-        for journal in list(self._unfinished):
-            try:
-                done = finalise(journal)
-            except (OSError, ValueError, JournalError):
-                continue
-            self._unfinished.remove(journal)
-            self._info(f"made {done.path} from {journal} ({done.messages} messages)")
 
     # Logging -----------------------------------------------------------------------------
 

@@ -1,13 +1,17 @@
 """Replay: republish a recorded run on its topics, as other nodes would have seen it live.
 
-``balancing-replay BAG [--rate R] [--max-rate M] [--topics T ...] [--wait S] [--linger S]``
-publishes the bag's messages unchanged (the recorded CDR bytes) on their recorded topics with the
-optimiser's QoS (balancing_ros.nodes.qos), spaced by their recorded times divided by ``R``
-(``--rate 0``: no pauses), and never faster than ``M`` messages a second (default 500: DDS does
-not throttle a burst, and one would overflow a keep-last subscriber's queue).
+``balancing-replay BAG [--rate R] [--max-rate M] [--topics T ...] [--subscribers N]
+[--nodes NAME ...] [--wait S] [--linger S]`` publishes the bag's messages unchanged (the recorded
+CDR bytes) on their recorded topics with the optimiser's QoS (balancing_ros.nodes.qos), but with
+a history that holds the whole bag, so no message leaves the publisher before every reliable
+subscriber acknowledged it; spaced by their recorded times divided by ``R`` (``--rate 0``: no
+pauses), and never faster than ``M`` messages a second (default 500: DDS does not throttle a
+burst, and one would overflow a keep-last subscriber's queue).
 
-It first waits up to ``--wait`` seconds for a subscriber on every topic, at the end waits for
-every subscriber to acknowledge every message (DDS acknowledges on its heartbeat, so this can
+It first waits until every topic has ``N`` matched subscribers (default 1) and the subscriptions
+of every node named by ``--nodes`` (e.g. ``balancing_recorder``) are matched; when that does not
+happen within ``--wait`` seconds (default 30) it exits 1 without publishing. At the end it waits
+for every subscriber to acknowledge every message (DDS acknowledges on its heartbeat, so this can
 take a few seconds), and exits 0. A path that is not a readable bag of the project's topics
 exits 2 with the reason, before anything is published.
 """
@@ -17,12 +21,14 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 import rclpy
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.publisher import Publisher
+from rclpy.qos import QoSProfile
 from rclpy.utilities import remove_ros_args
 
 from balancing_ros.bag import BagError, BagMessage, read_bag
@@ -37,21 +43,44 @@ class ReplayNode(Node):
     def __init__(self, messages: list[BagMessage]) -> None:
         super().__init__(NODE_NAME)
         self._by_topic: dict[str, Publisher] = {}
+        counts = Counter(message.topic for message in messages)
         for message in messages:
             if message.topic not in self._by_topic:
                 kind = kind_of_type(message.msgtype)
                 assert kind is not None, message.msgtype  # read_bag keeps the project's types only
+                qos = QoSProfile(
+                    history=kind.qos.history,
+                    depth=max(kind.qos.depth, counts[message.topic]),
+                    reliability=kind.qos.reliability,
+                    durability=kind.qos.durability,
+                )
                 self._by_topic[message.topic] = self.create_publisher(
-                    kind.msg_type, message.topic, kind.qos
+                    kind.msg_type, message.topic, qos
                 )
 
-    def wait_for_subscribers(self, timeout: float) -> list[str]:
-        """Wait until every topic has a subscriber; returns the topics still without one."""
+    def unmatched(self, count: int, nodes: list[str]) -> list[str]:
+        """What is still missing: topics with fewer than ``count`` matched subscribers, and
+        named nodes without a subscription on a topic (empty when all are there)."""
+        missing = []
+        for topic, publisher in self._by_topic.items():
+            matched = publisher.get_subscription_count()
+            present = {info.node_name for info in self.get_subscriptions_info_by_topic(topic)} | {
+                f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+                for info in self.get_subscriptions_info_by_topic(topic)
+            }
+            absent = [name for name in nodes if name not in present]
+            if matched < max(count, len(nodes)) or absent:
+                who = f", not yet {', '.join(absent)}" if absent else ""
+                missing.append(f"{topic} ({matched} matched{who})")
+        return missing
+
+    def wait_for_subscribers(self, count: int, nodes: list[str], timeout: float) -> list[str]:
+        """Wait until ``unmatched`` is empty; returns what it still names at the timeout."""
         deadline = time.monotonic() + timeout
         while True:
-            lonely = [t for t, p in self._by_topic.items() if p.get_subscription_count() == 0]
-            if not lonely or time.monotonic() >= deadline or not self.context.ok():
-                return lonely
+            missing = self.unmatched(count, nodes)
+            if not missing or time.monotonic() >= deadline or not self.context.ok():
+                return missing
             time.sleep(0.02)
 
     def play(self, messages: list[BagMessage], rate: float, max_rate: float) -> int:
@@ -100,7 +129,24 @@ def _parser() -> argparse.ArgumentParser:
         help="messages per second at most (so keep-last subscribers keep up); 0: no limit",
     )
     parser.add_argument(
-        "--wait", type=float, default=2.0, help="seconds to wait for subscribers first"
+        "--subscribers",
+        type=int,
+        default=1,
+        metavar="N",
+        help="matched subscribers every topic needs before replay starts (default 1)",
+    )
+    parser.add_argument(
+        "--nodes",
+        nargs="+",
+        default=[],
+        metavar="NAME",
+        help="nodes whose subscriptions must be matched first (e.g. balancing_recorder)",
+    )
+    parser.add_argument(
+        "--wait",
+        type=float,
+        default=30.0,
+        help="seconds to wait for those subscribers; then exit 1 without replaying",
     )
     parser.add_argument(
         "--linger", type=float, default=0.0, help="seconds to stay up after the last message"
@@ -113,8 +159,8 @@ def main(args: list[str] | None = None) -> int:
     argv = [sys.argv[0], *(sys.argv[1:] if args is None else args)]
     parser = _parser()
     options = parser.parse_args(remove_ros_args(argv)[1:])
-    if min(options.rate, options.max_rate, options.wait, options.linger) < 0:
-        parser.error("--rate, --max-rate, --wait and --linger must not be negative")
+    if min(options.rate, options.max_rate, options.wait, options.linger, options.subscribers) < 0:
+        parser.error("--rate, --max-rate, --subscribers, --wait and --linger must not be negative")
     try:
         messages = read_bag(options.bag, options.topics)
     except BagError as exc:
@@ -126,9 +172,14 @@ def main(args: list[str] | None = None) -> int:
     rclpy.init(args=argv)
     node = ReplayNode(messages)
     try:
-        lonely = node.wait_for_subscribers(options.wait)
-        if lonely:
-            print(f"no subscriber on {', '.join(lonely)}; replaying anyway", file=sys.stderr)
+        missing = node.wait_for_subscribers(options.subscribers, options.nodes, options.wait)
+        if missing:
+            print(
+                f"error: after {options.wait:g} s the subscribers are not matched: "
+                f"{'; '.join(missing)}; nothing replayed",
+                file=sys.stderr,
+            )
+            return 1
         began = time.monotonic()
         sent = node.play(messages, options.rate, options.max_rate)
         print(

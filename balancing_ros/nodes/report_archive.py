@@ -123,7 +123,8 @@ class ReportArchive:
             reports = list(kept.reports)
             dropped, finished = kept.dropped, kept.finished_at is not None
         have = set(request.have)
-        missing = [r for r in reports if r.generation not in have]
+        below = request.below or float("inf")
+        missing = [r for r in reports if r.generation < below and r.generation not in have]
         limit = min(request.max_reports or MAX_REPLY, MAX_REPLY)
         response.success = True
         response.reports = missing[:limit]
