@@ -411,7 +411,7 @@ def test_run_ids_are_sanitised_and_bags_never_overwritten(recorder, make_node, t
     proc, _ = recorder(folder=folder)
     optimiser = OptimiserStandIn(make_node("optimiser_stand_in"))
     optimiser.wait_for_recorder(proc, folder)
-    expected = {"x": "../x", "a_b": "a/b", "dup-1": "dup", "dup-2": "dup"}
+    expected = {"x": "../x", "a_b": "a/b", "dup-1": "dup", "dup-2": "dup/"}
     for name, run_id in expected.items():  # one run after the other, as the optimiser runs them
         optimiser.publish(run_messages(run_id, 2))
         wait_until(lambda name=name: bag_done(folder / name), 8, proc)

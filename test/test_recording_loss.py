@@ -6,6 +6,7 @@ the ``mcap-ros2-support`` decoder from the schemas in the file.
 
 from __future__ import annotations
 
+import re
 import signal
 import subprocess
 import sys
@@ -202,6 +203,7 @@ def test_a_recorder_started_after_the_run_fetches_every_report(
     assert_whole(bag, result)
     from balancing_ros.bag import check_bag
 
+    wait_until(lambda: "closed" in log_of(rec), 10, rec)
     assert check_bag(bag).reports_recovered == 301
     assert "301 recovered from the optimiser" in log_of(rec)
 
@@ -220,7 +222,8 @@ def test_what_cannot_be_recovered_is_an_error_a_count_in_the_bag_and_a_strict_re
     result = starter.wait(run_id)
     rec, folder = recorder()
     bag = bag_of(folder, run_id, rec)
-    assert "[ERROR]" in log_of(rec) and "301 of 301 reports missing" in log_of(rec)
+    wait_until(lambda: "closed" in log_of(rec), 10, rec)  # logged once the bag is in place
+    assert re.search(r"\[ERROR\].*: 301 of 301 reports missing \(run .* is not kept", log_of(rec))
     assert custom_data(bag)["missing_reports"] == "301"
     check = check_bag(bag)
     assert check.has_result and check.reports_missing == 301 and not check.complete

@@ -259,3 +259,48 @@ def test_report_output_folder_that_cannot_be_made(tmp_path, capsys) -> None:
     assert main([str(bag), "--output", str(blocker / "sub")]) == 2
     assert "cannot write the figures" in capsys.readouterr().err
     assert not list(bag.glob("*.png"))
+
+
+def test_a_replay_recorded_by_a_running_recorder_gives_the_same_messages(processes, tmp_path):
+    from rclpy.serialization import deserialize_message
+    from test_recorder import bag_done, wait_until
+
+    from balancing_ros.bag import check_bag, read_bag
+    from balancing_ros.nodes.qos import kind_of_type
+
+    (tmp_path / "original").mkdir()
+    sent = run_messages("again", 2000)
+    bag = write_bag(tmp_path / "original", sent, spacing=0.001)
+    folder = tmp_path / "bags"
+    folder.mkdir()
+    recorder = processes.start("balancing-recorder", "--ros-args", "-p", f"output_dir:={folder}")
+    # no pause, no rate limit: the recorder's queue takes the burst
+    args = ["--rate", "0", "--max-rate", "0", "--nodes", "balancing_recorder", "--wait", "60"]
+    proc = replay(processes, bag, *args)
+    assert proc.wait(120) == 0, proc.communicate()
+    wait_until(lambda: bag_done(folder / "again"), 60, recorder)
+
+    def payloads(path):
+        return [
+            (m.topic, deserialize_message(m.data, kind_of_type(m.msgtype).msg_type))
+            for m in read_bag(path)
+        ]
+
+    assert payloads(folder / "again") == payloads(bag) == sent
+    assert check_bag(folder / "again").complete
+
+
+def test_replay_waits_for_the_subscribers_it_is_told_about(processes, tmp_path, make_node):
+    from conftest import log_of
+
+    sent = run_messages("told", 3)
+    bag = write_bag(tmp_path, sent)
+    listener = Listener(make_node("listener"))
+    proc = replay(processes, bag, "--rate", "0", "--nodes", "balancing_recorder", "--wait", "2")
+    spin_until(listener.node, lambda: proc.poll() is not None, 30)
+    assert proc.wait(10) == 1
+    assert "not yet balancing_recorder" in log_of(proc) and "nothing replayed" in log_of(proc)
+    assert listener.total == 0
+    proc = replay(processes, bag, "--rate", "0", "--subscribers", "2", "--wait", "2")
+    spin_until(listener.node, lambda: proc.poll() is not None, 30)
+    assert proc.wait(10) == 1 and "(1 matched)" in log_of(proc) and listener.total == 0

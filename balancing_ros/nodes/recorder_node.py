@@ -64,6 +64,8 @@ ARCHIVE_SERVICE = "get_reports"  # the optimiser's service next to its topics
 DRAIN = 500  # queued messages one callback takes at most
 INFINITE_NS = 2**63 - 1  # RMW_DURATION_INFINITE
 RETRY_SECONDS = 1.0  # between attempts to open a bag or build one after a write error
+EARLY_FETCH_SECONDS = 1.0  # after a run's first report, fetch what came before it
+CLOSED_MEMORY = 30.0  # seconds a closed run's late messages (DDS repairs) are dropped
 
 
 def bag_qos(profile: QoSProfile, resolved: bool = False) -> Qos:
@@ -197,10 +199,11 @@ class RecorderNode(Node):
         ).value
         self._close_timeout = self.declare_parameter(
             "close_timeout",
-            1.0,
+            5.0,
             _read_only(
                 "Seconds without a message of a run, after its result, before the reports still "
-                "missing are fetched from the optimiser and the bag is closed",
+                "missing are fetched from the optimiser and the bag is closed (DDS repairs a "
+                "dropped sample only after the publisher's next heartbeat, a few seconds)",
                 floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0)],
             ),
         ).value
@@ -244,6 +247,8 @@ class RecorderNode(Node):
             self._recover_leftovers()
         self._runs: dict[str, OpenRun] = {}
         self._archive_clients: dict[str, Client] = {}
+        self._closed: dict[str, float] = {}  # recently closed runs and when
+        self._late_counts: dict[str, int] = {}
         self._records_generations = any(kind is GENERATION for _, kind in kinds)
         for topic, kind in kinds:
             sub_qos = QoSProfile(
@@ -295,12 +300,15 @@ class RecorderNode(Node):
             result = deserialize_message(data, kind.msg_type)
             run_id = result.run_id
         run = self._runs.get(run_id)
+        if run is None and run_id in self._closed:
+            self._late(run_id)
+            return
         if run is None:
             if result is not None and self._recorded_before(run_id):
                 return  # a transient-local copy of a result whose run has its bag already
             run = self._runs[run_id] = OpenRun(run_id, None, now)
             if kind is GENERATION and self._records_generations:
-                run.early_fetch_at = now + self._close_timeout
+                run.early_fetch_at = now + EARLY_FETCH_SECONDS
         run.last_seen = now
         if kind is GENERATION:
             run.generation_topic = topic
@@ -369,6 +377,12 @@ class RecorderNode(Node):
             rid == run_id and MISSING_KEY in custom_data(bag)
             for bag, rid in list_runs(self._folder)
         )
+
+    def _late(self, run_id: str) -> None:
+        """A message of a run whose bag is closed already (DDS repaired it late): dropped."""
+        count = self._late_counts[run_id] = self._late_counts.get(run_id, 0) + 1
+        if count == 1:
+            self._warn(f"run {run_id!r}: messages after its bag was closed are dropped")
 
     def _fault(self, run: OpenRun, text: str) -> None:
         if not run.faulted:
@@ -487,6 +501,12 @@ class RecorderNode(Node):
         stays, its journal kept, and the bag is built on a later timer tick."""
         run = self._runs.pop(run_id)
         run.close_at, run.close_why = None, why
+        now = time.monotonic()
+        self._closed[run_id] = now
+        for old, when in list(self._closed.items()):
+            if now - when > CLOSED_MEMORY:
+                del self._closed[old]
+                self._late_counts.pop(old, None)
         expected = run.expected
         facts: dict[str, object] = {"reports_recorded": len(run.have)}
         if expected is not None:
@@ -513,6 +533,7 @@ class RecorderNode(Node):
                 run.bag.note(**facts)
             path = run.bag.close()
         except (OSError, ValueError) as exc:
+            self._closed.pop(run_id, None)
             self._runs[run_id] = run
             run.close_at = time.monotonic() + RETRY_SECONDS
             self._fault(

@@ -35,6 +35,7 @@ from balancing_ros.bag import BagError, BagMessage, read_bag
 from balancing_ros.nodes.qos import kind_of_type
 
 NODE_NAME = "balancing_replay"
+FLUSH_SECONDS = 30.0  # for the acknowledgements at the end (DDS repairs on its heartbeat)
 
 
 class ReplayNode(Node):
@@ -187,7 +188,7 @@ def main(args: list[str] | None = None) -> int:
             f"in {time.monotonic() - began:.2f} s",
             flush=True,
         )
-        if node.context.ok() and not node.flush(5.0):
+        if node.context.ok() and not node.flush(FLUSH_SECONDS):
             print("warning: not every subscriber acknowledged every message", file=sys.stderr)
         node.sleep_until(time.monotonic() + options.linger)
     finally:
