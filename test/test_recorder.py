@@ -507,3 +507,46 @@ def test_recover_command_on_bad_paths_and_foreign_or_empty_journals(tmp_path, ro
     assert done.returncode == 1 and "notes.journal is not a recorder journal" in done.stderr
     assert "empty.journal: no messages, removed" in done.stdout
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.journal"]
+
+
+@pytest.mark.parametrize("n", [0, 1, 3, 12])
+def test_the_cdr_scan_finds_the_fields_and_end_rclpy_serialises(n: int) -> None:
+    from rclpy.serialization import serialize_message
+
+    from balancing_ros.bag.cdr import scan, trim
+
+    report = generation("r" * n + "-run", 7 + n)
+    report.header.frame_id = "f" * n
+    report.best_parameters = [0.5 * i for i in range(n)]
+    report.parameter_names = [f"p{'x' * i}" for i in range(n)]
+    final = result("z" * (n + 1), 40 + n)
+    for msg, msgtype in ((report, GENERATION_TYPE), (final, RESULT_TYPE)):
+        data = serialize_message(msg)
+        end, fields = scan(data, msgtype)
+        assert end <= len(data) < end + 4
+        assert fields["run_id"] == msg.run_id and fields["seed"] == msg.seed
+        padded = data + bytes(-len(data) % 4)  # CDR pads a message to 4 bytes
+        assert trim(data + bytes(9), msgtype) == padded  # bytes past that are cut off
+        with pytest.raises(ValueError):
+            scan(data[: end - 9], msgtype)
+    assert scan(serialize_message(report), GENERATION_TYPE)[1]["generation"] == 7 + n
+    assert scan(serialize_message(final), RESULT_TYPE)[1]["reports_published"] == 40 + n
+
+
+def test_completeness_counts_missing_and_duplicate_reports(tmp_path: Path) -> None:
+    from test_replay_report import write_bag
+
+    from balancing_ros.bag import check_bag
+
+    sent = run_messages("gaps", 10)
+    del sent[3:5]  # reports 4 and 5 never arrived
+    sent.insert(2, sent[1])  # report 2 twice
+    check = check_bag(write_bag(tmp_path, sent))
+    assert (check.reports_published, check.reports_recorded, check.reports_missing) == (10, 8, 2)
+    assert check.duplicates == 1 and check.has_result and not check.complete
+    assert check.describe() == "incomplete: 2 of 10 reports missing, 1 duplicate reports"
+    whole = check_bag(write_bag(tmp_path, run_messages("whole", 5)))
+    assert whole.complete and whole.describe() == "complete: 5 of 5 reports"
+    open_run = check_bag(write_bag(tmp_path, run_messages("open", 3, with_result=False)))
+    assert open_run.reports_missing is None and not open_run.complete
+    assert "no result in the bag" in open_run.describe()

@@ -113,13 +113,16 @@ def _walk(data: bytes, steps: tuple[Step, ...], pos: int, order: str, out: dict 
 def scan(data: bytes, msgtype: str) -> tuple[int, dict]:
     """The message's end (bytes from the start of ``data``) and its top-level scalar fields.
 
-    Raises ValueError (or struct.error) for data too short for the message.
+    Raises ValueError for data too short for the message.
     """
     if len(data) < 4:
         raise ValueError("CDR data shorter than its header")
     order = "<" if data[1] else ">"
     fields: dict = {}
-    end = _walk(data, _plan(msgtype), 0, order, fields)
+    try:
+        end = _walk(data, _plan(msgtype), 0, order, fields)
+    except struct.error as exc:
+        raise ValueError(f"CDR data ends inside the message ({exc})") from None
     return 4 + end, fields
 
 
@@ -131,6 +134,6 @@ def trim(data: bytes, msgtype: str) -> bytes:
     """
     try:
         end, _ = scan(data, msgtype)
-    except (ValueError, struct.error, KeyError):
+    except (ValueError, KeyError):
         return data
     return data[: min(len(data), end + (-end % 4))]

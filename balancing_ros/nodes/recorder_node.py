@@ -1,22 +1,31 @@
-"""Recorder node: one rosbag2 bag per optimisation run, safe against being killed.
+"""Recorder node: one rosbag2 bag per optimisation run, complete, and safe against being killed.
 
-Subscribes to the optimiser's ``generation`` and ``result`` topics (parameter ``topics``) and
-opens a bag at the first message of each new run id, named after the run id made safe for a file
-name (``-1``, ``-2``... when taken; never overwriting) inside ``output_dir``. The bag is closed
-when the run's RunResult has arrived together with its last GenerationReport (or ``close_timeout``
-seconds after the result), at SIGINT/SIGTERM, or after ``idle_timeout`` seconds without messages.
+Subscribes to the optimiser's ``generation`` and ``result`` topics (parameter ``topics``) with a
+deep queue (``queue_depth``) and opens a bag at the first message of each new run id, named after
+the run id made safe for a file name (``-1``, ``-2``... when taken; never overwriting) inside
+``output_dir``. The message path only scans a report's run id and generation (balancing_ros.bag.
+cdr) and appends it to the journal, taking whatever else is queued in the same callback.
 
-Each message is stored with its publication time (the DDS source timestamp), so the bag keeps the
-optimiser's order across topics even when the recorder takes queued messages in another order, and
-replay reproduces the optimiser's timing.
+Completeness: a run's RunResult says how many reports it published. A run that began before the
+recorder saw it gets its first reports fetched from the optimiser's ``get_reports`` service
+(balancing_ros.nodes.report_archive) one second after its first report; after the result, once
+the run's topics have been quiet for ``close_timeout`` seconds, whatever is still missing is
+fetched the same way. The bag is closed when it holds the result and every report, after that
+fetch, at SIGINT/SIGTERM, or after ``idle_timeout`` seconds without messages. What could not be
+fetched is logged as an error with its count and written into the bag's ``custom_data``
+(``missing_reports``, ``reports_published``, ``reports_recorded``, ``reports_recovered``).
+
+Each message is stored with its publication time (the DDS source timestamp; a fetched report
+with its header stamp), so the bag keeps the optimiser's order across topics.
 
 Crash safety: every message is appended to ``<name>.journal`` (see balancing_ros.bag.journal)
 before its callback returns, and the standard bag ``<name>/`` is built from the journal when the
 bag is closed. After SIGKILL, every message whose callback had returned is kept: the loss is at
-most the message being written and those still queued in DDS for the recorder. With
-``journal_sync`` N > 0 the journal is also synced to disk every N messages, so a power cut loses
-at most N. ``balancing-recorder --recover PATH`` (or the next start-up in the same folder) turns
-a killed recorder's journals into bags.
+most the messages still queued in DDS for the recorder. With ``journal_sync`` N > 0 the journal
+is also synced to disk every N messages, so a power cut loses at most N. ``balancing-recorder
+--recover PATH`` (or the next start-up in the same folder) turns a killed recorder's journals into
+bags. A full disk costs one error per run: bags are retried every second and recording resumes
+by itself once space is free.
 """
 
 from __future__ import annotations
