@@ -117,6 +117,12 @@ class Trigger:
         self.node.destroy_node()
 
 
+def cpu_seconds(proc: subprocess.Popen) -> float:
+    """User + system CPU time a process has used so far (from /proc)."""
+    fields = Path(f"/proc/{proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def wait_for(done, timeout: float, what: str) -> None:
     deadline = time.monotonic() + timeout
     while not done():
@@ -167,8 +173,13 @@ def main() -> int:
                 wanted = (recorder is not None) + (slow is not None)
                 wait_for(lambda w=wanted: trigger.subscribers() >= w, 30, "the subscribers")
                 time.sleep(1.0)  # let discovery settle
+                cpu = cpu_seconds(optimiser)
                 result = trigger.run()
-                row = {"wall": result.wall_time, "published": result.reports_published}
+                row = {
+                    "wall": result.wall_time,
+                    "cpu": cpu_seconds(optimiser) - cpu,
+                    "published": result.reports_published,
+                }
                 if recorder is not None:
                     wait_for(lambda r=result: bag_of(bags, r.run_id), 120, "the bag")
                     check = check_bag(bag_of(bags, result.run_id))
@@ -220,8 +231,8 @@ def kill_and_recover(trigger: Trigger, env: dict, bags: Path, delay: float) -> d
         check=True,
     )
     took = time.perf_counter() - began
-    (bag,) = [p for p in folder.iterdir() if p.is_dir()]
-    check = check_bag(bag)
+    # (the recorder also recorded the previous run, whose transient-local result it got)
+    check = check_bag(folder / outcome["result"].run_id)
     generations = [m.generation for m in check.reports]
     first = generations[0] if generations else 0  # TLBO reports its initial population as 0
     unbroken = first in (0, 1) and generations == list(range(first, first + len(generations)))
@@ -238,26 +249,29 @@ def report(rows: dict[str, list], kill: dict, options: argparse.Namespace) -> li
     def median(arm: str, key: str) -> float:
         return statistics.median(r[key] for r in rows[arm])
 
-    base = median("none", "wall")
+    base, base_cpu = median("none", "wall"), median("none", "cpu")
     lines = [
         "## Recorder at the optimiser's full rate (`bench/recorder.py`)",
         "",
         f"APR 20 case 1, TLBO, population 4, {options.generations} generations (one report "
-        f"each), {options.repeats} runs per arm, interleaved; wall time is the optimiser's own.",
+        f"each), {options.repeats} runs per arm, interleaved; wall time is the optimiser's own "
+        "(RunResult), CPU time that of the optimiser process during the run (the steadier "
+        "figure on a shared machine).",
         "",
-        "| arm | wall time (median) | ratio to no recorder | reports/s | live | fetched after "
-        "the run | missing |",
-        "|---|---|---|---|---|---|---|",
+        "| arm | wall time (median) | ratio | optimiser CPU (median) | ratio | reports/s | live "
+        "| fetched | missing |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for arm, runs in rows.items():
-        wall = median(arm, "wall")
+        wall, cpu = median(arm, "wall"), median(arm, "cpu")
         rate = statistics.median(r["published"] / r["wall"] for r in runs)
+        head = f"| {arm} | {wall:.2f} s | {wall / base:.2f} | {cpu:.2f} s | {cpu / base_cpu:.2f} "
         if arm == "none":
-            lines.append(f"| {arm} | {wall:.2f} s | 1.00 | {rate:.0f} | | | |")
+            lines.append(f"{head}| {rate:.0f} | | | |")
             continue
         live = [r["recorded"] - r["recovered"] for r in runs]
         lines.append(
-            f"| {arm} | {wall:.2f} s | {wall / base:.2f} | {rate:.0f} | "
+            f"{head}| {rate:.0f} | "
             f"{min(live)}-{max(live)} | {min(r['recovered'] for r in runs)}-"
             f"{max(r['recovered'] for r in runs)} | {max(r['missing'] for r in runs)} |"
         )

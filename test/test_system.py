@@ -111,11 +111,12 @@ def test_replay_delivers_the_same_messages_to_a_subscriber(system, processes) ->
     live = [as_tuple(r) for r in node.reports if r.run_id == run_id]
     live_result = as_tuple(next(r for r in node.results if r.run_id == run_id))
 
-    # the replay starts once every topic has a subscriber: this node is the only one
+    # the replay starts once every topic has two matched subscribers: the recorder and this node
     listener = node
     listener.reports.clear()
     listener.results.clear()
-    replay = processes.start("balancing-replay", str(bag), "--rate", "0", "--wait", "5")
+    args = ["--rate", "0", "--subscribers", "2", "--wait", "30"]
+    replay = processes.start("balancing-replay", str(bag), *args)
     assert spin_until(
         listener, lambda: listener.results and len(listener.reports) >= len(live), 30.0
     ), f"replay delivered {len(listener.reports)} reports, {len(listener.results)} results"

@@ -328,7 +328,7 @@ class RecorderNode(Node):
                 run.have.add(generation)
             else:
                 run.unwritten += 1
-        else:
+        elif run.result is None:
             run.result, run.result_at = result, now
             run.pending_result = (topic, stamp, data)
             self._write_result(run)
