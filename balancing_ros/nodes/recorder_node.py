@@ -6,14 +6,15 @@ the run id made safe for a file name (``-1``, ``-2``... when taken; never overwr
 ``output_dir``. The message path only scans a report's run id and generation (balancing_ros.bag.
 cdr) and appends it to the journal, taking whatever else is queued in the same callback.
 
-Completeness: a run's RunResult says how many reports it published. A run that began before the
-recorder saw it gets its first reports fetched from the optimiser's ``get_reports`` service
-(balancing_ros.nodes.report_archive) one second after its first report; after the result, once
-the run's topics have been quiet for ``close_timeout`` seconds, whatever is still missing is
-fetched the same way. The bag is closed when it holds the result and every report, after that
-fetch, at SIGINT/SIGTERM, or after ``idle_timeout`` seconds without messages. What could not be
-fetched is logged as an error with its count and written into the bag's ``custom_data``
-(``missing_reports``, ``reports_published``, ``reports_recorded``, ``reports_recovered``).
+Completeness: a run's RunResult says how many reports it published. While a run goes on, the
+reports missing below the highest one received (the beginning of a run the recorder joined late,
+samples DDS dropped) are fetched every second from the optimiser's ``get_reports`` service
+(balancing_ros.nodes.report_archive); after the result, once the run's topics have been quiet for
+``close_timeout`` seconds, whatever is still missing is fetched the same way. The bag is closed
+when it holds the result and every report, after that fetch, at SIGINT/SIGTERM, or after
+``idle_timeout`` seconds without messages. What could not be fetched is logged as an error with
+its count and written into the bag's ``custom_data`` (``missing_reports``,
+``reports_published``, ``reports_recorded``, ``reports_recovered``).
 
 Each message is stored with its publication time (the DDS source timestamp; a fetched report
 with its header stamp), so the bag keeps the optimiser's order across topics.
@@ -73,7 +74,7 @@ ARCHIVE_SERVICE = "get_reports"  # the optimiser's service next to its topics
 DRAIN = 500  # queued messages one callback takes at most
 INFINITE_NS = 2**63 - 1  # RMW_DURATION_INFINITE
 RETRY_SECONDS = 1.0  # between attempts to open a bag or build one after a write error
-EARLY_FETCH_SECONDS = 1.0  # after a run's first report, fetch what came before it
+FILL_SECONDS = 1.0  # during a run, fetch reports missing below the highest one this often
 CLOSED_MEMORY = 30.0  # seconds a closed run's late messages (DDS repairs) are dropped
 
 
@@ -125,8 +126,9 @@ class OpenRun:
     recovered: int = 0
     archive_published: int | None = None  # what the optimiser's archive said the run published
     fetch_deadline: float | None = None  # set while a GetReports call is going
-    fetch_below: int = 0  # 0: the end-of-run fetch; n: the early fetch of generations below n
-    early_fetch_at: float | None = None  # when to fetch what came before the first report seen
+    fetch_below: int = 0  # 0: the end-of-run fetch; n: a fetch during the run, below n
+    fill_at: float | None = None  # when to fetch next, during the run, what is missing below
+    top: int = -1  # the highest generation received
     retry_at: float = 0.0
     faulted: bool = False  # an error was logged for this run already
     close_at: float | None = None  # when to try again to build a bag that could not be built
@@ -317,7 +319,7 @@ class RecorderNode(Node):
                 return  # a transient-local copy of a result whose run has its bag already
             run = self._runs[run_id] = OpenRun(run_id, None, now)
             if kind is GENERATION and self._records_generations:
-                run.early_fetch_at = now + EARLY_FETCH_SECONDS
+                run.fill_at = now + FILL_SECONDS
         run.last_seen = now
         if kind is GENERATION:
             run.generation_topic = topic
@@ -326,6 +328,7 @@ class RecorderNode(Node):
                 run.duplicates += 1
             elif self._write(run, topic, kind, stamp, data):
                 run.have.add(generation)
+                run.top = max(run.top, generation)
             else:
                 run.unwritten += 1
         elif run.result is None:
@@ -421,10 +424,13 @@ class RecorderNode(Node):
             return
         if run.pending_result is not None:
             self._write_result(run)
-        if run.early_fetch_at is not None and now >= run.early_fetch_at and run.result is None:
-            run.early_fetch_at = None
-            if run.have and min(run.have) > 0:  # fetch what came before the first report seen
-                self._fetch(run, min(run.have), "")
+        if run.fill_at is not None and now >= run.fill_at and run.result is None:
+            # DDS delivers a topic in order: a report below the highest one received that is
+            # not here was lost (or came before the recorder joined); fetch it now, so that the
+            # journal stays an unbroken prefix of the run even if the recorder is killed
+            run.fill_at = now + FILL_SECONDS
+            if run.top > 0 and len(run.have) <= run.top:
+                self._fetch(run, run.top, "")
             return
         if run.result is not None:
             if now - max(run.last_seen, run.result_at) >= self._close_timeout:
