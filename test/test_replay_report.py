@@ -301,6 +301,7 @@ def test_replay_waits_for_the_subscribers_it_is_told_about(processes, tmp_path, 
     assert proc.wait(10) == 1
     assert "not yet balancing_recorder" in log_of(proc) and "nothing replayed" in log_of(proc)
     assert listener.total == 0
-    proc = replay(processes, bag, "--rate", "0", "--subscribers", "2", "--wait", "2")
+    # the listener is matched within the wait; a second subscriber never comes
+    proc = replay(processes, bag, "--rate", "0", "--subscribers", "2", "--wait", "10")
     spin_until(listener.node, lambda: proc.poll() is not None, 30)
     assert proc.wait(10) == 1 and "(1 matched)" in log_of(proc) and listener.total == 0
