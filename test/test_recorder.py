@@ -147,7 +147,8 @@ def bag_done(path: Path) -> bool:
 
 
 def assert_bag_holds(bag: Path, sent: list) -> None:
-    """rosbags reads back exactly the sent messages, in order, with the same values."""
+    """rosbags reads back exactly the sent messages, in order, with the same values; so does
+    an independent reader: mcap-ros2-support for MCAP, sqlite3 and rclpy for sqlite3 bags."""
     from rclpy.serialization import deserialize_message
 
     from balancing_ros.bag import read_bag
@@ -156,11 +157,38 @@ def assert_bag_holds(bag: Path, sent: list) -> None:
     assert [m.topic for m in got] == [t for t, _ in sent]
     for message, (_, original) in zip(got, sent, strict=True):
         assert deserialize_message(message.data, type(original)) == original
-        decoded = message.msg
-        assert decoded.run_id == original.run_id
-        assert decoded.best_fitness == original.best_fitness
-        assert list(decoded.best_parameters) == list(original.best_parameters)
-        assert list(decoded.objective_names) == list(original.objective_names)
+        assert_same(message.msg, original)
+    assert [t for t, _ in independently(bag)] == [t for t, _ in sent]
+    for (_, decoded), (_, original) in zip(independently(bag), sent, strict=True):
+        assert_same(decoded, original)
+
+
+def assert_same(decoded: object, original: object) -> None:
+    assert decoded.run_id == original.run_id
+    assert decoded.best_fitness == original.best_fitness
+    assert list(decoded.best_parameters) == list(original.best_parameters)
+    assert list(decoded.objective_names) == list(original.objective_names)
+
+
+def independently(bag: Path) -> list[tuple[str, object]]:
+    """(topic, message) of a bag read without rosbags, in time order."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rclpy.serialization import deserialize_message
+
+    from balancing_ros.nodes.qos import TOPIC_TYPES
+
+    for path in bag.glob("*.mcap"):
+        with path.open("rb") as stream:
+            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+            return [(c.topic, msg) for _, c, _, msg in reader.iter_decoded_messages()]
+    (path,) = bag.glob("*.db3")
+    with sqlite3.connect(path) as db:
+        rows = db.execute(
+            "SELECT topics.name, messages.data FROM messages JOIN topics"
+            " ON messages.topic_id = topics.id ORDER BY messages.timestamp, messages.id"
+        ).fetchall()
+    return [(topic, deserialize_message(data, TOPIC_TYPES[topic])) for topic, data in rows]
 
 
 @pytest.fixture

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 from conftest import call, entry_point, log_of, spin_until, wait_for_service
-from test_recorder import bag_done, journal_count, wait_until
+from test_recorder import bag_done, independently, journal_count, wait_until
 
 FULL_RATE = ["-p", "model:=apr20", "-p", "case_id:=1", "-p", "algorithm:=tlbo"]
 FULL_RATE += ["-p", "population_size:=4", "-p", "seed:=3", "-p", "max_evaluations:=0"]
@@ -103,22 +103,11 @@ def assert_whole(bag: Path, result: object) -> list:
     assert check.reports_published == result.reports_published > 0
     first = check.reports[0].generation
     assert [r.generation for r in check.reports] == list(range(first, first + len(check.reports)))
-    decoded = decode_independently(bag)
+    decoded = independently(bag)  # mcap-ros2-support, from the schemas in the file
     generations = [m.generation for topic, m in decoded if topic.endswith("/generation")]
     assert generations == [r.generation for r in check.reports]
     assert [m.run_id for topic, m in decoded if topic.endswith("/result")] == [result.run_id]
     return check.reports
-
-
-def decode_independently(bag: Path) -> list[tuple[str, object]]:
-    """(topic, message) of an MCAP bag by mcap-ros2-support, from the schemas in the file."""
-    from mcap.reader import make_reader
-    from mcap_ros2.decoder import DecoderFactory
-
-    (path,) = bag.glob("*.mcap")
-    with path.open("rb") as stream:
-        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-        return [(channel.topic, msg) for _, channel, _, msg in reader.iter_decoded_messages()]
 
 
 @pytest.fixture

@@ -263,7 +263,7 @@ def test_report_output_folder_that_cannot_be_made(tmp_path, capsys) -> None:
 
 def test_a_replay_recorded_by_a_running_recorder_gives_the_same_messages(processes, tmp_path):
     from rclpy.serialization import deserialize_message
-    from test_recorder import bag_done, wait_until
+    from test_recorder import assert_bag_holds, bag_done, wait_until
 
     from balancing_ros.bag import check_bag, read_bag
     from balancing_ros.nodes.qos import kind_of_type
@@ -288,6 +288,7 @@ def test_a_replay_recorded_by_a_running_recorder_gives_the_same_messages(process
 
     assert payloads(folder / "again") == payloads(bag) == sent
     assert check_bag(folder / "again").complete
+    assert_bag_holds(folder / "again", sent)  # also decoded by mcap-ros2-support
 
 
 def test_replay_waits_for_the_subscribers_it_is_told_about(processes, tmp_path, make_node):
