@@ -4,10 +4,10 @@ A real optimiser node runs APR 20 case 1 with TLBO, population 4 (generations of
 microseconds, one GenerationReport each), side by side in one run:
 
 1. the same run without a recorder and with one, interleaved, ``--repeats`` times each: the
-   optimiser's wall time (its RunResult's) gives the slowdown ratio, and every recorded bag is
-   checked for completeness (reports received live, fetched from the optimiser's archive at the
-   run's end, missing); the publishing rate of the complete runs is the rate sustained with zero
-   loss;
+   optimiser's wall time (its RunResult's) and its process's CPU time give the slowdown ratios,
+   and every recorded bag is checked for completeness (reports received live, fetched from the
+   optimiser's archive, missing); the publishing rate of the complete runs is the rate sustained
+   with zero loss;
 2. the same with a slow subscriber (0.2 s per message) on ``~/generation`` too;
 3. a recorder SIGKILLed in the middle of a run: the journal's messages, and the time
    ``balancing-recorder --recover`` takes to make it a bag.
