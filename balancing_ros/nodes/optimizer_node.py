@@ -40,6 +40,7 @@ from balancing_ros.nodes.model_parameters import (
 )
 from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS
 from balancing_ros.nodes.remote_model import RemoteModel
+from balancing_ros.nodes.report_archive import ReportArchive
 from balancing_ros.nodes.runner import StartupError, run_node
 from balancing_ros.optimizers import GenerationInfo
 from balancing_ros.runs import (
@@ -164,6 +165,7 @@ class OptimizerNode(Node):
             GenerationReport, "~/generation", GENERATION_QOS
         )
         self._result_pub = self.create_publisher(RunResult, "~/result", RESULT_QOS)
+        self._archive = ReportArchive(self)
         self.create_service(Trigger, "~/start", self._on_start, callback_group=services)
         self.create_service(Trigger, "~/cancel", self._on_cancel, callback_group=services)
         self._action = ActionServer(
@@ -282,6 +284,7 @@ class OptimizerNode(Node):
             result = self._result_message(outcome, run)
         except Exception as exc:  # a result goes out whatever the outcome holds
             result = self._result_message(self._failed(run, f"cannot report: {exc}"), run)
+        result.reports_published = self._archive.finish(run.run_id)
         self._publish(self._result_pub, result)
         self.get_logger().info(
             f"run {outcome.run_id} {outcome.status}: best {result.best_fitness:.6g} after "
@@ -358,6 +361,7 @@ class OptimizerNode(Node):
                 raise
 
     def _publish_report(self, report: GenerationReport, feedback: object | None) -> None:
+        self._archive.add(report)
         self._publish(self._generation_pub, report)
         if feedback is not None and self.context.ok():
             feedback(report)

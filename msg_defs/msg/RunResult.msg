@@ -34,3 +34,5 @@ float64 wall_time
 string settings_hash
 # That configuration as JSON: run options, evaluator, publish_every and the model's settings.
 string settings
+# GenerationReports this run published on ~/generation (a recorder checks its bag against it).
+uint32 reports_published
