@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import sqlite3
@@ -67,6 +68,7 @@ def result(run_id: str, generations: int, model: str = "puma560", status: str = 
         evaluations=last.evaluations,
         generations=generations,
         wall_time=1.5 + generations,
+        reports_published=generations,
     )
 
 
@@ -147,7 +149,8 @@ def bag_done(path: Path) -> bool:
 
 
 def assert_bag_holds(bag: Path, sent: list) -> None:
-    """rosbags reads back exactly the sent messages, in order, with the same values."""
+    """rosbags reads back exactly the sent messages, in order, with the same values; so does
+    an independent reader: mcap-ros2-support for MCAP, sqlite3 and rclpy for sqlite3 bags."""
     from rclpy.serialization import deserialize_message
 
     from balancing_ros.bag import read_bag
@@ -156,11 +159,38 @@ def assert_bag_holds(bag: Path, sent: list) -> None:
     assert [m.topic for m in got] == [t for t, _ in sent]
     for message, (_, original) in zip(got, sent, strict=True):
         assert deserialize_message(message.data, type(original)) == original
-        decoded = message.msg
-        assert decoded.run_id == original.run_id
-        assert decoded.best_fitness == original.best_fitness
-        assert list(decoded.best_parameters) == list(original.best_parameters)
-        assert list(decoded.objective_names) == list(original.objective_names)
+        assert_same(message.msg, original)
+    assert [t for t, _ in independently(bag)] == [t for t, _ in sent]
+    for (_, decoded), (_, original) in zip(independently(bag), sent, strict=True):
+        assert_same(decoded, original)
+
+
+def assert_same(decoded: object, original: object) -> None:
+    assert decoded.run_id == original.run_id
+    assert decoded.best_fitness == original.best_fitness
+    assert list(decoded.best_parameters) == list(original.best_parameters)
+    assert list(decoded.objective_names) == list(original.objective_names)
+
+
+def independently(bag: Path) -> list[tuple[str, object]]:
+    """(topic, message) of a bag read without rosbags, in time order."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rclpy.serialization import deserialize_message
+
+    from balancing_ros.nodes.qos import TOPIC_TYPES
+
+    for path in bag.glob("*.mcap"):
+        with path.open("rb") as stream:
+            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+            return [(c.topic, msg) for _, c, _, msg in reader.iter_decoded_messages()]
+    (path,) = bag.glob("*.db3")
+    with sqlite3.connect(path) as db:
+        rows = db.execute(
+            "SELECT topics.name, messages.data FROM messages JOIN topics"
+            " ON messages.topic_id = topics.id ORDER BY messages.timestamp, messages.id"
+        ).fetchall()
+    return [(topic, deserialize_message(data, TOPIC_TYPES[topic])) for topic, data in rows]
 
 
 @pytest.fixture
@@ -241,9 +271,32 @@ def test_typestore_hashes_equal_the_built_interfaces() -> None:
         assert typestore().hash_rihs01(type_name) == hashes[type_name]
 
 
+def assert_written_as_jazzy_writes(bag: Path) -> None:
+    """metadata.yaml names the distro and the publishers' offered QoS (automatic liveliness)."""
+    import yaml
+
+    from balancing_ros.bag import typestore
+
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["ros_distro"] == "jazzy"
+    for topic in meta["topics_with_message_count"]:
+        data = topic["topic_metadata"]
+        assert data["type_description_hash"] == typestore().hash_rihs01(data["type"])
+        (offered,) = data["offered_qos_profiles"]  # the stand-in's publisher, as it offers
+        assert offered["liveliness"] == "automatic" and offered["reliability"] == "reliable"
+        assert offered["deadline"] == {"sec": 9223372036, "nsec": 854775807}  # infinite
+        durability = "transient_local" if data["name"] == RESULT_TOPIC else "volatile"
+        assert offered["durability"] == durability
+        # discovery does not tell a publisher's history: rosbag2 stores it as unknown, depth 0
+        assert (offered["history"], offered["depth"]) == ("unknown", 0)
+
+
 def test_one_mcap_bag_per_run_read_by_rosbags_and_by_mcap(recorder, make_node) -> None:
     from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
     from rclpy.serialization import deserialize_message
+
+    from balancing_ros.bag import typestore
 
     proc, folder = recorder()
     optimiser = OptimiserStandIn(make_node("optimiser_stand_in"))
@@ -259,17 +312,27 @@ def test_one_mcap_bag_per_run_read_by_rosbags_and_by_mcap(recorder, make_node) -
     for name, sent in (("run-a", first), ("run-b", second)):
         bag = folder / name
         assert_bag_holds(bag, sent)
+        assert_written_as_jazzy_writes(bag)
         with (bag / f"{name}.mcap").open("rb") as stream:
-            read = list(make_reader(stream).iter_messages())
-        assert [channel.topic for _, channel, _ in read] == [t for t, _ in sent]
-        for (schema, channel, message), (_, original) in zip(read, sent, strict=True):
+            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+            read = list(reader.iter_decoded_messages())
+            assert reader.get_header().profile == "ros2"
+        assert [channel.topic for _, channel, _, _ in read] == [t for t, _ in sent]
+        for (schema, channel, message, decoded), (_, original) in zip(read, sent, strict=True):
             assert channel.message_encoding == "cdr"
             assert schema.encoding == "ros2msg"
             assert schema.name == (
                 RESULT_TYPE if channel.topic == RESULT_TOPIC else GENERATION_TYPE
             )
             assert b"float64[] best_parameters" in schema.data
+            assert channel.metadata["topic_type_hash"] == typestore().hash_rihs01(schema.name)
+            assert "liveliness: automatic" in channel.metadata["offered_qos_profiles"]
             assert deserialize_message(message.data, type(original)) == original
+            # mcap-ros2-support decodes from the schema in the file, independently of rosbags
+            assert decoded.run_id == original.run_id
+            assert decoded.best_fitness == original.best_fitness
+            assert list(decoded.best_parameters) == list(original.best_parameters)
+            assert list(decoded.objective_names) == list(original.objective_names)
     assert "closed" in log_of(proc) and "(its last generation report" not in log_of(proc)
 
 
@@ -283,7 +346,10 @@ def test_sqlite3_storage_read_by_rosbags_and_by_sqlite(recorder, make_node) -> N
     optimiser.publish(sent)
     wait_until(lambda: bag_done(folder / "lite"), EVENT_TIMEOUT, proc)
     assert_bag_holds(folder / "lite", sent)
+    assert_written_as_jazzy_writes(folder / "lite")
     with sqlite3.connect(folder / "lite" / "lite.db3") as db:
+        (stored,) = db.execute("SELECT metadata FROM metadata").fetchone()
+        assert "ros_distro: jazzy" in stored
         rows = db.execute(
             "SELECT topics.name, messages.data FROM messages JOIN topics"
             " ON messages.topic_id = topics.id ORDER BY messages.timestamp, messages.id"
@@ -375,7 +441,7 @@ def test_run_ids_are_sanitised_and_bags_never_overwritten(recorder, make_node, t
     proc, _ = recorder(folder=folder)
     optimiser = OptimiserStandIn(make_node("optimiser_stand_in"))
     optimiser.wait_for_recorder(proc, folder)
-    expected = {"x": "../x", "a_b": "a/b", "dup-1": "dup", "dup-2": "dup"}
+    expected = {"x": "../x", "a_b": "a/b", "dup-1": "dup", "dup-2": "dup/"}
     for name, run_id in expected.items():  # one run after the other, as the optimiser runs them
         optimiser.publish(run_messages(run_id, 2))
         wait_until(lambda name=name: bag_done(folder / name), EVENT_TIMEOUT, proc)
@@ -394,6 +460,7 @@ def test_parameter_updates_are_refused_and_timeouts_close_bags(
     from rcl_interfaces.srv import GetParameters, SetParameters
 
     from balancing_ros.bag import read_bag
+    from balancing_ros.bag.writer import custom_data
 
     proc, folder = recorder("idle_timeout:=1.0", "close_timeout:=0.3")
     node = make_node("parameter_client")
@@ -410,7 +477,7 @@ def test_parameter_updates_are_refused_and_timeouts_close_bags(
     assert kept.string_value == str(folder)
     idle = run_messages("idle", 2, with_result=False)
     short = run_messages("short", 2)
-    short[-1][1].generations = 3  # the result names a generation that never comes
+    short[-1][1].reports_published = 3  # the result names a report that never comes
     optimiser.publish(idle)
     optimiser.publish(short)
     wait_until(
@@ -418,8 +485,12 @@ def test_parameter_updates_are_refused_and_timeouts_close_bags(
     )
     assert len(read_bag(folder / "idle")) == 2 and len(read_bag(folder / "short")) == 3
     log = log_of(proc)
-    assert "'short': closed" in log and "(its last generation report did not arrive)" in log
-    assert "'idle': closed" in log and "(no message for 1 s)" in log
+    # No optimiser serves the reports: the loss is an error with its count, and in the bag.
+    assert re.search(r"\[ERROR\].*'short': \S+: 1 of 3 reports missing \(.*get_reports is not", log)
+    assert "'short': closed" in log and "'idle': closed" in log and "(no message for 1 s" in log
+    assert custom_data(folder / "short")["missing_reports"] == "1"
+    assert "missing_reports" not in custom_data(folder / "idle")  # no result: count unknown
+    assert custom_data(folder / "idle")["result_missing"] == "true"
 
 
 @pytest.mark.parametrize("case", ["missing", "file", "unwritable", "storage", "topic"])
@@ -468,3 +539,46 @@ def test_recover_command_on_bad_paths_and_foreign_or_empty_journals(tmp_path, ro
     assert done.returncode == 1 and "notes.journal is not a recorder journal" in done.stderr
     assert "empty.journal: no messages, removed" in done.stdout
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.journal"]
+
+
+@pytest.mark.parametrize("n", [0, 1, 3, 12])
+def test_the_cdr_scan_finds_the_fields_and_end_rclpy_serialises(n: int) -> None:
+    from rclpy.serialization import serialize_message
+
+    from balancing_ros.bag.cdr import scan, trim
+
+    report = generation("r" * n + "-run", 7 + n)
+    report.header.frame_id = "f" * n
+    report.best_parameters = [0.5 * i for i in range(n)]
+    report.parameter_names = [f"p{'x' * i}" for i in range(n)]
+    final = result("z" * (n + 1), 40 + n)
+    for msg, msgtype in ((report, GENERATION_TYPE), (final, RESULT_TYPE)):
+        data = serialize_message(msg)
+        end, fields = scan(data, msgtype)
+        assert end <= len(data) < end + 4
+        assert fields["run_id"] == msg.run_id and fields["seed"] == msg.seed
+        padded = data + bytes(-len(data) % 4)  # CDR pads a message to 4 bytes
+        assert trim(data + bytes(9), msgtype) == padded  # bytes past that are cut off
+        with pytest.raises(ValueError):
+            scan(data[: end - 9], msgtype)
+    assert scan(serialize_message(report), GENERATION_TYPE)[1]["generation"] == 7 + n
+    assert scan(serialize_message(final), RESULT_TYPE)[1]["reports_published"] == 40 + n
+
+
+def test_completeness_counts_missing_and_duplicate_reports(tmp_path: Path) -> None:
+    from test_replay_report import write_bag
+
+    from balancing_ros.bag import check_bag
+
+    sent = run_messages("gaps", 10)
+    del sent[3:5]  # reports 4 and 5 never arrived
+    sent.insert(2, sent[1])  # report 2 twice
+    check = check_bag(write_bag(tmp_path, sent))
+    assert (check.reports_published, check.reports_recorded, check.reports_missing) == (10, 8, 2)
+    assert check.duplicates == 1 and check.has_result and not check.complete
+    assert check.describe() == "incomplete: 2 of 10 reports missing, 1 duplicate reports"
+    whole = check_bag(write_bag(tmp_path, run_messages("whole", 5)))
+    assert whole.complete and whole.describe() == "complete: 5 of 5 reports"
+    open_run = check_bag(write_bag(tmp_path, run_messages("open", 3, with_result=False)))
+    assert open_run.reports_missing is None and not open_run.complete
+    assert "no result in the bag" in open_run.describe()

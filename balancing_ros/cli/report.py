@@ -9,6 +9,8 @@ file-safe, with a hash of the id when that changed it (so ids "a b" and "a_b" ne
 file). Values that cannot be plotted (not finite, or beyond +-1e300) are left out of the
 figures and counted in the summary. Every bag that cannot be shown (unreadable, without the
 project's topics, or with messages that cannot be plotted) exits 2 with a one-line reason.
+The summary says whether the bag holds every report the run published ("incomplete: 299 of
+3001 reports missing"); with ``--strict`` an incomplete run exits 1.
 """
 
 from __future__ import annotations
@@ -24,7 +26,9 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from balancing_ros.bag import BagError, Run, read_runs, safe_name
+from balancing_ros.bag import BagError, Completeness, Run, read_runs, safe_name
+from balancing_ros.bag.completeness import completeness
+from balancing_ros.bag.writer import custom_data
 
 PLOTTABLE = 1e300
 """Largest magnitude plotted: beyond it matplotlib cannot place ticks."""
@@ -62,8 +66,8 @@ def figure_name(run_id: str) -> str:
     return f"{name}-{hashlib.sha256(run_id.encode()).hexdigest()[:8]}"
 
 
-def summary(run: Run, bag: Path | None = None) -> str:
-    """The run's settings and outcome as aligned text lines."""
+def summary(run: Run, bag: Path | None = None, check: Completeness | None = None) -> str:
+    """The run's settings and outcome as aligned text lines (``check``: the bag's completeness)."""
     last = run.last
     if last is None:
         return f"run {run.run_id}: no messages"
@@ -77,6 +81,8 @@ def summary(run: Run, bag: Path | None = None) -> str:
         rows.append(("status", result.status + (f": {result.message}" if result.message else "")))
     else:
         rows.append(("status", "incomplete (no result in the bag)"))
+    if check is not None:
+        rows.append(("recording", check.describe()))
     rows.append(("best fitness", _fmt(last.best_fitness)))
     rows.append(("violation", _fmt(last.best_violation)))
     rows.append(("parameters", ""))
@@ -207,6 +213,9 @@ def main(args: list[str] | None = None) -> int:
     )
     parser.add_argument("bag", type=Path, help="bag folder (or .mcap / .db3 file)")
     parser.add_argument("--output", type=Path, help="folder for the PNG files (default: the bag's)")
+    parser.add_argument(
+        "--strict", action="store_true", help="exit 1 when a run's bag lacks reports or its result"
+    )
     options = parser.parse_args(args)  # args: after the program name; None: sys.argv
     try:
         runs, written = write_report(options.bag, options.output)
@@ -216,10 +225,15 @@ def main(args: list[str] | None = None) -> int:
     except OSError as exc:
         print(f"error: cannot write the figures: {exc}", file=sys.stderr)
         return 2
-    print("\n\n".join(summary(run, options.bag) for run in runs))
+    metadata = custom_data(options.bag) if options.bag.is_dir() else {}
+    checks = [completeness(run, options.bag, metadata) for run in runs]
+    print("\n\n".join(summary(r, options.bag, c) for r, c in zip(runs, checks, strict=True)))
     for path in written:
         print(f"figure      {path}")
-    return 0
+    incomplete = [check for check in checks if not check.complete]
+    for check in incomplete:
+        print(f"warning: run {check.run_id}: {check.describe()}", file=sys.stderr)
+    return 1 if options.strict and incomplete else 0
 
 
 if __name__ == "__main__":

@@ -42,6 +42,7 @@ from balancing_ros.nodes.parameters import (
 )
 from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS
 from balancing_ros.nodes.remote_model import RemoteModel
+from balancing_ros.nodes.report_archive import ReportArchive
 from balancing_ros.nodes.runner import StartupError, run_node
 from balancing_ros.optimizers import GenerationInfo
 from balancing_ros.service.model_service import ModelSettings, check_settings, local_input
@@ -123,6 +124,7 @@ class OptimizerNode(Node):
             GenerationReport, "~/generation", GENERATION_QOS
         )
         self._result_pub = self.create_publisher(RunResult, "~/result", RESULT_QOS)
+        self._archive = ReportArchive(self)
         self.create_service(Trigger, "~/start", self._on_start, callback_group=services)
         self.create_service(Trigger, "~/cancel", self._on_cancel, callback_group=services)
         self._action = ActionServer(
@@ -243,6 +245,7 @@ class OptimizerNode(Node):
             result = self._result_message(outcome, run)
         except Exception as exc:  # a result goes out whatever the outcome holds
             result = self._result_message(self._failed(run, f"cannot report: {exc}"), run)
+        result.reports_published = self._archive.finish(run.run_id)
         self._publish(self._result_pub, result)
         self.get_logger().info(
             f"run {outcome.run_id} {outcome.status}: best {result.best_fitness:.6g} after "
@@ -320,6 +323,7 @@ class OptimizerNode(Node):
                 raise
 
     def _publish_report(self, report: GenerationReport, feedback: Any | None) -> None:
+        self._archive.add(report)
         self._publish(self._generation_pub, report)
         if feedback is not None and self.context.ok():
             feedback(report)

@@ -69,6 +69,11 @@ def descriptor(description: str, **fields: object) -> ParameterDescriptor:
     return ParameterDescriptor(description=description, **fields)
 
 
+def read_only(description: str, **fields: object) -> ParameterDescriptor:
+    """A descriptor of a parameter that is set at start-up only."""
+    return descriptor(description, read_only=True, **fields)
+
+
 def integer_range(low: int, high: int) -> dict[str, list[IntegerRange]]:
     return {"integer_range": [IntegerRange(from_value=int(low), to_value=int(high), step=1)]}
 
