@@ -178,7 +178,7 @@ def independently(bag: Path) -> list[tuple[str, object]]:
     from mcap_ros2.decoder import DecoderFactory
     from rclpy.serialization import deserialize_message
 
-    from balancing_ros.nodes.qos import TOPIC_TYPES
+    from balancing_ros.nodes.qos import kind_of_topic
 
     for path in bag.glob("*.mcap"):
         with path.open("rb") as stream:
@@ -190,7 +190,9 @@ def independently(bag: Path) -> list[tuple[str, object]]:
             "SELECT topics.name, messages.data FROM messages JOIN topics"
             " ON messages.topic_id = topics.id ORDER BY messages.timestamp, messages.id"
         ).fetchall()
-    return [(topic, deserialize_message(data, TOPIC_TYPES[topic])) for topic, data in rows]
+    return [
+        (topic, deserialize_message(data, kind_of_topic(topic).msg_type)) for topic, data in rows
+    ]
 
 
 @pytest.fixture

@@ -127,9 +127,14 @@ def test_a_20000_generation_run_at_full_rate_is_whole_in_its_bag_beside_a_slow_s
     processes, recorder, make_node, ros_env
 ) -> None:
     rec, folder = recorder()
+    log = processes.logs / "slow-subscriber.log"
     slow = subprocess.Popen(
-        [sys.executable, "-c", SLOW_SUBSCRIBER], env=ros_env, stdout=subprocess.DEVNULL
+        [sys.executable, "-c", SLOW_SUBSCRIBER],
+        env=ros_env,
+        stdout=log.open("w"),
+        stderr=subprocess.STDOUT,
     )
+    slow.log_path = log  # type: ignore[attr-defined]
     processes.started.append(slow)
     server = processes.start(
         "balancing-optimizer-node", *optimiser_args(20_000, "-p", "min_subscribers:=1")

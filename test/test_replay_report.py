@@ -300,7 +300,7 @@ def test_replay_waits_for_the_subscribers_it_is_told_about(processes, tmp_path, 
 
     sent = run_messages("told", 3)
     bag = write_bag(tmp_path, sent)
-    listener = Listener(make_node("listener"))
+    listener = Listener(make_node("listener"), "told")
     proc = replay(processes, bag, "--rate", "0", "--nodes", "balancing_recorder", "--wait", "2")
     spin_until(listener.node, lambda: proc.poll() is not None, 30)
     assert proc.wait(10) == 1
