@@ -256,7 +256,7 @@ def report(rows: dict[str, list], kill: dict, options: argparse.Namespace) -> li
         f"APR 20 case 1, TLBO, population 4, {options.generations} generations (one report "
         f"each), {options.repeats} runs per arm, interleaved; wall time is the optimiser's own "
         "(RunResult), CPU time that of the optimiser process during the run (the steadier "
-        "figure on a shared machine).",
+        "figure on a loaded machine).",
         "",
         "| arm | wall time (median) | ratio | optimiser CPU (median) | ratio | reports/s | live "
         "| fetched | missing |",

@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import call, entry_point, log_of, spin_until, wait_for_service
+from conftest import EVENT_TIMEOUT, call, entry_point, log_of, spin_until, wait_for_service
 from test_recorder import bag_done, independently, journal_count, wait_until
 
 FULL_RATE = ["-p", "model:=apr20", "-p", "case_id:=1", "-p", "algorithm:=tlbo"]
@@ -127,15 +127,20 @@ def test_a_20000_generation_run_at_full_rate_is_whole_in_its_bag_beside_a_slow_s
     processes, recorder, make_node, ros_env
 ) -> None:
     rec, folder = recorder()
+    log = processes.logs / "slow-subscriber.log"
     slow = subprocess.Popen(
-        [sys.executable, "-c", SLOW_SUBSCRIBER], env=ros_env, stdout=subprocess.DEVNULL
+        [sys.executable, "-c", SLOW_SUBSCRIBER],
+        env=ros_env,
+        stdout=log.open("w"),
+        stderr=subprocess.STDOUT,
     )
+    slow.log_path = log  # type: ignore[attr-defined]
     processes.started.append(slow)
     server = processes.start(
         "balancing-optimizer-node", *optimiser_args(20_000, "-p", "min_subscribers:=1")
     )
     starter = Starter(make_node)
-    assert spin_until(starter.node, lambda: starter.generation_subscribers() >= 2, 30)
+    assert spin_until(starter.node, lambda: starter.generation_subscribers() >= 2, EVENT_TIMEOUT)
     run_id = starter.start(server)
     result = starter.wait(run_id)
     assert result.status == "succeeded" and result.reports_published == 20_001

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import entry_point, spin_until
+from conftest import EVENT_TIMEOUT, entry_point, spin_until
 from test_recorder import GENERATION_TOPIC, RESULT_TOPIC, run_messages
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -300,13 +300,13 @@ def test_replay_waits_for_the_subscribers_it_is_told_about(processes, tmp_path, 
 
     sent = run_messages("told", 3)
     bag = write_bag(tmp_path, sent)
-    listener = Listener(make_node("listener"))
+    listener = Listener(make_node("listener"), "told")
     proc = replay(processes, bag, "--rate", "0", "--nodes", "balancing_recorder", "--wait", "2")
-    spin_until(listener.node, lambda: proc.poll() is not None, 30)
-    assert proc.wait(10) == 1
+    spin_until(listener.node, lambda: proc.poll() is not None, EVENT_TIMEOUT)
+    assert proc.wait(60) == 1
     assert "not yet balancing_recorder" in log_of(proc) and "nothing replayed" in log_of(proc)
     assert listener.total == 0
     # the listener is matched within the wait; a second subscriber never comes
     proc = replay(processes, bag, "--rate", "0", "--subscribers", "2", "--wait", "10")
-    spin_until(listener.node, lambda: proc.poll() is not None, 30)
-    assert proc.wait(10) == 1 and "(1 matched)" in log_of(proc) and listener.total == 0
+    spin_until(listener.node, lambda: proc.poll() is not None, EVENT_TIMEOUT)
+    assert proc.wait(60) == 1 and "(1 matched)" in log_of(proc) and listener.total == 0

@@ -57,6 +57,8 @@ class ReplayNode(Node):
                     depth=max(kind.qos.depth, counts[message.topic]),
                     reliability=kind.qos.reliability,
                     durability=kind.qos.durability,
+                    liveliness=kind.qos.liveliness,
+                    liveliness_lease_duration=kind.qos.liveliness_lease_duration,
                 )
                 self._by_topic[message.topic] = self.create_publisher(
                     kind.msg_type, message.topic, qos
