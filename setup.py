@@ -34,6 +34,7 @@ setup(
             "balancing-recorder = balancing_ros.nodes.recorder_node:main",
             "balancing-replay = balancing_ros.nodes.replay:main",
             "balancing-report = balancing_ros.report:main",
+            "balancing-campaign = balancing_ros.campaign.cli:main",
         ],
     },
 )

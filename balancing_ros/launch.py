@@ -16,6 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 STOP_TIMEOUT = 10.0
+KINDS = ("generation", "result")
 
 
 def default_params_file() -> Path:
@@ -45,6 +46,7 @@ class System:
         output_dir: str | None = None,
         extra_args: Sequence[str] = (),
         log_dir: Path | None = None,
+        optimizers: int = 1,
     ) -> None:
         self.params_file = params_file
         self.recorder = recorder
@@ -52,12 +54,19 @@ class System:
         self.output_dir = output_dir
         self.extra_args = list(extra_args)
         self.log_dir = log_dir
+        self.optimizers = optimizers
         self.processes: list[tuple[str, subprocess.Popen]] = []
 
     def model_node_names(self) -> list[str]:
         if self.model_nodes == 1:
             return ["/balancing_model"]
         return [f"/balancing_model_{i}" for i in range(self.model_nodes)]
+
+    def optimizer_node_names(self) -> list[str]:
+        """``/balancing_optimizer``, or ``/balancing_optimizer_0``... for several optimisers."""
+        if self.optimizers == 1:
+            return ["/balancing_optimizer"]
+        return [f"/balancing_optimizer_{i}" for i in range(self.optimizers)]
 
     def commands(self) -> list[tuple[str, list[str]]]:
         base = ["--ros-args", "--params-file", str(self.params_file)]
@@ -69,9 +78,14 @@ class System:
         if self.model_nodes > 1:
             names = ",".join(f'"{n}"' for n in self.model_node_names())
             optimizer += ["-p", "evaluator:=remote", "-p", f"model_nodes:=[{names}]"]
-        commands.append(("/balancing_optimizer", optimizer + self.extra_args))
+        for name in self.optimizer_node_names():
+            remap = [] if self.optimizers == 1 else ["-r", f"__node:={name.lstrip('/')}"]
+            commands.append((name, optimizer + self.extra_args + remap))
         if self.recorder:
             recorder = [script("balancing-recorder"), *base, "-p", "create_output_dir:=true"]
+            if self.optimizers > 1:
+                topics = [f"{n}/{t}" for n in self.optimizer_node_names() for t in KINDS]
+                recorder += ["-p", f"topics:=[{','.join(topics)}]"]
             if self.output_dir:
                 recorder += ["-p", f"output_dir:={self.output_dir}"]
             commands.append(("/balancing_recorder", recorder))

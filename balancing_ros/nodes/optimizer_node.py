@@ -10,6 +10,7 @@ responsive.
 
 from __future__ import annotations
 
+import json
 import sys
 import threading
 import time
@@ -60,6 +61,14 @@ class ActiveRun:
 
     run_id: str
     cancel: threading.Event = field(default_factory=threading.Event)
+
+
+def goal_options(text: str) -> dict[str, object]:
+    """A goal's ``options`` (a JSON object of further minimize options; '' for none)."""
+    options = json.loads(text) if text else {}
+    if not isinstance(options, dict):
+        raise ValueError(f"goal options must be a JSON object, got {text!r}")
+    return options
 
 
 class OptimizerNode(Node):
@@ -237,7 +246,8 @@ class OptimizerNode(Node):
             max_evaluations=int(goal.max_evaluations),
             seed=int(goal.seed),
             weights=tuple(goal.weights) or defaults.weights,
-            criterion=defaults.criterion,
+            criterion=goal.criterion or defaults.criterion,
+            options=goal_options(goal.options),
         )
 
     # Runs ----------------------------------------------------------------------------------

@@ -1,0 +1,257 @@
+"""The runs of a campaign file (YAML): sweeps (products of lists) and explicit rows; no ROS.
+
+A file has ``sweeps`` and/or ``runs``::
+
+    sweeps:
+      - models: {apr20: {cases: [1, 2]}, puma560: {weights: [[0.25, 0.25, 0.25, 0.25]]}}
+        algorithms: [tlbo, {name: hybrid, options: {ideal: table1}}]
+        seeds: {first: 0, count: 30}        # or a list: [0, 1, 2]
+        budget: {max_evaluations: 2000}     # population_size, generations, max_evaluations
+        parameters: {puma560.step_deg: 1.0} # optimiser node parameters set before each run
+    runs:
+      - {model: apr20, case: 3, algorithm: nm, seed: 1, max_evaluations: 1000}
+
+Every run has an explicit seed >= 0, so a run re-sent to another node gives the same result.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from balancing_ros.model_service import ModelSettings
+from balancing_ros.models import MODELS, ModelInputError
+from balancing_ros.runs import RunConfig, check_config
+
+BUDGET_KEYS = ("population_size", "generations", "max_evaluations")
+DEFAULT_WEIGHTS = (0.25, 0.25, 0.25, 0.25)
+
+
+class SpecError(ValueError):
+    """A campaign file that cannot be run; the message says where and why."""
+
+
+@dataclass(frozen=True)
+class CampaignRun:
+    """One run of a campaign: its place in the file, its configuration, node parameters."""
+
+    index: int
+    config: RunConfig
+    parameters: Mapping[str, object] = field(default_factory=dict)
+
+    @property
+    def label(self) -> str:
+        return f"r{self.index:04d}"
+
+    def columns(self) -> dict[str, str]:
+        """The configuration as campaign.csv writes it (also the key that resume matches)."""
+        c = self.config
+        budget = {k: getattr(c, k) for k in BUDGET_KEYS if getattr(c, k)}
+        return {
+            "model": c.model,
+            "case": str(c.effective_case),
+            "algorithm": c.algorithm,
+            "options": json.dumps(c.options, sort_keys=True) if c.options else "",
+            "seed": str(c.seed),
+            "weights": " ".join(f"{w:g}" for w in c.weights) if c.model == "puma560" else "",
+            "criterion": c.criterion if c.model == "puma560" else "",
+            "budget": " ".join(f"{k}={v}" for k, v in budget.items()),
+            "parameters": json.dumps(dict(self.parameters), sort_keys=True)
+            if self.parameters
+            else "",
+        }
+
+    def key(self) -> str:
+        return run_key(self.columns())
+
+
+KEY_COLUMNS = (
+    "model", "case", "algorithm", "options", "seed", "weights", "criterion", "budget", "parameters",
+)  # fmt: skip
+
+
+def run_key(columns: Mapping[str, str]) -> str:
+    """The identity of a run from its csv columns: the same for the spec and a resumed csv."""
+    return "|".join(str(columns.get(name, "")) for name in KEY_COLUMNS)
+
+
+def _list(value: object, where: str) -> list:
+    if value is None:
+        raise SpecError(f"{where}: missing")
+    return list(value) if isinstance(value, list | tuple) else [value]
+
+
+def _seeds(value: object, where: str) -> list[int]:
+    if isinstance(value, Mapping):
+        unknown = set(value) - {"first", "count"}
+        if unknown or "count" not in value:
+            raise SpecError(f"{where}: give a list of seeds or {{first: N, count: M}}")
+        seeds = list(
+            range(int(value.get("first", 0)), int(value.get("first", 0)) + int(value["count"]))
+        )
+    else:
+        seeds = _list(value, where)
+    for seed in seeds:
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise SpecError(
+                f"{where}: seeds must be integers >= 0 (a re-sent run must give the same "
+                f"result), got {seed!r}"
+            )
+    return seeds
+
+
+def _algorithms(value: object, where: str) -> list[tuple[str, dict]]:
+    result = []
+    for item in _list(value, where):
+        if isinstance(item, str):
+            result.append((item, {}))
+        elif isinstance(item, Mapping) and "name" in item and set(item) <= {"name", "options"}:
+            options = item.get("options") or {}
+            if not isinstance(options, Mapping):
+                raise SpecError(f"{where}: options of {item['name']} must be a mapping")
+            result.append((str(item["name"]), dict(options)))
+        else:
+            raise SpecError(f"{where}: an algorithm is a name or {{name: ..., options: {{...}}}}")
+    return result
+
+
+def _budget(value: object, where: str) -> dict[str, int]:
+    value = value or {}
+    if not isinstance(value, Mapping) or set(value) - set(BUDGET_KEYS):
+        raise SpecError(f"{where}: budget takes {', '.join(BUDGET_KEYS)}")
+    return {k: int(v) for k, v in value.items()}
+
+
+def _model_points(models: object, where: str) -> list[tuple[str, int, tuple[float, ...]]]:
+    """(model, case, weights) of a sweep's ``models`` mapping."""
+    if not isinstance(models, Mapping) or not models:
+        raise SpecError(f"{where}: models must map a model name to its cases or weights")
+    points = []
+    for name, settings in models.items():
+        settings = settings or {}
+        if name not in MODELS:
+            raise SpecError(f"{where}: unknown model {name!r}; known: {', '.join(MODELS)}")
+        if name == "apr20":
+            if set(settings) - {"cases"}:
+                raise SpecError(f"{where}: apr20 takes cases")
+            points += [
+                (name, int(c), DEFAULT_WEIGHTS) for c in _list(settings.get("cases", [1]), where)
+            ]
+        else:
+            if set(settings) - {"weights"}:
+                raise SpecError(f"{where}: puma560 takes weights")
+            vectors = settings.get("weights", [list(DEFAULT_WEIGHTS)])
+            points += [(name, 0, tuple(float(w) for w in v)) for v in _list(vectors, where)]
+    return points
+
+
+def _sweep(sweep: object, where: str) -> list[tuple[RunConfig, dict]]:
+    allowed = {"models", "algorithms", "seeds", "budget", "parameters", "criterion"}
+    if not isinstance(sweep, Mapping) or set(sweep) - allowed:
+        raise SpecError(f"{where}: a sweep takes {', '.join(sorted(allowed))}")
+    budget = _budget(sweep.get("budget"), where)
+    parameters = dict(sweep.get("parameters") or {})
+    criterion = str(sweep.get("criterion", RunConfig.criterion))
+    product = itertools.product(
+        _model_points(sweep.get("models"), where),
+        _algorithms(sweep.get("algorithms"), where),
+        _seeds(sweep.get("seeds"), where),
+    )
+    return [
+        (
+            RunConfig(
+                model=model, case_id=case or 1, algorithm=algorithm, seed=seed, weights=weights,
+                criterion=criterion, options=options, **_run_budget(budget),
+            ),
+            parameters,
+        )
+        for (model, case, weights), (algorithm, options), seed in product
+    ]  # fmt: skip
+
+
+def _run_budget(budget: Mapping[str, int]) -> dict[str, int]:
+    """A budget with the goal's meaning: 0 = the algorithm's default population, no limit."""
+    return {"population_size": 0, "generations": 0, "max_evaluations": 0, **budget}
+
+
+def _row(row: object, where: str) -> tuple[RunConfig, dict]:
+    allowed = {"model", "case", "algorithm", "options", "seed", "weights", "criterion",
+               "parameters", *BUDGET_KEYS}  # fmt: skip
+    if not isinstance(row, Mapping) or set(row) - allowed or not {"model", "algorithm"} <= set(row):
+        raise SpecError(
+            f"{where}: a run takes model, algorithm, seed and {', '.join(sorted(allowed - {'model', 'algorithm', 'seed'}))}"
+        )
+    model = str(row["model"])
+    ((algorithm, options),) = _algorithms(
+        [{"name": row["algorithm"], "options": row.get("options") or {}}], where
+    )
+    (seed,) = _seeds([row.get("seed", 0)], where)
+    config = RunConfig(
+        model=model,
+        case_id=int(row.get("case", 1)) if model == "apr20" else 1,
+        algorithm=algorithm,
+        seed=seed,
+        weights=tuple(float(w) for w in row.get("weights", DEFAULT_WEIGHTS)),
+        criterion=str(row.get("criterion", RunConfig.criterion)),
+        options=options,
+        **_run_budget(_budget({k: row[k] for k in BUDGET_KEYS if k in row}, where)),
+    )
+    return config, dict(row.get("parameters") or {})
+
+
+def expand(document: object) -> list[CampaignRun]:
+    """The runs of a parsed campaign file, numbered from 1; SpecError says what is wrong."""
+    if not isinstance(document, Mapping) or set(document) - {"sweeps", "runs"}:
+        raise SpecError("a campaign file is a mapping with 'sweeps' and/or 'runs'")
+    parts = [(f"sweeps[{i}]", _sweep, s) for i, s in enumerate(document.get("sweeps") or [])]
+    parts += [
+        (f"runs[{i}]", lambda r, w: [_row(r, w)], r)
+        for i, r in enumerate(document.get("runs") or [])
+    ]
+    entries: list[tuple[RunConfig, dict, str]] = []
+    for where, read, item in parts:
+        try:
+            entries += [(config, parameters, where) for config, parameters in read(item, where)]
+        except (TypeError, ValueError) as exc:
+            if isinstance(exc, SpecError):
+                raise
+            raise SpecError(f"{where}: {exc}") from None
+    if not entries:
+        raise SpecError("the campaign file lists no runs")
+    runs: list[CampaignRun] = []
+    seen: dict[str, int] = {}
+    for index, (config, parameters, where) in enumerate(entries, start=1):
+        run = CampaignRun(index, config, parameters)
+        try:
+            check_config(config, ModelSettings())
+        except (ValueError, TypeError, ModelInputError) as exc:
+            raise SpecError(
+                f"{where}: run {run.label} ({config.model}, {config.algorithm}): {exc}"
+            ) from None
+        key = run.key()
+        if key in seen:
+            raise SpecError(
+                f"{where}: run {run.label} repeats run r{seen[key]:04d} (same settings and seed)"
+            )
+        seen[key] = index
+        runs.append(run)
+    return runs
+
+
+def load(path: Path) -> list[CampaignRun]:
+    """The runs of a campaign file; SpecError for a missing, unparsable or invalid file."""
+    try:
+        document = yaml.safe_load(Path(path).read_text())
+    except OSError as exc:
+        raise SpecError(f"{path}: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise SpecError(f"{path}: not YAML: {exc}") from None
+    try:
+        return expand(document)
+    except SpecError as exc:
+        raise SpecError(f"{path}: {exc}") from None

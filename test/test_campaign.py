@@ -1,0 +1,286 @@
+"""balancing-campaign: the spec, the table, bag checks, and whole campaigns in real processes."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from conftest import entry_point
+
+from balancing_ros.campaign.bag_check import BAG_COMPLETE, missing_from_run
+from balancing_ros.campaign.spec import SpecError, expand
+from balancing_ros.campaign.table import summary
+from balancing_ros.model_service import ModelSettings
+from balancing_ros.runs import RunConfig, check_config, execute_run
+
+ROOT = Path(__file__).resolve().parent.parent
+EXAMPLE = ROOT / "config" / "campaign_example.yaml"
+
+
+# The spec -----------------------------------------------------------------------------------
+
+
+def test_a_sweep_is_the_product_of_its_lists_and_rows_follow() -> None:
+    runs = expand({
+        "sweeps": [{
+            "models": {"apr20": {"cases": [1, 3]}, "puma560": {"weights": [[1, 0, 0, 0]]}},
+            "algorithms": ["tlbo", {"name": "de", "options": {"mutation": 0.6}}],
+            "seeds": {"first": 4, "count": 2},
+            "budget": {"max_evaluations": 500},
+        }],
+        "runs": [{"model": "apr20", "case": 2, "algorithm": "nm", "seed": 9, "max_evaluations": 300}],
+    })  # fmt: skip
+    assert len(runs) == 3 * 2 * 2 + 1
+    assert [r.index for r in runs] == list(range(1, 14))
+    combos = {
+        (r.config.model, r.config.effective_case, r.config.algorithm, r.config.seed) for r in runs
+    }
+    assert ("puma560", 0, "de", 5) in combos and ("apr20", 3, "tlbo", 4) in combos
+    assert runs[-1].config == RunConfig(model="apr20", case_id=2, algorithm="nm", seed=9, population_size=0, generations=0, max_evaluations=300)  # fmt: skip
+    assert all(r.config.max_evaluations == 500 for r in runs[:-1])
+    assert len({r.key() for r in runs}) == len(runs)
+
+
+@pytest.mark.parametrize(
+    ("document", "reason"),
+    [
+        ({"runs": []}, "lists no runs"),
+        ({"sweeps": [{"models": {"ur5": {}}, "algorithms": ["tlbo"], "seeds": [1]}]}, "unknown model 'ur5'"),
+        ({"runs": [{"model": "apr20", "algorithm": "tlbo", "seed": -1, "generations": 3}]}, "seeds must be integers >= 0"),
+        ({"runs": [{"model": "apr20", "algorithm": "magic", "seed": 1, "generations": 3}]}, "unknown method 'magic'"),
+        ({"runs": [{"model": "apr20", "algorithm": "tlbo", "seed": 1}]}, "needs a budget"),
+        ({"runs": [{"model": "apr20", "algorithm": "tlbo", "seed": 1, "generations": 3}] * 2}, "repeats run r0001"),
+        ({"runs": [{"model": "apr20", "algorithm": "tlbo", "seed": 1, "generations": 3, "options": {"bogus": 1}}]}, "unknown option(s) bogus"),
+        ({"sweeps": [{"models": {"apr20": {"cases": [1]}}, "algorithms": ["tlbo"], "seeds": [1], "budget": {"generations": "many"}}]}, "sweeps[0]"),
+        ({"campaign": 1}, "'sweeps' and/or 'runs'"),
+    ],
+)  # fmt: skip
+def test_a_bad_spec_is_refused_with_the_reason(document: object, reason: str) -> None:
+    with pytest.raises(SpecError, match=None) as caught:
+        expand(document)
+    assert reason in str(caught.value)
+
+
+# Bag completeness and the summary -----------------------------------------------------------
+
+
+def reported(*generations: int, result: int | None) -> SimpleNamespace:
+    reports = [SimpleNamespace(generation=g) for g in generations]
+    outcome = None if result is None else SimpleNamespace(generations=result)
+    return SimpleNamespace(generations=reports, result=outcome)
+
+
+def test_a_bag_is_complete_with_every_published_report_and_the_result() -> None:
+    def check(run, every: int, generations: int, algorithm: str = "tlbo", evaluations: int = 10):
+        return missing_from_run(run, algorithm, every, generations, evaluations)
+
+    assert check(reported(0, 1, 2, 3, 4, result=4), 1, 4) == []
+    assert check(reported(0, 3, 6, 7, result=7), 3, 7) == []  # the last is always sent
+    assert check(reported(1, 2, result=2), 1, 2, "nm") == []  # restarts count from 1
+    assert check(reported(result=0), 1, 0, evaluations=0) == []  # failed before evaluating
+    assert check(reported(1, 2, 3, result=3), 1, 3) == ["1 of 4 reports missing (generations 0)"]
+    assert check(reported(0, 3, 7, result=7), 3, 7) == ["1 of 4 reports missing (generations 6)"]
+    assert check(reported(0, 1, 2, result=None), 1, 2) == ["no RunResult"]
+    assert check(reported(0, 1, 1, 2, result=2), 1, 2) == ["1 unexpected or repeated reports"]
+    assert check(reported(0, 1, 2, result=3), 1, 2) == ["RunResult says 3 generations, not 2"]
+    assert check(None, 1, 2) == ["the run is not in the bag"]
+
+
+def test_the_summary_gives_table2s_statistics_per_group() -> None:
+    def row(seed: int, fitness: float, algorithm: str = "tlbo", status: str = "succeeded") -> dict:
+        return {"run": f"r{seed}", "model": "apr20", "case": "1", "algorithm": algorithm,
+                "options": "", "seed": str(seed), "weights": "", "criterion": "",
+                "budget": "max_evaluations=100", "parameters": "", "status": status,
+                "message": "", "best_fitness": repr(fitness), "evaluations": "100",
+                "wall_time": "0.5", "bag_check": BAG_COMPLETE}  # fmt: skip
+
+    values = [3.0, 1.0, 2.0, 10.0]
+    rows = [row(s, v) for s, v in enumerate(values)] + [row(9, 0.1, "de", "failed")]
+    text = summary(rows)
+    tlbo = next(line for line in text.splitlines() if "| tlbo |" in line)
+    cells = [c.strip() for c in tlbo.strip("|").split("|")]
+    expected = [
+        min(values),
+        np.median(values),
+        np.mean(values),
+        max(values),
+        np.std(values, ddof=1),
+    ]
+    assert [float(c) for c in cells[8:13]] == pytest.approx(expected, rel=1e-5)
+    assert cells[6:8] == ["4", "4"]
+    de = next(line for line in text.splitlines() if "| de |" in line)
+    assert "| 1 | 0 | - |" in de
+    assert "Runs to look at" in text and "| r9 | failed |" in text
+
+
+# Whole campaigns in real processes ----------------------------------------------------------
+
+
+def in_process(row: dict[str, str]) -> float:
+    """The best fitness of a campaign row's run done in this process (same seed, no ROS)."""
+    import json
+
+    budget = dict(item.split("=") for item in row["budget"].split())
+    config = RunConfig(
+        model=row["model"], case_id=int(row["case"]) or 1, algorithm=row["algorithm"],
+        seed=int(row["seed"]), options=json.loads(row["options"]) if row["options"] else {},
+        weights=tuple(float(w) for w in row["weights"].split()) or RunConfig.weights,
+        criterion=row["criterion"] or RunConfig.criterion,
+        **{"population_size": 0, "generations": 0, "max_evaluations": 0}
+        | {k: int(v) for k, v in budget.items()},
+    )  # fmt: skip
+    model = check_config(config, ModelSettings())
+    return float(execute_run(config, model, seed=config.seed, run_id="x").result.fun)
+
+
+def read_rows(folder: Path) -> list[dict[str, str]]:
+    with (folder / "campaign.csv").open(newline="") as stream:
+        return list(csv.DictReader(stream))
+
+
+class Campaign:
+    """balancing-campaign as a process; its output lines are read as they come."""
+
+    def __init__(self, *args: str, log: Path) -> None:
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.log = log
+        self.proc = subprocess.Popen(
+            [entry_point("balancing-campaign"), *args], env=env, stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT, text=True,
+        )  # fmt: skip
+        self.lines: list[str] = []
+
+    def wait_for_line(self, predicate, timeout: float = 180.0) -> str:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            line = self.proc.stdout.readline()
+            if not line:
+                break
+            self.lines.append(line)
+            if predicate(line):
+                return line
+        self.finish(timeout=30.0)
+        pytest.fail("line not seen; output:\n" + "".join(self.lines))
+
+    def finish(self, timeout: float = 300.0) -> int:
+        try:
+            rest, _ = self.proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            rest, _ = self.proc.communicate()
+        self.lines.append(rest or "")
+        self.log.write_text("".join(self.lines))
+        return self.proc.returncode
+
+    @property
+    def output(self) -> str:
+        return "".join(self.lines)
+
+
+@pytest.fixture
+def campaigns(tmp_path: Path):
+    started: list[Campaign] = []
+
+    def start(*args: str) -> Campaign:
+        campaign = Campaign(*args, log=tmp_path / f"campaign-{len(started)}.log")
+        started.append(campaign)
+        return campaign
+
+    yield start
+    for campaign in started:
+        if campaign.proc.poll() is None:
+            campaign.proc.send_signal(signal.SIGINT)
+            campaign.finish(timeout=60.0)
+
+
+def test_the_example_campaign_on_two_launched_nodes(campaigns, tmp_path: Path) -> None:
+    out = tmp_path / "example"
+    campaign = campaigns(str(EXAMPLE), "--launch", "2", "--output-dir", str(out))
+    assert campaign.finish() == 0, campaign.output
+    rows = read_rows(out)
+    runs = expand(__import__("yaml").safe_load(EXAMPLE.read_text()))
+    assert len(rows) == len(runs) <= 12
+    assert {r["model"] for r in rows} == {"apr20", "puma560"}
+    assert all(r["status"] == "succeeded" for r in rows), rows
+    assert all(r["bag_check"] == BAG_COMPLETE for r in rows), [r["bag_check"] for r in rows]
+    assert {r["node"] for r in rows} == {"/balancing_optimizer_0", "/balancing_optimizer_1"}
+    assert sorted(r["run"] for r in rows) == [r.label for r in runs]
+    for row in rows:
+        assert Path(row["bag"]).is_dir() and row["run_id"] in row["bag"]
+        assert float(row["best_fitness"]) == in_process(row), row["run"]
+    text = (out / "summary.md").read_text()
+    assert text.count("| apr20 |") == 2 and text.count("| puma560 |") == 4
+    assert "Runs to look at" not in text
+
+
+def optimizer_pid(parent: int, name: str) -> int:
+    """The pid of the launched optimiser process named name among parent's children."""
+    children = []
+    for task in Path(f"/proc/{parent}/task").iterdir():
+        children += (task / "children").read_text().split()
+    for pid in children:
+        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        if f"__node:={name}".encode() in cmdline:
+            return int(pid)
+    raise AssertionError(f"no process of {name} among {children}")
+
+
+def write_spec(path: Path, runs: int, generations: int) -> Path:
+    path.write_text(
+        "sweeps:\n"
+        "  - models: {apr20: {cases: [1]}}\n"
+        "    algorithms: [tlbo]\n"
+        f"    seeds: {{first: 1, count: {runs}}}\n"
+        f"    budget: {{population_size: 40, generations: {generations}}}\n"
+    )
+    return path
+
+
+def test_a_killed_optimisers_run_is_re_sent_and_gives_the_same_result(
+    campaigns, tmp_path: Path
+) -> None:
+    spec = write_spec(tmp_path / "spec.yaml", runs=4, generations=600)
+    out = tmp_path / "killed"
+    campaign = campaigns(str(spec), "--launch", "2", "--output-dir", str(out))
+    sent = campaign.wait_for_line(lambda line: "-> /balancing_optimizer_1" in line)
+    victim = sent.split()[0]
+    os.kill(optimizer_pid(campaign.proc.pid, "balancing_optimizer_1"), signal.SIGKILL)
+    assert campaign.finish() == 0, campaign.output
+    rows = {r["run"]: r for r in read_rows(out)}
+    assert len(rows) == 4 and all(r["status"] == "succeeded" for r in rows.values())
+    assert all(r["bag_check"] == BAG_COMPLETE for r in rows.values())
+    resent = rows[victim]
+    assert resent["attempts"] == "2" and resent["node"] == "/balancing_optimizer_0"
+    assert float(resent["best_fitness"]) == in_process(resent)
+    assert f"{victim} -> /balancing_optimizer_0" in campaign.output
+
+
+def test_an_interrupted_campaign_resumes_without_redoing_finished_runs(
+    campaigns, tmp_path: Path
+) -> None:
+    spec = write_spec(tmp_path / "spec.yaml", runs=8, generations=300)
+    out = tmp_path / "resumed"
+    first = campaigns(str(spec), "--launch", "2", "--output-dir", str(out))
+    first.wait_for_line(lambda line: line.startswith("r") and ": succeeded" in line)
+    first.proc.send_signal(signal.SIGINT)
+    assert first.finish() == 130, first.output
+    before = read_rows(out)
+    assert 1 <= len(before) < 8
+    again = campaigns(str(spec), "--launch", "2", "--output-dir", str(out))
+    assert again.finish() == 2  # refused: the table exists and --resume is missing
+    assert "give --resume" in again.output
+    resumed = campaigns(str(spec), "--launch", "2", "--output-dir", str(out), "--resume")
+    assert resumed.finish() == 0, resumed.output
+    assert f"{len(before)} of 8 runs done" in resumed.output
+    after = read_rows(out)
+    assert after[: len(before)] == before
+    assert sorted(r["run"] for r in after) == [f"r{i:04d}" for i in range(1, 9)]
+    assert len({r["run_id"] for r in after}) == 8
+    assert all(r["status"] == "succeeded" and r["bag_check"] == BAG_COMPLETE for r in after)
