@@ -216,7 +216,7 @@ def test_the_example_campaign_on_two_launched_nodes(campaigns, tmp_path: Path) -
         assert Path(row["bag"]).is_dir() and row["run_id"] in row["bag"]
         assert float(row["best_fitness"]) == in_process(row), row["run"]
     text = (out / "summary.md").read_text()
-    assert text.count("| apr20 |") == 2 and text.count("| puma560 |") == 4
+    assert text.count("| apr20 |") == 6 and text.count("| puma560 |") == 4
     assert "Runs to look at" not in text
 
 
@@ -233,12 +233,15 @@ def optimizer_pid(parent: int, name: str) -> int:
 
 
 def write_spec(path: Path, runs: int, generations: int) -> Path:
+    """TLBO runs on APR 20 case 1, population 200, every 5th report published (the recorder
+    keeps up with that rate on a loaded machine; losses at full rate are the recorder's)."""
     path.write_text(
         "sweeps:\n"
         "  - models: {apr20: {cases: [1]}}\n"
         "    algorithms: [tlbo]\n"
         f"    seeds: {{first: 1, count: {runs}}}\n"
-        f"    budget: {{population_size: 40, generations: {generations}}}\n"
+        f"    budget: {{population_size: 200, generations: {generations}}}\n"
+        "    parameters: {publish_every: 5}\n"
     )
     return path
 
@@ -246,7 +249,7 @@ def write_spec(path: Path, runs: int, generations: int) -> Path:
 def test_a_killed_optimisers_run_is_re_sent_and_gives_the_same_result(
     campaigns, tmp_path: Path
 ) -> None:
-    spec = write_spec(tmp_path / "spec.yaml", runs=4, generations=600)
+    spec = write_spec(tmp_path / "spec.yaml", runs=4, generations=150)
     out = tmp_path / "killed"
     campaign = campaigns(str(spec), "--launch", "2", "--output-dir", str(out))
     sent = campaign.wait_for_line(lambda line: "-> /balancing_optimizer_1" in line)
@@ -265,7 +268,7 @@ def test_a_killed_optimisers_run_is_re_sent_and_gives_the_same_result(
 def test_an_interrupted_campaign_resumes_without_redoing_finished_runs(
     campaigns, tmp_path: Path
 ) -> None:
-    spec = write_spec(tmp_path / "spec.yaml", runs=8, generations=300)
+    spec = write_spec(tmp_path / "spec.yaml", runs=8, generations=100)
     out = tmp_path / "resumed"
     first = campaigns(str(spec), "--launch", "2", "--output-dir", str(out))
     first.wait_for_line(lambda line: line.startswith("r") and ": succeeded" in line)

@@ -105,7 +105,7 @@ def summary(rows: Iterable[Mapping[str, str]], title: str = "Campaign summary") 
     """Per group (every setting but the seed): best / median / mean / worst / std of the best
     fitness of the succeeded runs (as Table 2), with counts, evaluations and wall time."""
     groups: dict[tuple[str, ...], list[Mapping[str, str]]] = {}
-    for row in rows:
+    for row in sorted(rows, key=lambda r: r["run"]):
         groups.setdefault(tuple(row[c] for c in GROUP_COLUMNS), []).append(row)
     lines = [
         f"# {title}",
