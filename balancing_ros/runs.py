@@ -17,7 +17,13 @@ import numpy as np
 
 from balancing_ros.model_service import ModelSettings, build_model
 from balancing_ros.models import BalancingModel, ModelInputError
-from balancing_ros.optimizers import GenerationInfo, OptimizeResult, minimize, validate_options
+from balancing_ros.optimizers import (
+    GenerationInfo,
+    OptimizeResult,
+    minimize,
+    minimize_objective,
+    validate_options,
+)
 from balancing_ros.optimizers.minmax import CRITERIA, check_weights
 
 STATUS_SUCCEEDED = "succeeded"
@@ -26,6 +32,7 @@ STATUS_FAILED = "failed"
 
 MAX_SEED = 2**63 - 1
 PUMA560_OBJECTIVES = 4
+OBJECTIVE_OPTION = "objective"
 
 
 @dataclass(frozen=True)
@@ -35,6 +42,8 @@ class RunConfig:
     case_id: APR 20 case 1-3 (ignored for PUMA-560, reported as 0); generations 0 means "until
     max_evaluations"; max_evaluations 0 means no evaluation limit; seed < 0 draws a fresh seed
     (the outcome reports it); weights and criterion apply to PUMA-560's min-max fitness only.
+    options: further ``minimize`` options; ``objective`` (an index) minimises that objective
+    alone with ``minimize_objective`` instead (the ideal vector's rows of Table 1).
     """
 
     model: str = "apr20"
@@ -53,14 +62,14 @@ class RunConfig:
         return self.case_id if self.model == "apr20" else 0
 
     def minimize_kwargs(self, model: BalancingModel) -> dict[str, object]:
-        """Keyword arguments of ``minimize`` (all but model, method and seed)."""
+        """Keyword arguments of ``minimize`` (all but model, method and seed; no objective)."""
         kwargs: dict[str, object] = {
             "generations": self.generations or None,
             "max_evaluations": self.max_evaluations or None,
             "population_size": self.population_size or None,
-            **self.options,
+            **{k: v for k, v in self.options.items() if k != OBJECTIVE_OPTION},
         }
-        if model.n_objectives > 1:
+        if model.n_objectives > 1 and OBJECTIVE_OPTION not in self.options:
             kwargs["weights"] = np.asarray(self.weights, dtype=np.float64)
             kwargs["criterion"] = self.criterion
         return kwargs
@@ -119,6 +128,12 @@ def check_config(config: RunConfig, settings: ModelSettings) -> BalancingModel:
         raise ValueError(f"criterion must be one of {choices}, got {config.criterion!r}")
     model = build_model(settings, config.model, config.effective_case)
     validate_options(model, config.algorithm, **config.minimize_kwargs(model))
+    if OBJECTIVE_OPTION in config.options:
+        index = config.options[OBJECTIVE_OPTION]
+        if isinstance(index, bool) or not isinstance(index, int):
+            raise ValueError(f"option objective must be an objective index, got {index!r}")
+        if not 0 <= index < model.n_objectives:
+            raise ValueError(f"option objective must be 0..{model.n_objectives - 1}, got {index}")
     return model
 
 
@@ -164,7 +179,12 @@ def execute_run(
     )
     start = time.perf_counter()
     try:
-        result = minimize(
+        objective = config.options.get(OBJECTIVE_OPTION)
+        if objective is None:
+            run = minimize
+        else:
+            run = lambda m, method, **kw: minimize_objective(m, objective, method, **kw)  # noqa: E731
+        result = run(
             model, config.algorithm, seed=seed, callback=callback, **config.minimize_kwargs(model)
         )
     except (ModelInputError, ValueError, RuntimeError, TimeoutError) as exc:

@@ -15,8 +15,13 @@ The front's pairwise objective projections, with the Table 1 designs (evaluated 
 and the hybrid designs marked, go to docs/table1_front.png; its hypervolume is taken against
 the fixed reference point of ``balancing_ros.optimizers.nsga2``.
 
+With ``--through-ros`` the hybrid and minmax_ga runs go through ``balancing-campaign --launch
+WORKERS`` (one optimiser node per worker, every run recorded; the grid step and variant as node
+parameters, ``ideal`` and ``objective`` as goal options), the NSGA-II front in this process (a
+front does not travel in a RunResult); the same seeds give the same designs.
+
 Run: ``python bench/reproduce_table1.py [--seeds 5] [--workers 2] [--sweep] [--quick]
-[--variant koski1990] [--hybrid-population N]``. Only a full run on the exact model writes
+[--variant koski1990] [--hybrid-population N] [--through-ros]``. Only a full run on the exact model writes
 the ``table1`` section of docs/results.md and the figure; every run prints the section.
 """
 
@@ -24,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing
+import tempfile
 import time
 from dataclasses import dataclass, replace
 from itertools import combinations
@@ -35,6 +41,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 from results_md import ROOT, write_section
+from through_ros import run_campaign
 
 from balancing_ros.models import get_model
 from balancing_ros.models.base import BalancingModel
@@ -351,6 +358,43 @@ class Report:
         plt.close(fig)
 
 
+def campaign_row(task: Task) -> dict:
+    """A campaign file's row for a hybrid or minmax_ga task (what ``run_task`` runs)."""
+    b, w = task.budget, WEIGHTS[task.weight_index]
+    options: dict[str, object] = {"ideal": "table1"}
+    if w.max() == 1.0:
+        options = {"objective": int(np.argmax(w))}
+    row: dict[str, object] = {"model": "puma560", "algorithm": task.method, "seed": task.seed,
+                              "weights": [float(v) for v in w]}  # fmt: skip
+    if task.method == "hybrid":
+        step = FINE_STEP
+        row.update(max_evaluations=b.hybrid_evaluations, population_size=b.hybrid_population or 0)
+    else:
+        step = GA_STEP
+        row.update(population_size=b.ga_population, generations=b.ga_generations)
+        options["sweep"] = task.sweep
+    row["options"] = options
+    row["parameters"] = {"puma560.step_deg": step, "puma560.variant": task.variant}
+    return row
+
+
+def run_through_ros(task_list: list[Task], nodes: int, folder: Path) -> list[Outcome]:
+    """hybrid and minmax_ga tasks through balancing-campaign, in the order given."""
+    rows, _ = run_campaign({"runs": [campaign_row(t) for t in task_list]}, nodes, folder)
+    failed = [r for r in rows if r["status"] != "succeeded"]
+    if failed:
+        raise RuntimeError(f"{len(failed)} runs failed through ROS, first: {failed[0]}")
+    return [
+        Outcome(
+            task,
+            np.array([float(v) for v in row["best_parameters"].split()]),
+            int(row["evaluations"]),
+            float(row["wall_time"]),
+        )  # fmt: skip
+        for task, row in zip(task_list, rows, strict=True)
+    ]
+
+
 def tasks(seeds: list[int], budget: Budget, variant: str, sweep: bool) -> list[Task]:
     """All runs, the slowest first so that the pool's workers finish together."""
     ks = range(len(WEIGHTS))
@@ -364,7 +408,7 @@ def section(report: Report, args: argparse.Namespace, budget: Budget, elapsed: f
     """The Markdown section: settings, summary, ideal vector, designs, front."""
     c, n, seeds = report.counts(), len(WEIGHTS), report.seeds
     flags = ["--quick"] if args.quick else [f"--seeds {len(seeds)}"]
-    flags += ["--sweep"] * args.sweep
+    flags += ["--sweep"] * args.sweep + ["--through-ros"] * args.through_ros
     if args.variant != "exact":
         flags.append(f"--variant {args.variant}")
     ga_runs = "the 81-run sweep of pc, pm in 0.1..0.9" if args.sweep else "pc 0.9, pm 0.1"
@@ -384,7 +428,7 @@ def section(report: Report, args: argparse.Namespace, budget: Budget, elapsed: f
     return f"""## Table 1 of the second seed, redone (PUMA-560)
 
 Written by `python bench/reproduce_table1.py {" ".join(flags)}` ({elapsed:.0f} s, {args.workers}
-worker processes). Model variant `{args.variant}`; every design evaluated on the 1-degree grid,
+{"optimiser nodes through balancing-campaign" if args.through_ros else "worker processes"}). Model variant `{args.variant}`; every design evaluated on the 1-degree grid,
 as Table 1. L_p is eq. (14) with Table 1's ideal vector f0 = ({f0}); for the four one-hot
 weight vectors (the ideal vector's rows) the column holds Table 1's measure f_i - f0_i in N m or
 N (negative: below Table 1's f0). Compromise weight vectors minimise eq. (13) as printed.
@@ -436,13 +480,23 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="small budgets, 1 seed, no files")
     parser.add_argument("--variant", default="exact", choices=("exact", "koski1990"))
     parser.add_argument("--hybrid-population", type=int, help="hybrid's class size (default 50)")
+    parser.add_argument("--through-ros", action="store_true", help="run through balancing-campaign")
     args = parser.parse_args()
     budget = replace(QUICK if args.quick else Budget(), hybrid_population=args.hybrid_population)
     seeds = list(range(1 if args.quick else args.seeds))
     print(f"seeds: hybrid {seeds}, minmax_ga {seeds[0]}, nsga2 {seeds[0]}", flush=True)
     start = time.perf_counter()
-    with multiprocessing.Pool(args.workers) as pool:
-        outcomes = pool.map(run_task, tasks(seeds, budget, args.variant, args.sweep), chunksize=1)
+    todo = tasks(seeds, budget, args.variant, args.sweep)
+    if args.through_ros:
+        remote = [t for t in todo if t.method != "nsga2"]
+        with tempfile.TemporaryDirectory(prefix="table1-") as folder:
+            by_task = dict(
+                zip(remote, run_through_ros(remote, args.workers, Path(folder)), strict=True)
+            )
+        outcomes = [by_task[t] if t in by_task else run_task(t) for t in todo]
+    else:
+        with multiprocessing.Pool(args.workers) as pool:
+            outcomes = pool.map(run_task, todo, chunksize=1)
     report = Report(outcomes, args.variant, seeds)
     text = section(report, args, budget, time.perf_counter() - start)
     if not args.quick and args.variant == "exact":

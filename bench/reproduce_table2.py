@@ -6,13 +6,19 @@ go beside the published values into the ``table2`` section of docs/results.md, a
 convergence plot per case into docs/table2_case{1,2,3}.png (best feasible fav against
 evaluations: median and 10-90 % band over the seeds, from the callback history).
 
-Run: ``python bench/reproduce_table2.py [--seeds 30] [--workers 2]``.
+With ``--through-ros`` the same runs go through ``balancing-campaign --launch WORKERS`` (one
+optimiser node per worker, every run recorded): fav, evaluations and wall time come from the
+campaign's rows, the convergence history from each run's bag (its generation reports), so the
+same seeds give the same numbers as in-process.
+
+Run: ``python bench/reproduce_table2.py [--seeds 30] [--workers 2] [--through-ros]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import multiprocessing
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +29,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 from results_md import ROOT, write_section
+from through_ros import bag_history, run_campaign
 
 from balancing_ros.models import get_model
 from balancing_ros.optimizers import minimize
@@ -123,6 +130,30 @@ def plot(runs: list[Run], case: int, budget: int, path: Path) -> None:
     plt.close(fig)
 
 
+def campaign_document(tasks: list[tuple[int, str, int, int]]) -> dict:
+    """The campaign file of a list of (case, method, seed, budget) runs (explicit rows)."""
+    return {"runs": [{"model": "apr20", "case": case, "algorithm": method, "seed": seed,
+                      "max_evaluations": budget} for case, method, seed, budget in tasks]}  # fmt: skip
+
+
+def run_through_ros(
+    tasks: list[tuple[int, str, int, int]], nodes: int, folder: Path
+) -> tuple[list[Run], list[dict[str, str]]]:
+    """The runs through balancing-campaign on ``nodes`` optimiser nodes, and the campaign's rows."""
+    rows, _ = run_campaign(campaign_document(tasks), nodes, folder)
+    failed = [r for r in rows if r["status"] != "succeeded"]
+    if failed:
+        raise RuntimeError(f"{len(failed)} runs failed through ROS, first: {failed[0]}")
+    runs = []
+    for row in rows:
+        nfev, fun, violation = (np.asarray(v) for v in bag_history(row["bag"]))
+        fav = np.where(violation <= 0.0, fun, np.nan)
+        runs.append(Run(int(row["case"]), row["algorithm"], int(row["seed"]),
+                        float(row["best_fitness"]), float(row["best_violation"]) <= 0.0,
+                        int(row["evaluations"]), float(row["wall_time"]), nfev, fav))  # fmt: skip
+    return runs, rows
+
+
 #: Rough cost order, slowest first, so that the pool's two workers finish together.
 COST_ORDER = ("nm", "nsga2", "ga", "hybrid", "de", "cg", "tlbo")
 
@@ -132,20 +163,29 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=30, help="seeds 0..N-1 (default 30)")
     parser.add_argument("--evaluations", type=int, default=10_000)
     parser.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    parser.add_argument("--through-ros", action="store_true", help="run through balancing-campaign")
     args = parser.parse_args()
     tasks = [(case, method, seed, args.evaluations) for method in COST_ORDER
              for case in (1, 2, 3) for seed in range(args.seeds)]  # fmt: skip
     start = time.perf_counter()
-    with multiprocessing.Pool(args.workers) as pool:
-        runs = pool.map(run_one, tasks, chunksize=1)
+    how = f"{args.workers} worker processes"
+    if args.through_ros:
+        with tempfile.TemporaryDirectory(prefix="table2-") as folder:
+            runs, rows = run_through_ros(tasks, args.workers, Path(folder))
+        complete = sum(r["bag_check"] == "complete" for r in rows)
+        how = (f"through `balancing-campaign --launch {args.workers}` ({args.workers} optimiser "
+               f"nodes), {complete}/{len(rows)} bags complete")  # fmt: skip
+    else:
+        with multiprocessing.Pool(args.workers) as pool:
+            runs = pool.map(run_one, tasks, chunksize=1)
     elapsed = time.perf_counter() - start
     runs.sort(key=lambda r: (r.case, METHODS.index(r.method), r.seed))
     hybrid = {c: np.median([r.fav for r in runs if r.case == c and r.method == "hybrid"])
               for c in (1, 2, 3)}  # fmt: skip
     text = f"""## Table 2 of the first seed, redone (APR 20, cases 1-3)
 
-Written by `python bench/reproduce_table2.py --seeds {args.seeds}` ({elapsed:.0f} s with
-{args.workers} worker processes). Model: APR 20 with exact statics, the 4 corner points and the
+Written by `python bench/reproduce_table2.py --seeds {args.seeds}{" --through-ros" * args.through_ros}`
+({elapsed:.0f} s, {how}). Model: APR 20 with exact statics, the 4 corner points and the
 spring deflection limits as constraints. Every method through `minimize` with its default
 settings, {args.evaluations} evaluations, seeds 0-{args.seeds - 1}; fav in N of the best design
 (Deb's rules). *published (best)* is Table 2 of the first seed: the best value the authors

@@ -287,3 +287,46 @@ def test_an_interrupted_campaign_resumes_without_redoing_finished_runs(
     assert sorted(r["run"] for r in after) == [f"r{i:04d}" for i in range(1, 9)]
     assert len({r["run_id"] for r in after}) == 8
     assert all(r["status"] == "succeeded" and r["bag_check"] == BAG_COMPLETE for r in after)
+
+
+def bench_module(name: str):
+    """A benchmark script of bench/ as a module (its helpers import each other by name)."""
+    import importlib
+    import sys
+
+    sys.path.insert(0, str(ROOT / "bench"))
+    try:
+        return importlib.import_module(name)
+    finally:
+        sys.path.remove(str(ROOT / "bench"))
+
+
+def test_table2_through_ros_gives_the_in_process_numbers(tmp_path: Path) -> None:
+    table2 = bench_module("reproduce_table2")
+    tasks = [(1, "tlbo", 0, 600), (2, "de", 1, 600), (3, "nm", 2, 600), (1, "hybrid", 3, 600)]
+    runs, rows = table2.run_through_ros(tasks, 2, tmp_path)
+    assert all(r["bag_check"] == BAG_COMPLETE for r in rows), [r["bag_check"] for r in rows]
+    for task, remote in zip(tasks, runs, strict=True):
+        local = table2.run_one(task)
+        assert (remote.case, remote.method, remote.seed) == task[:3]
+        assert (remote.fav, remote.feasible, remote.nfev) == (local.fav, local.feasible, local.nfev)
+        np.testing.assert_array_equal(remote.history_nfev, local.history_nfev)
+        np.testing.assert_array_equal(remote.history_fav, local.history_fav)
+
+
+def test_table1_through_ros_gives_the_in_process_designs(tmp_path: Path) -> None:
+    table1 = bench_module("reproduce_table1")
+    budget = table1.Budget(
+        hybrid_evaluations=300, hybrid_population=20, ga_population=20, ga_generations=3
+    )
+    tasks = [
+        table1.Task(method, k, seed, budget, "exact")
+        for method, k, seed in (("hybrid", 0, 0), ("hybrid", 5, 1), ("minmax_ga", 2, 0),
+                                ("minmax_ga", 7, 0))
+    ]  # fmt: skip
+    remote = table1.run_through_ros(tasks, 2, tmp_path)
+    for task, outcome in zip(tasks, remote, strict=True):
+        local = table1.run_task(task)
+        assert outcome.task == task
+        assert outcome.nfev == local.nfev
+        np.testing.assert_array_equal(outcome.x, local.x)

@@ -89,6 +89,7 @@ class Progress:
         self.start = time.monotonic()
         self.stream = stream
         self.tty = stream.isatty()
+        self.closed = False
 
     def line(self) -> str:
         elapsed = time.monotonic() - self.start
@@ -116,8 +117,9 @@ class Progress:
             self.stream.flush()
 
     def close(self) -> None:
-        if self.tty:
+        if self.tty and not self.closed:
             self.stream.write("\n")
+        self.closed = True
 
 
 @dataclass
@@ -304,6 +306,7 @@ def run_campaign(args, runs, todo, table, bags, system, stop, received) -> int:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         print(f"{len(todo)} runs on {len(names)} optimiser nodes: {', '.join(names)}", flush=True)
+        start = time.monotonic()
         left = dispatcher.run(
             todo,
             on_finished=recording.add,
@@ -314,8 +317,10 @@ def run_campaign(args, runs, todo, table, bags, system, stop, received) -> int:
         if stop.is_set():
             dispatcher.interrupt(timeout=15.0)
         recording.finish(timeout=BAG_TIMEOUT)
-    finally:
         progress.close()
+        done = len(todo) - len(left)
+        print(f"{done} runs in {time.monotonic() - start:.2f} s on {len(names)} nodes", flush=True)
+    finally:
         dispatcher.close()
     rows = table.read()
     (table.path.parent / "summary.md").write_text(summary(rows, f"Campaign {args.spec.name}"))

@@ -103,6 +103,7 @@ class Dispatcher:
         self._spinner = threading.Thread(target=self._spin, daemon=True)
         self._spinner.start()
         self._last_graph = 0.0
+        self._wake = threading.Event()  # set by the executor when a goal or result arrives
 
     def _spin(self) -> None:
         while self.context.ok():
@@ -293,7 +294,8 @@ class Dispatcher:
                 on_finished(outcome)
             if tick is not None:
                 tick()
-            time.sleep(0.02)
+            self._wake.wait(0.02)
+            self._wake.clear()
         left = [run for run, _ in queue] + [w.attempt.run for w in self.workers if w.attempt]
         return left
 
@@ -315,6 +317,7 @@ class Dispatcher:
             attempt.heard = time.monotonic()
 
         attempt.goal_future = worker.action.send_goal_async(goal_of(run), feedback_callback=heard)
+        attempt.goal_future.add_done_callback(lambda _: self._wake.set())
         worker.attempt = attempt
         return ""
 
@@ -329,6 +332,7 @@ class Dispatcher:
             attempt.handle = handle
             attempt.heard = time.monotonic()
             attempt.result_future = handle.get_result_async()
+            attempt.result_future.add_done_callback(lambda _: self._wake.set())
             return None
         if not attempt.result_future.done():
             return None

@@ -16,6 +16,7 @@ from balancing_ros.campaign.spec import KEY_COLUMNS, CampaignRun, run_key
 COLUMNS = (
     "run", "run_id", *KEY_COLUMNS, "status", "message", "best_fitness", "best_violation",
     "evaluations", "generations", "wall_time", "node", "attempts", "bag", "bag_check",
+    "best_parameters", "best_objectives",
 )  # fmt: skip
 GROUP_COLUMNS = tuple(c for c in KEY_COLUMNS if c != "seed")
 
@@ -45,6 +46,8 @@ def row_of(finished: Finished) -> dict[str, object]:
             run_id=result.run_id, best_fitness=float(result.best_fitness),
             best_violation=float(result.best_violation), evaluations=int(result.evaluations),
             generations=int(result.generations), wall_time=float(result.wall_time),
+            best_parameters=" ".join(repr(float(v)) for v in result.best_parameters),
+            best_objectives=" ".join(repr(float(v)) for v in result.best_objectives),
         )  # fmt: skip
     return row
 
