@@ -293,7 +293,9 @@ def run_campaign(args, runs, todo, table, bags, system, stop, received) -> int:
     progress = Progress(len(runs), len(runs) - len(todo))
     recording = Recording(bags, table, progress)
     dispatcher = Dispatcher(
-        silence_timeout=args.silence_timeout, process_exit=exit_code if system else None
+        note=progress.note,
+        silence_timeout=args.silence_timeout,
+        process_exit=exit_code if system else None,
     )
     try:
         try:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import threading
 import time
 from collections import deque
@@ -60,9 +61,9 @@ class Attempt:
     sent: float
     heard: float
     publish_every: int
-    goal_future: object | None = None
-    result_future: object | None = None
-    handle: object | None = None
+    handle: object | None = None  # the goal handle, once accepted
+    rejected: bool = False
+    result: object | None = None  # the RunResult, once in
 
 
 @dataclass
@@ -90,7 +91,9 @@ class Dispatcher:
         silence_timeout: float = 60.0,
         call_timeout: float = 10.0,
         process_exit: Callable[[str], int | None] | None = None,
+        note: Callable[[str], None] = print,
     ) -> None:
+        self.note = note
         self.silence_timeout = silence_timeout
         self.call_timeout = call_timeout
         self.process_exit = process_exit
@@ -104,13 +107,16 @@ class Dispatcher:
         self._spinner.start()
         self._last_graph = 0.0
         self._wake = threading.Event()  # set by the executor when a goal or result arrives
+        self._stopping = False
 
     def _spin(self) -> None:
         while self.context.ok():
             try:
                 self._executor.spin_once(timeout_sec=0.05)
-            except Exception:  # the context was shut down while spinning
-                return
+            except Exception as exc:
+                if not self.context.ok():
+                    return  # shut down while spinning
+                print(f"warning: {type(exc).__name__}: {exc}", file=sys.stderr)
 
     def close(self) -> None:
         for worker in self.workers:
@@ -244,6 +250,10 @@ class Dispatcher:
             for worker in self._check_health(now):
                 attempt = worker.attempt
                 worker.attempt = None
+                label = (
+                    f": re-sending {attempt.run.label}" if attempt and attempt.number == 1 else ""
+                )
+                self.note(f"{worker.name} {worker.gone}{label}")
                 if attempt is None:
                     continue
                 self._cancel(attempt)
@@ -312,31 +322,43 @@ class Dispatcher:
         if refused:
             return f"{worker.name} refused the run's parameters: {refused}"
         attempt = Attempt(run, number, now, now, worker.publish_every)
+        worker.attempt = attempt
+        self._executor.create_task(self._send_goal, worker, attempt)
+        return ""
 
+    # The action calls run in the executor's thread: rclpy's ActionClient is not thread-safe (a
+    # reply that comes before the request is registered from another thread is dropped).
+
+    def _send_goal(self, worker: Worker, attempt: Attempt) -> None:
         def heard(_: object) -> None:
             attempt.heard = time.monotonic()
 
-        attempt.goal_future = worker.action.send_goal_async(goal_of(run), feedback_callback=heard)
-        attempt.goal_future.add_done_callback(lambda _: self._wake.set())
-        worker.attempt = attempt
-        return ""
+        future = worker.action.send_goal_async(goal_of(attempt.run), feedback_callback=heard)
+        future.add_done_callback(lambda done: self._on_goal_response(attempt, done))
+
+    def _on_goal_response(self, attempt: Attempt, future: object) -> None:
+        handle = future.result()
+        if handle is None or not handle.accepted:
+            attempt.rejected = True
+        else:
+            attempt.handle = handle
+            attempt.heard = time.monotonic()
+            handle.get_result_async().add_done_callback(lambda done: self._on_result(attempt, done))
+            if self._stopping:
+                handle.cancel_goal_async()
+        self._wake.set()
+
+    def _on_result(self, attempt: Attempt, future: object) -> None:
+        attempt.result = future.result().result.result
+        self._wake.set()
 
     def _poll(self, worker: Worker, attempt: Attempt) -> Finished | str | None:
         """The attempt's end once its result is in, 'rejected', or None while it runs."""
-        if attempt.result_future is None:
-            if not attempt.goal_future.done():
-                return None
-            handle = attempt.goal_future.result()
-            if handle is None or not handle.accepted:
-                return "rejected"
-            attempt.handle = handle
-            attempt.heard = time.monotonic()
-            attempt.result_future = handle.get_result_async()
-            attempt.result_future.add_done_callback(lambda _: self._wake.set())
+        if attempt.rejected:
+            return "rejected"
+        result = attempt.result
+        if result is None:
             return None
-        if not attempt.result_future.done():
-            return None
-        result = attempt.result_future.result().result.result
         if not result.run_id and "run is going" in result.message:
             return "rejected"  # accepted, then found the node busy with another client's run
         return Finished(
@@ -346,7 +368,7 @@ class Dispatcher:
 
     def _cancel(self, attempt: Attempt) -> None:
         if attempt.handle is not None:
-            attempt.handle.cancel_goal_async()
+            self._executor.create_task(attempt.handle.cancel_goal_async)
 
     def _check_health(self, now: float) -> list[Worker]:
         """Workers found gone just now (process exited, left the graph, stopped answering)."""
@@ -373,24 +395,19 @@ class Dispatcher:
 
     def interrupt(self, timeout: float) -> None:
         """Cancel the goals still running and wait (up to timeout) for their nodes to end them."""
+        self._stopping = True
         for worker in self.workers:
             if worker.attempt is not None:
                 self._cancel(worker.attempt)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            pending = False
-            for worker in self.workers:
-                attempt = worker.attempt
-                if attempt is None or worker.gone:
-                    continue
-                if attempt.handle is None and attempt.goal_future.done():
-                    attempt.handle = attempt.goal_future.result()
-                    if attempt.handle is None or not attempt.handle.accepted:
-                        continue
-                    attempt.result_future = attempt.handle.get_result_async()
-                    self._cancel(attempt)
-                future = attempt.result_future
-                pending = pending or future is None or not future.done()
+            self._check_health(time.monotonic())
+            pending = [
+                w for w in self.workers
+                if w.attempt is not None and not w.gone
+                and not w.attempt.rejected and w.attempt.result is None
+            ]  # fmt: skip
             if not pending:
                 return
-            time.sleep(0.05)
+            self._wake.wait(0.05)
+            self._wake.clear()
