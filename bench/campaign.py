@@ -1,13 +1,15 @@
-"""A 60-run campaign through ROS on 1 and on 2 optimiser nodes, beside the in-process sweep.
+"""60-run campaigns through ROS on 1 and on 2 optimiser nodes, beside the in-process sweep.
 
-The campaign: APR 20, TLBO, cases 1-3 x seeds 0-19 at the paper's 10,000 evaluations. It runs
-through ``balancing-campaign --launch N`` (N optimiser nodes, the model node and the recorder
-on a private domain; every run recorded and its bag checked) for N = 1 and 2, and in this
-process's worker pool (``multiprocessing.Pool`` of 1 and 2 processes, as the benchmark sweeps
-do). Times exclude start-up: the campaign's from its first goal to its last row, the pool's
-from ``map`` to its return. The same seeds must give the same best fitness everywhere.
+Two campaigns of 60 runs: *short* (APR 20, TLBO, cases 1-3 x seeds 0-19, the paper's 10,000
+evaluations: a few hundredths of a second per run) and *long* (PUMA-560 on a 5-degree grid,
+TLBO, 3 weight vectors of Table 1 x seeds 0-19, 10,000 evaluations, Table 1's ideal vector:
+about a second per run). Each runs through ``balancing-campaign --launch N`` (N optimiser
+nodes, the model node and the recorder on a private domain; every run recorded and its bag
+checked) for N = 1 and 2, and in a ``multiprocessing.Pool`` of 1 and 2 processes (as the
+benchmark sweeps do). Times exclude start-up: the campaign's from its first goal to its last
+row, the pool's from ``map`` to its return. The same seeds must give the same best fitness.
 
-Run: ``python bench/campaign.py [--seeds 20] [--evaluations 10000] [--repeats 1]``.
+Run: ``python bench/campaign.py [--seeds 20] [--repeats 2] [--campaigns short long]``.
 """
 
 from __future__ import annotations
@@ -25,93 +27,127 @@ from through_ros import run_campaign
 from balancing_ros.models import get_model
 from balancing_ros.optimizers import minimize
 
+EVALUATIONS = 10_000
 CASES = (1, 2, 3)
+WEIGHTS = ((0.25, 0.25, 0.25, 0.25), (0.4, 0.3, 0.2, 0.1), (0.1, 0.2, 0.3, 0.4))
+STEP_DEG = 5.0
 
 
-def one_run(task: tuple[int, int, int]) -> float:
-    case, seed, budget = task
-    return float(
-        minimize(get_model("apr20", case=case), "tlbo", seed=seed, max_evaluations=budget).fun
-    )
+def tasks(campaign: str, seeds: int) -> list[tuple]:
+    if campaign == "short":
+        return [("apr20", case, None, seed) for case in CASES for seed in range(seeds)]
+    return [("puma560", 0, w, seed) for w in WEIGHTS for seed in range(seeds)]
 
 
-def in_process(tasks: list[tuple[int, int, int]], workers: int) -> tuple[list[float], float]:
+def document(campaign: str, seeds: int) -> dict:
+    """The campaign file: the runs of ``tasks`` in the same order."""
+    common = {"algorithms": ["tlbo"], "seeds": {"first": 0, "count": seeds},
+              "budget": {"max_evaluations": EVALUATIONS}}  # fmt: skip
+    if campaign == "short":
+        return {"sweeps": [{"models": {"apr20": {"cases": list(CASES)}}, **common}]}
+    long = {
+        "models": {"puma560": {"weights": [list(w) for w in WEIGHTS]}},
+        "algorithms": [{"name": "tlbo", "options": {"ideal": "table1"}}],
+        "parameters": {"puma560.step_deg": STEP_DEG},
+    }
+    return {"sweeps": [{**common, **long}]}
+
+
+def one_run(task: tuple) -> float:
+    model, case, weights, seed = task
+    if model == "apr20":
+        m, extra = get_model("apr20", case=case), {}
+    else:
+        m, extra = get_model("puma560", step_deg=STEP_DEG), {"weights": weights, "ideal": "table1"}
+    return float(minimize(m, "tlbo", seed=seed, max_evaluations=EVALUATIONS, **extra).fun)
+
+
+def in_process(todo: list[tuple], workers: int) -> tuple[list[float], float]:
     with multiprocessing.Pool(workers) as pool:
-        pool.map(one_run, tasks[:workers])  # warm the workers (imports, models)
+        pool.map(one_run, todo[:workers])  # warm the workers (imports, models)
         start = time.perf_counter()
-        values = pool.map(one_run, tasks, chunksize=1)
+        values = pool.map(one_run, todo, chunksize=1)
         return values, time.perf_counter() - start
+
+
+def measure(campaign: str, seeds: int, repeats: int, folder: Path) -> dict[str, tuple]:
+    """Per setting, of its fastest repeat: (seconds, runs with the in-process fitness, bags)."""
+    todo = tasks(campaign, seeds)
+    reference: list[float] = []
+    results: dict[str, tuple] = {}
+
+    def keep(key: str, measured: tuple) -> None:
+        if key not in results or measured[0] < results[key][0]:
+            results[key] = measured
+        print(f"{campaign} {key}: {measured[0]:.2f} s, bags complete {measured[2]}", flush=True)
+
+    for repeat in range(repeats):
+        for workers in (1, 2):
+            values, seconds = in_process(todo, workers)
+            reference = reference or values
+            same = sum(a == b for a, b in zip(values, reference, strict=True))
+            keep(f"in-process, {workers} worker{'s' * (workers > 1)}", (seconds, same, "-"))
+        for nodes in (1, 2):
+            out = folder / f"{campaign}-r{repeat}-n{nodes}"
+            rows, seconds = run_campaign(document(campaign, seeds), nodes, out)
+            fitness = [float(r["best_fitness"]) if r["status"] == "succeeded" else None
+                       for r in rows]  # fmt: skip
+            same = sum(a == b for a, b in zip(fitness, reference, strict=True))
+            bags = f"{sum(r['bag_check'] == 'complete' for r in rows)}/{len(rows)}"
+            keep(f"ROS, {nodes} optimiser node{'s' * (nodes > 1)}", (seconds, same, bags))
+    return results
+
+
+def table(campaign: str, results: dict[str, tuple], n: int) -> str:
+    lines = [
+        f"| {campaign} campaign | s for {n} runs | runs/s | same best fitness as in-process "
+        "| bags complete |",
+        "|---|---|---|---|---|",
+    ]
+    for key, (seconds, same, bags) in results.items():
+        lines.append(f"| {key} | {seconds:.2f} | {n / seconds:.2f} | {same}/{n} | {bags} |")
+    ros1, ros2 = results["ROS, 1 optimiser node"][0], results["ROS, 2 optimiser nodes"][0]
+    pool1, pool2 = results["in-process, 1 worker"][0], results["in-process, 2 workers"][0]
+    lines += [
+        "",
+        f"- two optimiser nodes against one: **{ros1 / ros2:.2f}x**; two pool workers against "
+        f"one: {pool1 / pool2:.2f}x (same machine, same minutes).",
+        f"- ROS against in-process: {ros1 / pool1:.2f}x the time on one node / one worker, "
+        f"{ros2 / pool2:.2f}x on two; {(ros1 - pool1) / n * 1000:.0f} ms more per run on one node.",
+    ]
+    return "\n".join(lines)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=20)
-    parser.add_argument("--evaluations", type=int, default=10_000)
+    parser.add_argument("--seeds", type=int, default=20, help="seeds per group (3 groups)")
+    parser.add_argument("--repeats", type=int, default=2, help="measure N times, keep the best")
     parser.add_argument(
-        "--repeats", type=int, default=1, help="measure each setting N times (best kept)"
+        "--campaigns", nargs="+", default=["short", "long"], choices=["short", "long"]
     )
     args = parser.parse_args()
-    tasks = [(case, seed, args.evaluations) for case in CASES for seed in range(args.seeds)]
-    document = {"sweeps": [{
-        "models": {"apr20": {"cases": list(CASES)}}, "algorithms": ["tlbo"],
-        "seeds": {"first": 0, "count": args.seeds}, "budget": {"max_evaluations": args.evaluations},
-    }]}  # fmt: skip
     load_before = os.getloadavg()
-    times: dict[str, float] = {}
-    identical: dict[str, int] = {}
-    bags: dict[str, str] = {}
-    reference: list[float] = []
+    sections = []
     with tempfile.TemporaryDirectory(prefix="campaign-bench-") as tmp:
-        for repeat in range(args.repeats):
-            for workers in (1, 2):
-                values, seconds = in_process(tasks, workers)
-                key = f"in-process, {workers} worker{'s' * (workers > 1)}"
-                times[key] = min(times.get(key, float("inf")), seconds)
-                reference = reference or values
-                identical[key] = sum(a == b for a, b in zip(values, reference, strict=True))
-                print(f"{key}: {seconds:.2f} s", flush=True)
-            for nodes in (1, 2):
-                rows, seconds = run_campaign(document, nodes, Path(tmp) / f"r{repeat}-n{nodes}")
-                key = f"ROS, {nodes} optimiser node{'s' * (nodes > 1)}"
-                times[key] = min(times.get(key, float("inf")), seconds)
-                by_task = {
-                    (int(r["case"]), int(r["seed"])): float(r["best_fitness"])
-                    for r in rows
-                    if r["status"] == "succeeded"
-                }
-                identical[key] = sum(
-                    by_task.get((c, s)) == v for (c, s, _), v in zip(tasks, reference, strict=True)
-                )
-                complete = sum(r["bag_check"] == "complete" for r in rows)
-                bags[key] = f"{complete}/{len(rows)}"
-                print(f"{key}: {seconds:.2f} s, bags complete {bags[key]}", flush=True)
-    load_after = os.getloadavg()
-    n = len(tasks)
-    lines = [f"| setting | s for {n} runs | runs/s | same best fitness as in-process | bags complete |",
-             "|---|---|---|---|---|"]  # fmt: skip
-    for key, seconds in times.items():
-        lines.append(
-            f"| {key} | {seconds:.2f} | {n / seconds:.2f} | {identical[key]}/{n} | {bags.get(key, '-')} |"
-        )
-    ros1, ros2 = times["ROS, 1 optimiser node"], times["ROS, 2 optimiser nodes"]
-    pool1, pool2 = times["in-process, 1 worker"], times["in-process, 2 workers"]
+        for campaign in args.campaigns:
+            results = measure(campaign, args.seeds, args.repeats, Path(tmp))
+            sections.append(table(campaign, results, 3 * args.seeds))
+    loads = [", ".join(f"{v:.1f}" for v in load) for load in (load_before, os.getloadavg())]
+    body = "\n\n".join(sections)
     text = f"""## Campaigns through ROS (`bench/campaign.py`)
 
-Written by `python bench/campaign.py --seeds {args.seeds} --evaluations {args.evaluations}
---repeats {args.repeats}`: {n} runs (APR 20, TLBO, cases 1-3 x seeds 0-{args.seeds - 1},
-{args.evaluations} evaluations) through `balancing-campaign --launch N` (every run recorded,
-its bag checked) and in a `multiprocessing.Pool`, times without start-up (best of
-{args.repeats}). Load average of the machine (1, 5, 15 min): {", ".join(f"{v:.1f}" for v in load_before)}
-before, {", ".join(f"{v:.1f}" for v in load_after)} after, on {os.cpu_count()} cores: the cores were
-shared with other work, so the speed-ups are what a loaded machine gives, not what 2 free
-cores give.
+Written by `python bench/campaign.py --seeds {args.seeds} --repeats {args.repeats} --campaigns
+{" ".join(args.campaigns)}`: campaigns of {3 * args.seeds} runs through `balancing-campaign
+--launch N` (every run recorded, its bag checked) and in a `multiprocessing.Pool`, best time of
+{args.repeats} without start-up. *short*: APR 20, TLBO, cases 1-3, 10,000 evaluations (a few
+hundredths of a second per run); *long*: PUMA-560 on a 5-degree grid, TLBO, 3 weight vectors,
+10,000 evaluations (about a second per run). Load average of the machine (1, 5, 15 min):
+{loads[0]} before, {loads[1]} after, on {os.cpu_count()} cores. The cores were shared with
+other work while this ran, so the speed-ups are what a loaded machine gave, not what 2 free
+cores give; the pool's own speed-up, measured in the same minutes, shows how much of the
+second core there was.
 
-{chr(10).join(lines)}
-
-- two optimiser nodes against one: **{ros1 / ros2:.2f}x** (target on 2 free cores: >= 1.8x);
-  two pool workers against one: {pool1 / pool2:.2f}x, on the same machine in the same minutes.
-- ROS against in-process: {ros1 / pool1:.2f}x the time on one node / one worker, {ros2 / pool2:.2f}x
-  on two.
+{body}
 """
     write_section("campaign", text)
     print(text)

@@ -21,8 +21,8 @@ parameters, ``ideal`` and ``objective`` as goal options), the NSGA-II front in t
 front does not travel in a RunResult); the same seeds give the same designs.
 
 Run: ``python bench/reproduce_table1.py [--seeds 5] [--workers 2] [--sweep] [--quick]
-[--variant koski1990] [--hybrid-population N] [--through-ros]``. Only a full run on the exact model writes
-the ``table1`` section of docs/results.md and the figure; every run prints the section.
+[--variant koski1990] [--hybrid-population N] [--through-ros]``. Only a full run on the exact
+model writes the ``table1`` section of docs/results.md and the figure; every run prints the section.
 """
 
 from __future__ import annotations
@@ -390,7 +390,7 @@ def run_through_ros(task_list: list[Task], nodes: int, folder: Path) -> list[Out
             np.array([float(v) for v in row["best_parameters"].split()]),
             int(row["evaluations"]),
             float(row["wall_time"]),
-        )  # fmt: skip
+        )
         for task, row in zip(task_list, rows, strict=True)
     ]
 
@@ -407,6 +407,7 @@ def tasks(seeds: list[int], budget: Budget, variant: str, sweep: bool) -> list[T
 def section(report: Report, args: argparse.Namespace, budget: Budget, elapsed: float) -> str:
     """The Markdown section: settings, summary, ideal vector, designs, front."""
     c, n, seeds = report.counts(), len(WEIGHTS), report.seeds
+    how = "optimiser nodes through balancing-campaign" if args.through_ros else "worker processes"
     flags = ["--quick"] if args.quick else [f"--seeds {len(seeds)}"]
     flags += ["--sweep"] * args.sweep + ["--through-ros"] * args.through_ros
     if args.variant != "exact":
@@ -428,7 +429,7 @@ def section(report: Report, args: argparse.Namespace, budget: Budget, elapsed: f
     return f"""## Table 1 of the second seed, redone (PUMA-560)
 
 Written by `python bench/reproduce_table1.py {" ".join(flags)}` ({elapsed:.0f} s, {args.workers}
-{"optimiser nodes through balancing-campaign" if args.through_ros else "worker processes"}). Model variant `{args.variant}`; every design evaluated on the 1-degree grid,
+{how}). Model variant `{args.variant}`; every design evaluated on the 1-degree grid,
 as Table 1. L_p is eq. (14) with Table 1's ideal vector f0 = ({f0}); for the four one-hot
 weight vectors (the ideal vector's rows) the column holds Table 1's measure f_i - f0_i in N m or
 N (negative: below Table 1's f0). Compromise weight vectors minimise eq. (13) as printed.

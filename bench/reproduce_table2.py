@@ -132,8 +132,9 @@ def plot(runs: list[Run], case: int, budget: int, path: Path) -> None:
 
 def campaign_document(tasks: list[tuple[int, str, int, int]]) -> dict:
     """The campaign file of a list of (case, method, seed, budget) runs (explicit rows)."""
-    return {"runs": [{"model": "apr20", "case": case, "algorithm": method, "seed": seed,
-                      "max_evaluations": budget} for case, method, seed, budget in tasks]}  # fmt: skip
+    rows = [{"model": "apr20", "case": case, "algorithm": method, "seed": seed,
+             "max_evaluations": budget} for case, method, seed, budget in tasks]  # fmt: skip
+    return {"runs": rows}
 
 
 def run_through_ros(
@@ -182,10 +183,11 @@ def main() -> None:
     runs.sort(key=lambda r: (r.case, METHODS.index(r.method), r.seed))
     hybrid = {c: np.median([r.fav for r in runs if r.case == c and r.method == "hybrid"])
               for c in (1, 2, 3)}  # fmt: skip
+    flag = " --through-ros" * args.through_ros
     text = f"""## Table 2 of the first seed, redone (APR 20, cases 1-3)
 
-Written by `python bench/reproduce_table2.py --seeds {args.seeds}{" --through-ros" * args.through_ros}`
-({elapsed:.0f} s, {how}). Model: APR 20 with exact statics, the 4 corner points and the
+Written by `python bench/reproduce_table2.py --seeds {args.seeds}{flag}` ({elapsed:.0f} s,
+{how}). Model: APR 20 with exact statics, the 4 corner points and the
 spring deflection limits as constraints. Every method through `minimize` with its default
 settings, {args.evaluations} evaluations, seeds 0-{args.seeds - 1}; fav in N of the best design
 (Deb's rules). *published (best)* is Table 2 of the first seed: the best value the authors

@@ -35,7 +35,8 @@ def test_a_sweep_is_the_product_of_its_lists_and_rows_follow() -> None:
             "seeds": {"first": 4, "count": 2},
             "budget": {"max_evaluations": 500},
         }],
-        "runs": [{"model": "apr20", "case": 2, "algorithm": "nm", "seed": 9, "max_evaluations": 300}],
+        "runs": [{"model": "apr20", "case": 2, "algorithm": "nm", "seed": 9,
+                  "max_evaluations": 300}],
     })  # fmt: skip
     assert len(runs) == 3 * 2 * 2 + 1
     assert [r.index for r in runs] == list(range(1, 14))
@@ -43,27 +44,40 @@ def test_a_sweep_is_the_product_of_its_lists_and_rows_follow() -> None:
         (r.config.model, r.config.effective_case, r.config.algorithm, r.config.seed) for r in runs
     }
     assert ("puma560", 0, "de", 5) in combos and ("apr20", 3, "tlbo", 4) in combos
-    assert runs[-1].config == RunConfig(model="apr20", case_id=2, algorithm="nm", seed=9, population_size=0, generations=0, max_evaluations=300)  # fmt: skip
+    assert runs[-1].config == RunConfig(
+        model="apr20", case_id=2, algorithm="nm", seed=9, population_size=0, generations=0,
+        max_evaluations=300,
+    )  # fmt: skip
     assert all(r.config.max_evaluations == 500 for r in runs[:-1])
     assert len({r.key() for r in runs}) == len(runs)
+
+
+def row(**fields: object) -> dict:
+    return {"model": "apr20", "algorithm": "tlbo", "seed": 1, "generations": 3, **fields}
+
+
+def sweep(**fields: object) -> dict:
+    return {"models": {"apr20": {"cases": [1]}}, "algorithms": ["tlbo"], "seeds": [1], **fields}
 
 
 @pytest.mark.parametrize(
     ("document", "reason"),
     [
         ({"runs": []}, "lists no runs"),
-        ({"sweeps": [{"models": {"ur5": {}}, "algorithms": ["tlbo"], "seeds": [1]}]}, "unknown model 'ur5'"),
-        ({"runs": [{"model": "apr20", "algorithm": "tlbo", "seed": -1, "generations": 3}]}, "seeds must be integers >= 0"),
-        ({"runs": [{"model": "apr20", "algorithm": "magic", "seed": 1, "generations": 3}]}, "unknown method 'magic'"),
-        ({"runs": [{"model": "apr20", "algorithm": "tlbo", "seed": 1}]}, "needs a budget"),
-        ({"runs": [{"model": "apr20", "algorithm": "tlbo", "seed": 1, "generations": 3}] * 2}, "repeats run r0001"),
-        ({"runs": [{"model": "apr20", "algorithm": "tlbo", "seed": 1, "generations": 3, "options": {"bogus": 1}}]}, "unknown option(s) bogus"),
-        ({"sweeps": [{"models": {"apr20": {"cases": [1]}}, "algorithms": ["tlbo"], "seeds": [1], "budget": {"generations": "many"}}]}, "sweeps[0]"),
+        ({"sweeps": [sweep(models={"ur5": {}})]}, "unknown model 'ur5'"),
+        ({"runs": [row(seed=-1)]}, "seeds must be integers >= 0"),
+        ({"runs": [row(algorithm="magic")]}, "unknown method 'magic'"),
+        ({"runs": [row(generations=0)]}, "needs a budget"),
+        ({"runs": [row(), row()]}, "repeats run r0001"),
+        ({"runs": [row(options={"bogus": 1})]}, "unknown option(s) bogus"),
+        ({"runs": [row(options={"objective": 1})]}, "objective must be 0..0"),
+        ({"sweeps": [sweep(budget={"generations": "many"})]}, "sweeps[0]"),
+        ({"sweeps": [sweep(seeds={"count": 2, "step": 3})]}, "give a list of seeds"),
         ({"campaign": 1}, "'sweeps' and/or 'runs'"),
     ],
-)  # fmt: skip
+)
 def test_a_bad_spec_is_refused_with_the_reason(document: object, reason: str) -> None:
-    with pytest.raises(SpecError, match=None) as caught:
+    with pytest.raises(SpecError) as caught:
         expand(document)
     assert reason in str(caught.value)
 

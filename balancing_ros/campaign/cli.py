@@ -54,12 +54,14 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="folder of campaign.csv, summary.md (and, with --launch, bags/, logs/)",
     )
     parser.add_argument(
-        "--resume", action="store_true", help="keep campaign.csv's rows and run only the others"
+        "--resume",
+        action="store_true",
+        help="keep campaign.csv's rows and run only the others",
     )
     parser.add_argument(
         "--bags",
         type=Path,
-        help="the recorder's output_dir, to check each run's bag (default with --launch: OUTPUT/bags)",
+        help="the recorder's output_dir, to check each run's bag (with --launch: OUTPUT/bags)",
     )
     parser.add_argument(
         "--params-file",
@@ -68,7 +70,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="with --launch: the nodes' parameters",
     )
     parser.add_argument(
-        "--wait", type=float, default=60.0, help="seconds to wait for the optimiser nodes"
+        "--wait",
+        type=float,
+        default=60.0,
+        help="seconds to wait for the optimiser nodes",
     )
     parser.add_argument(
         "--silence-timeout",
@@ -97,7 +102,8 @@ class Progress:
         left = self.total - self.done
         remaining = f"{elapsed / new * left:.0f} s" if new else "?"
         failed = f", {self.failed} failed" if self.failed else ""
-        return f"{self.done}/{self.total} runs done{failed}, {elapsed:.0f} s elapsed, ~{remaining} remaining"
+        done = f"{self.done}/{self.total} runs done{failed}"
+        return f"{done}, {elapsed:.0f} s elapsed, ~{remaining} remaining"
 
     def finished(self, text: str, ok: bool) -> None:
         self.done += 1
@@ -231,7 +237,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     todo = [run for run in runs if run.key() not in done_keys]
     if args.resume:
         print(
-            f"resuming {table.path}: {len(runs) - len(todo)} of {len(runs)} runs done", flush=True
+            f"resuming {table.path}: {len(runs) - len(todo)} of {len(runs)} runs done",
+            flush=True,
         )
 
     stop = threading.Event()
@@ -250,7 +257,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         reservation = reserve_domain()
         os.environ.update(
-            ROS_DOMAIN_ID=str(reservation.domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"
+            ROS_DOMAIN_ID=str(reservation.domain),
+            ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
         )
         bags = bags or output / "bags"
         names = System(args.params_file, optimizers=args.launch).optimizer_node_names()
@@ -303,11 +311,15 @@ def run_campaign(args, runs, todo, table, bags, system, stop, received) -> int:
                 args.optimizers if not system else system.optimizer_node_names(),
                 args.wait,
                 launch_failure=(lambda: launch_failure(system)) if system else None,
+                stop=stop,
             )
         except TimeoutError as exc:
             print(f"error: {exc}", file=sys.stderr)
-            return 2
-        print(f"{len(todo)} runs on {len(names)} optimiser nodes: {', '.join(names)}", flush=True)
+            return EXIT_INTERRUPTED if received else 2
+        print(
+            f"{len(todo)} runs on {len(names)} optimiser nodes: {', '.join(names)}",
+            flush=True,
+        )
         start = time.monotonic()
         left = dispatcher.run(
             todo,
@@ -321,16 +333,21 @@ def run_campaign(args, runs, todo, table, bags, system, stop, received) -> int:
         recording.finish(timeout=BAG_TIMEOUT)
         progress.close()
         done = len(todo) - len(left)
-        print(f"{done} runs in {time.monotonic() - start:.2f} s on {len(names)} nodes", flush=True)
+        print(
+            f"{done} runs in {time.monotonic() - start:.2f} s on {len(names)} nodes",
+            flush=True,
+        )
     finally:
         dispatcher.close()
     rows = table.read()
-    (table.path.parent / "summary.md").write_text(summary(rows, f"Campaign {args.spec.name}"))
-    print(
-        f"{len(rows)} of {len(runs)} runs in {table.path}; summary in {table.path.parent / 'summary.md'}"
-    )
+    summary_path = table.path.parent / "summary.md"
+    summary_path.write_text(summary(rows, f"Campaign {args.spec.name}"))
+    print(f"{len(rows)} of {len(runs)} runs in {table.path}; summary in {summary_path}")
     if received:
-        print(f"interrupted: {len(left)} runs left, continue with --resume", file=sys.stderr)
+        print(
+            f"interrupted: {len(left)} runs left, continue with --resume",
+            file=sys.stderr,
+        )
         return EXIT_INTERRUPTED
     bad = [r for r in rows if r["status"] != "succeeded" or r["bag_check"] != BAG_COMPLETE]
     return 1 if bad else 0

@@ -142,6 +142,7 @@ class Dispatcher:
         names: list[str] | None,
         timeout: float,
         launch_failure: Callable[[], str] | None = None,
+        stop: threading.Event | None = None,
     ) -> list[str]:
         """Wait for the named nodes (or any, then all that appear within a second); return them.
 
@@ -162,8 +163,10 @@ class Dispatcher:
                 if time.monotonic() >= settle and self._add_all(found, deadline):
                     return found
             failure = launch_failure() if launch_failure else ""
+            if stop is not None and stop.is_set():
+                failure = "interrupted"
             if failure:
-                raise TimeoutError(f"the optimiser nodes did not start: {failure}")
+                raise TimeoutError(f"no optimiser nodes: {failure}")
             if time.monotonic() > deadline:
                 missing = sorted(set(wanted or []) - set(found)) if wanted else []
                 what = ", ".join(missing) if missing else "any node serving ~/optimize"
@@ -208,7 +211,7 @@ class Dispatcher:
         return parameter_value_to_python(reply.values[0])
 
     def _apply_parameters(self, worker: Worker, wanted: Mapping[str, object]) -> str:
-        """Set the run's node parameters (and restore those an earlier run changed); '' or why not."""
+        """Set the run's node parameters, restore those an earlier run changed; '' or why not."""
         for name in wanted:
             if name not in worker.initial:
                 worker.initial[name] = self._get(worker, name)
@@ -277,7 +280,10 @@ class Dispatcher:
                 if worker.attempt is None and queue and now >= worker.available_at:
                     run, number = queue.popleft()
                     failure = self._send(worker, run, number, now)
-                    if failure:
+                    if failure and worker.gone:  # the goal was not sent: another node takes it
+                        self.note(f"{worker.name} {worker.gone}")
+                        queue.appendleft((run, number))
+                    elif failure:
                         on_finished(Finished(run, STATUS_FAILED, failure, worker.name, number))
                     elif on_sent is not None:
                         on_sent(run, worker.name)

@@ -91,9 +91,8 @@ def _seeds(value: object, where: str) -> list[int]:
         unknown = set(value) - {"first", "count"}
         if unknown or "count" not in value:
             raise SpecError(f"{where}: give a list of seeds or {{first: N, count: M}}")
-        seeds = list(
-            range(int(value.get("first", 0)), int(value.get("first", 0)) + int(value["count"]))
-        )
+        first = int(value.get("first", 0))
+        seeds = list(range(first, first + int(value["count"])))
     else:
         seeds = _list(value, where)
     for seed in seeds:
@@ -183,9 +182,8 @@ def _row(row: object, where: str) -> tuple[RunConfig, dict]:
     allowed = {"model", "case", "algorithm", "options", "seed", "weights", "criterion",
                "parameters", *BUDGET_KEYS}  # fmt: skip
     if not isinstance(row, Mapping) or set(row) - allowed or not {"model", "algorithm"} <= set(row):
-        raise SpecError(
-            f"{where}: a run takes model, algorithm, seed and {', '.join(sorted(allowed - {'model', 'algorithm', 'seed'}))}"
-        )
+        others = ", ".join(sorted(allowed - {"model", "algorithm", "seed"}))
+        raise SpecError(f"{where}: a run takes model, algorithm, seed and {others}")
     model = str(row["model"])
     ((algorithm, options),) = _algorithms(
         [{"name": row["algorithm"], "options": row.get("options") or {}}], where

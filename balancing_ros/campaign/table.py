@@ -77,13 +77,14 @@ class CampaignTable:
         return {run_key(row) for row in self.read()}
 
     def start(self, resume: bool) -> None:
-        """A new table (header only), or, with resume, keep the rows there are."""
-        if resume and self.path.exists() and self.path.stat().st_size > 0:
-            self.read()
-            return
+        """A new table (header only), or, with resume, keep the rows of the runs that ran (a row
+        without a run id, e.g. "no optimiser node left", is dropped and its run done again)."""
+        kept = [row for row in self.read() if row["run_id"]] if resume else []
         self.path.parent.mkdir(parents=True, exist_ok=True)
         with self.path.open("w", newline="") as stream:
-            csv.DictWriter(stream, COLUMNS).writeheader()
+            writer = csv.DictWriter(stream, COLUMNS)
+            writer.writeheader()
+            writer.writerows(kept)
 
     def append(self, row: Mapping[str, object]) -> None:
         with self.path.open("a", newline="") as stream:
@@ -116,8 +117,8 @@ def summary(rows: Iterable[Mapping[str, str]], title: str = "Campaign summary") 
         "best fitness of the runs that succeeded (APR 20: fav in N; PUMA-560: the criterion); "
         "std with ddof 1; bags: complete / recorded.",
         "",
-        "| model | case | algorithm | options | weights | budget | runs | succeeded | best | median "
-        "| mean | worst | std | evaluations | s/run | bags |",
+        "| model | case | algorithm | options | weights | budget | runs | succeeded | best "
+        "| median | mean | worst | std | evaluations | s/run | bags |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for values, members in groups.items():
@@ -129,7 +130,13 @@ def summary(rows: Iterable[Mapping[str, str]], title: str = "Campaign summary") 
             std = fitness.std(ddof=1) if len(fitness) > 1 else 0.0
             stats = [
                 f"{v:.6g}"
-                for v in (fitness.min(), np.median(fitness), fitness.mean(), fitness.max(), std)
+                for v in (
+                    fitness.min(),
+                    np.median(fitness),
+                    fitness.mean(),
+                    fitness.max(),
+                    std,
+                )
             ]
         evaluations = [int(_number(r["evaluations"])) for r in ok]
         used = "-" if not evaluations else (
