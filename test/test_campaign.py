@@ -12,7 +12,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from conftest import entry_point
+from conftest import entry_point, log_of
 
 from balancing_ros.campaign.bag_check import BAG_COMPLETE, missing_from_run
 from balancing_ros.campaign.spec import SpecError, expand
@@ -301,6 +301,28 @@ def test_an_interrupted_campaign_resumes_without_redoing_finished_runs(
     assert sorted(r["run"] for r in after) == [f"r{i:04d}" for i in range(1, 9)]
     assert len({r["run_id"] for r in after}) == 8
     assert all(r["status"] == "succeeded" and r["bag_check"] == BAG_COMPLETE for r in after)
+    done = campaigns(str(spec), "--launch", "2", "--output-dir", str(out), "--resume")
+    assert done.finish() == 0, done.output
+    assert "8 of 8 runs done" in done.output and "ROS_DOMAIN_ID" not in done.output
+    assert read_rows(out) == after
+
+
+def test_a_run_that_fails_is_a_row_with_its_reason(campaigns, tmp_path: Path) -> None:
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(
+        "runs:\n"
+        "  - {model: apr20, case: 1, algorithm: tlbo, seed: 1, generations: 5,\n"
+        "     parameters: {apr20.constraints: springs}}\n"
+        "  - {model: apr20, case: 2, algorithm: tlbo, seed: 1, generations: 5}\n"
+    )
+    out = tmp_path / "failing"
+    campaign = campaigns(str(spec), "--launch", "1", "--output-dir", str(out))
+    assert campaign.finish() == 1, campaign.output
+    bad, good = sorted(read_rows(out), key=lambda r: r["run"])
+    assert bad["status"] == "failed" and "refused the run's parameters" in bad["message"]
+    assert "constraints" in bad["message"] and bad["run_id"] == ""
+    assert good["status"] == "succeeded" and good["bag_check"] == BAG_COMPLETE
+    assert "| r0001 | failed |" in (out / "summary.md").read_text()
 
 
 def bench_module(name: str):
@@ -344,3 +366,34 @@ def test_table1_through_ros_gives_the_in_process_designs(tmp_path: Path) -> None
         assert outcome.task == task
         assert outcome.nfev == local.nfev
         np.testing.assert_array_equal(outcome.x, local.x)
+
+
+def test_a_campaign_finds_nodes_started_elsewhere(processes, ros_env, tmp_path: Path) -> None:
+    """The multi-machine set-up on one machine: nodes started by hand under their own names,
+    one recorder for both, the campaign finding them on the shared domain."""
+    bags = tmp_path / "bags"
+    names = ["lab_a_opt", "lab_b_opt"]
+    topics = ",".join(f"/{n}/{t}" for n in names for t in ("generation", "result"))
+    processes.start("balancing-recorder", "--ros-args", "-p", f"output_dir:={bags}",
+                    "-p", "create_output_dir:=true", "-p", f"topics:=[{topics}]")  # fmt: skip
+    nodes = [
+        processes.start("balancing-optimizer-node", "--ros-args", "-r", f"__node:={name}",
+                        "-p", "min_subscribers:=1")
+        for name in names
+    ]  # fmt: skip
+    deadline = time.monotonic() + 60.0
+    while not all("ready" in log_of(p) for p in nodes) and time.monotonic() < deadline:
+        assert all(p.poll() is None for p in nodes), [log_of(p) for p in nodes]
+        time.sleep(0.1)
+    spec = write_spec(tmp_path / "spec.yaml", runs=4, generations=20)
+    out = tmp_path / "found"
+    proc = subprocess.run(
+        [entry_point("balancing-campaign"), str(spec), "--bags", str(bags), "--output-dir",
+         str(out), "--wait", "60"],
+        env=ros_env, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "on 2 optimiser nodes: /lab_a_opt, /lab_b_opt" in proc.stdout
+    rows = read_rows(out)
+    assert len(rows) == 4 and all(r["bag_check"] == BAG_COMPLETE for r in rows)
+    assert all(Path(r["bag"]).parent == bags for r in rows)

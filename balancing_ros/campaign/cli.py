@@ -24,7 +24,7 @@ from pathlib import Path
 import yaml
 
 from balancing_ros.campaign.bag_check import BAG_COMPLETE, check_bag
-from balancing_ros.campaign.spec import SpecError, load
+from balancing_ros.campaign.spec import CampaignRun, SpecError, load
 from balancing_ros.campaign.table import CampaignTable, Finished, row_of, summary
 from balancing_ros.launch import System, default_params_file
 
@@ -215,6 +215,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.launch is not None and args.launch < 1:
         print("error: --launch needs at least 1 optimiser node", file=sys.stderr)
         return 2
+    if args.launch is not None and not args.params_file.is_file():
+        print(f"error: params file {args.params_file} does not exist", file=sys.stderr)
+        return 2
     try:
         runs = load(args.spec)
     except SpecError as exc:
@@ -240,6 +243,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"resuming {table.path}: {len(runs) - len(todo)} of {len(runs)} runs done",
             flush=True,
         )
+    if not todo:
+        return finish(table, args.spec, len(runs), [], [])
 
     stop = threading.Event()
     received: list[int] = []
@@ -292,7 +297,17 @@ def launch_failure(system: System) -> str:
     return ", ".join(f"{name} exited with {code}" for name, code in failed) + logs
 
 
-def run_campaign(args, runs, todo, table, bags, system, stop, received) -> int:
+def run_campaign(
+    args: argparse.Namespace,
+    runs: list[CampaignRun],
+    todo: list[CampaignRun],
+    table: CampaignTable,
+    bags: Path | None,
+    system: System | None,
+    stop: threading.Event,
+    received: list[int],
+) -> int:
+    """Connect to the optimiser nodes, run ``todo``, write the summary; the exit status."""
     from balancing_ros.campaign.dispatch import Dispatcher
 
     def exit_code(name: str) -> int | None:
@@ -339,15 +354,20 @@ def run_campaign(args, runs, todo, table, bags, system, stop, received) -> int:
         )
     finally:
         dispatcher.close()
+    return finish(table, args.spec, len(runs), left, received)
+
+
+def finish(
+    table: CampaignTable, spec: Path, total: int, left: list[CampaignRun], received: list[int]
+) -> int:
+    """Write summary.md; the exit status (0 all runs succeeded with complete bags, 1 not,
+    130 interrupted)."""
     rows = table.read()
     summary_path = table.path.parent / "summary.md"
-    summary_path.write_text(summary(rows, f"Campaign {args.spec.name}"))
-    print(f"{len(rows)} of {len(runs)} runs in {table.path}; summary in {summary_path}")
+    summary_path.write_text(summary(rows, f"Campaign {spec.name}"))
+    print(f"{len(rows)} of {total} runs in {table.path}; summary in {summary_path}")
     if received:
-        print(
-            f"interrupted: {len(left)} runs left, continue with --resume",
-            file=sys.stderr,
-        )
+        print(f"interrupted: {len(left)} runs left, continue with --resume", file=sys.stderr)
         return EXIT_INTERRUPTED
     bad = [r for r in rows if r["status"] != "succeeded" or r["bag_check"] != BAG_COMPLETE]
     return 1 if bad else 0

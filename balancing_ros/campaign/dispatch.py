@@ -35,6 +35,8 @@ STATUS_FAILED = "failed"
 #: How long a node may be missing from the graph before it counts as gone (s).
 GRAPH_GRACE = 3.0
 MAX_REJECTIONS = 5
+#: Without names: after the first node is found, how long to wait for others to appear (s).
+DISCOVERY_SETTLE = 2.0
 
 
 def goal_of(run: CampaignRun) -> Optimize.Goal:
@@ -144,7 +146,7 @@ class Dispatcher:
         launch_failure: Callable[[], str] | None = None,
         stop: threading.Event | None = None,
     ) -> list[str]:
-        """Wait for the named nodes (or any, then all that appear within a second); return them.
+        """Wait for the named nodes (or any, then all that appear within DISCOVERY_SETTLE); return them.
 
         Raises TimeoutError naming the nodes that did not appear, or saying why the launched
         nodes cannot come (``launch_failure()``, '' while they may).
@@ -159,7 +161,7 @@ class Dispatcher:
                 if len(ready) == len(wanted) and self._add_all(wanted, deadline):
                     return wanted
             elif found:
-                settle = settle or time.monotonic() + 1.0
+                settle = settle or time.monotonic() + DISCOVERY_SETTLE
                 if time.monotonic() >= settle and self._add_all(found, deadline):
                     return found
             failure = launch_failure() if launch_failure else ""
