@@ -146,7 +146,7 @@ class Dispatcher:
         launch_failure: Callable[[], str] | None = None,
         stop: threading.Event | None = None,
     ) -> list[str]:
-        """Wait for the named nodes (or any, then all that appear within DISCOVERY_SETTLE); return them.
+        """Wait for the named nodes (or any, then all found within DISCOVERY_SETTLE); return them.
 
         Raises TimeoutError naming the nodes that did not appear, or saying why the launched
         nodes cannot come (``launch_failure()``, '' while they may).
