@@ -320,7 +320,7 @@ def test_a_run_that_fails_is_a_row_with_its_reason(campaigns, tmp_path: Path) ->
     assert campaign.finish() == 1, campaign.output
     bad, good = sorted(read_rows(out), key=lambda r: r["run"])
     assert bad["status"] == "failed" and "refused the run's parameters" in bad["message"]
-    assert "constraints" in bad["message"] and bad["run_id"] == ""
+    assert "springs" in bad["message"] and bad["run_id"] == ""
     assert good["status"] == "succeeded" and good["bag_check"] == BAG_COMPLETE
     assert "| r0001 | failed |" in (out / "summary.md").read_text()
 
