@@ -282,28 +282,28 @@ def test_a_killed_optimisers_run_is_re_sent_and_gives_the_same_result(
 def test_an_interrupted_campaign_resumes_without_redoing_finished_runs(
     campaigns, tmp_path: Path
 ) -> None:
-    spec = write_spec(tmp_path / "spec.yaml", runs=8, generations=100)
+    spec = write_spec(tmp_path / "spec.yaml", runs=12, generations=400)
     out = tmp_path / "resumed"
     first = campaigns(str(spec), "--launch", "2", "--output-dir", str(out))
     first.wait_for_line(lambda line: line.startswith("r") and ": succeeded" in line)
     first.proc.send_signal(signal.SIGINT)
     assert first.finish() == 130, first.output
     before = read_rows(out)
-    assert 1 <= len(before) < 8
+    assert 1 <= len(before) < 12
     again = campaigns(str(spec), "--launch", "2", "--output-dir", str(out))
     assert again.finish() == 2  # refused: the table exists and --resume is missing
     assert "give --resume" in again.output
     resumed = campaigns(str(spec), "--launch", "2", "--output-dir", str(out), "--resume")
     assert resumed.finish() == 0, resumed.output
-    assert f"{len(before)} of 8 runs done" in resumed.output
+    assert f"{len(before)} of 12 runs done" in resumed.output
     after = read_rows(out)
     assert after[: len(before)] == before
-    assert sorted(r["run"] for r in after) == [f"r{i:04d}" for i in range(1, 9)]
-    assert len({r["run_id"] for r in after}) == 8
+    assert sorted(r["run"] for r in after) == [f"r{i:04d}" for i in range(1, 13)]
+    assert len({r["run_id"] for r in after}) == 12
     assert all(r["status"] == "succeeded" and r["bag_check"] == BAG_COMPLETE for r in after)
     done = campaigns(str(spec), "--launch", "2", "--output-dir", str(out), "--resume")
     assert done.finish() == 0, done.output
-    assert "8 of 8 runs done" in done.output and "ROS_DOMAIN_ID" not in done.output
+    assert "12 of 12 runs done" in done.output and "ROS_DOMAIN_ID" not in done.output
     assert read_rows(out) == after
 
 
