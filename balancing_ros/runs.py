@@ -33,6 +33,11 @@ STATUS_FAILED = "failed"
 MAX_SEED = 2**63 - 1
 PUMA560_OBJECTIVES = 4
 OBJECTIVE_OPTION = "objective"
+#: Settings of a run (and arguments of minimize) that options must not repeat.
+RESERVED_OPTIONS = frozenset(
+    {"seed", "callback", "model", "method", "case_id", "algorithm", "population_size",
+     "generations", "max_evaluations", "weights", "criterion"}
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -127,6 +132,9 @@ def check_config(config: RunConfig, settings: ModelSettings) -> BalancingModel:
         choices = ", ".join(CRITERIA)
         raise ValueError(f"criterion must be one of {choices}, got {config.criterion!r}")
     model = build_model(settings, config.model, config.effective_case)
+    reserved = sorted(set(config.options) & RESERVED_OPTIONS)
+    if reserved:
+        raise ValueError(f"{', '.join(reserved)} cannot be given as options (they are settings)")
     validate_options(model, config.algorithm, **config.minimize_kwargs(model))
     if OBJECTIVE_OPTION in config.options:
         index = config.options[OBJECTIVE_OPTION]

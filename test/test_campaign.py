@@ -71,6 +71,7 @@ def sweep(**fields: object) -> dict:
         ({"runs": [row(), row()]}, "repeats run r0001"),
         ({"runs": [row(options={"bogus": 1})]}, "unknown option(s) bogus"),
         ({"runs": [row(options={"objective": 1})]}, "objective must be 0..0"),
+        ({"runs": [row(options={"seed": 3})]}, "seed cannot be given as options"),
         ({"sweeps": [sweep(budget={"generations": "many"})]}, "sweeps[0]"),
         ({"sweeps": [sweep(seeds={"count": 2, "step": 3})]}, "give a list of seeds"),
         ({"campaign": 1}, "'sweeps' and/or 'runs'"),
@@ -397,3 +398,41 @@ def test_a_campaign_finds_nodes_started_elsewhere(processes, ros_env, tmp_path: 
     rows = read_rows(out)
     assert len(rows) == 4 and all(r["bag_check"] == BAG_COMPLETE for r in rows)
     assert all(Path(r["bag"]).parent == bags for r in rows)
+
+
+def test_goal_options_and_criterion_reach_the_run_and_bad_ones_are_refused(
+    processes, make_node
+) -> None:
+    from balancing_interfaces.action import Optimize
+    from conftest import spin_until
+    from rclpy.action import ActionClient
+
+    from balancing_ros.models import get_model
+    from balancing_ros.optimizers import minimize
+
+    server = processes.start("balancing-optimizer-node")
+    node = make_node("goal_options_client")
+    client = ActionClient(node, Optimize, "/balancing_optimizer/optimize")
+    assert spin_until(node, client.server_is_ready, 20.0), "no action server"
+
+    def send(**fields: object):
+        goal = Optimize.Goal(
+            model="puma560", algorithm="tlbo", population_size=10, generations=4, seed=5,
+            weights=[0.4, 0.3, 0.2, 0.1], **fields,
+        )  # fmt: skip
+        future = client.send_goal_async(goal)
+        assert spin_until(node, future.done, 30.0)
+        return future.result()
+
+    for bad in ('{"seed": 3}', "not json", "[1, 2]", '{"bogus": 1}'):
+        assert not send(options=bad).accepted, bad
+    handle = send(criterion="minmax", options='{"ideal": "table1"}')
+    assert handle.accepted
+    done = handle.get_result_async()
+    assert spin_until(node, done.done, 60.0)
+    result = done.result().result.result
+    local = minimize(get_model("puma560"), "tlbo", seed=5, population_size=10, generations=4,
+                     weights=[0.4, 0.3, 0.2, 0.1], criterion="minmax", ideal="table1")  # fmt: skip
+    assert result.status == "succeeded" and result.best_fitness == float(local.fun)
+    assert server.poll() is None
+    client.destroy()
