@@ -19,7 +19,13 @@ import numpy as np
 from balancing_ros.interruptible import InterruptibleModel, RunInterrupted
 from balancing_ros.model_service import ModelSettings, build_model, canonical_case
 from balancing_ros.models import BalancingModel, ModelInputError
-from balancing_ros.optimizers import GenerationInfo, OptimizeResult, minimize, validate_options
+from balancing_ros.optimizers import (
+    GenerationInfo,
+    OptimizeResult,
+    minimize,
+    minimize_objective,
+    validate_options,
+)
 from balancing_ros.optimizers.memory import check_memory
 from balancing_ros.optimizers.minmax import CRITERIA, check_weights
 
@@ -29,6 +35,12 @@ STATUS_FAILED = "failed"
 
 MAX_SEED = 2**63 - 1
 PUMA560_OBJECTIVES = 4
+OBJECTIVE_OPTION = "objective"
+#: Settings of a run (and arguments of minimize) that options must not repeat.
+RESERVED_OPTIONS = frozenset(
+    {"seed", "callback", "model", "method", "case_id", "algorithm", "population_size",
+     "generations", "max_evaluations", "weights", "criterion", "wall_time_limit"}
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -40,6 +52,8 @@ class RunConfig:
     a fresh seed (the outcome reports it); weights and criterion apply to PUMA-560's min-max
     fitness only; wall_time_limit in seconds, 0 for none (the run ends with the best design so
     far).
+    options: further ``minimize`` options; ``objective`` (an index) minimises that objective
+    alone with ``minimize_objective`` instead (the ideal vector's rows of Table 1).
     """
 
     model: str = "apr20"
@@ -63,14 +77,14 @@ class RunConfig:
             return self.case_id
 
     def minimize_kwargs(self, model: BalancingModel) -> dict[str, object]:
-        """Keyword arguments of ``minimize`` (all but model, method and seed)."""
+        """Keyword arguments of ``minimize`` (all but model, method and seed; no objective)."""
         kwargs: dict[str, object] = {
             "generations": self.generations or None,
             "max_evaluations": self.max_evaluations or None,
             "population_size": self.population_size or None,
-            **self.options,
+            **{k: v for k, v in self.options.items() if k != OBJECTIVE_OPTION},
         }
-        if model.n_objectives > 1:
+        if model.n_objectives > 1 and OBJECTIVE_OPTION not in self.options:
             kwargs["weights"] = np.asarray(self.weights, dtype=np.float64)
             kwargs["criterion"] = self.criterion
         return kwargs
@@ -130,10 +144,19 @@ def check_config(config: RunConfig, settings: ModelSettings) -> BalancingModel:
         choices = ", ".join(CRITERIA)
         raise ValueError(f"criterion must be one of {choices}, got {config.criterion!r}")
     model = build_model(settings, config.model, config.case_id)
+    reserved = sorted(set(config.options) & RESERVED_OPTIONS)
+    if reserved:
+        raise ValueError(f"{', '.join(reserved)} cannot be given as options (they are settings)")
     run = validate_options(model, config.algorithm, **config.minimize_kwargs(model))
     check_memory(
         config.algorithm, run.population_size, model.n_variables, model.n_objectives, model.n_points
     )
+    if OBJECTIVE_OPTION in config.options:
+        index = config.options[OBJECTIVE_OPTION]
+        if isinstance(index, bool) or not isinstance(index, int):
+            raise ValueError(f"option objective must be an objective index, got {index!r}")
+        if not 0 <= index < model.n_objectives:
+            raise ValueError(f"option objective must be 0..{model.n_objectives - 1}, got {index}")
     return model
 
 
@@ -189,7 +212,12 @@ def execute_run(
         objective_names=tuple(model.objective_names),
     )
     try:
-        result = minimize(
+        objective = config.options.get(OBJECTIVE_OPTION)
+        if objective is None:
+            run = minimize
+        else:
+            run = lambda m, method, **kw: minimize_objective(m, objective, method, **kw)  # noqa: E731
+        result = run(
             guarded, config.algorithm, seed=seed, callback=callback, **config.minimize_kwargs(model)
         )
     except RunInterrupted as stop:
