@@ -404,7 +404,7 @@ def test_goal_options_and_criterion_reach_the_run_and_bad_ones_are_refused(
     processes, make_node
 ) -> None:
     from balancing_interfaces.action import Optimize
-    from conftest import spin_until
+    from conftest import EVENT_TIMEOUT, spin_until
     from rclpy.action import ActionClient
 
     from balancing_ros.models import get_model
@@ -413,7 +413,7 @@ def test_goal_options_and_criterion_reach_the_run_and_bad_ones_are_refused(
     server = processes.start("balancing-optimizer-node")
     node = make_node("goal_options_client")
     client = ActionClient(node, Optimize, "/balancing_optimizer/optimize")
-    assert spin_until(node, client.server_is_ready, 20.0), "no action server"
+    assert spin_until(node, client.server_is_ready, EVENT_TIMEOUT), "no action server"
 
     def send(**fields: object):
         goal = Optimize.Goal(
@@ -421,11 +421,21 @@ def test_goal_options_and_criterion_reach_the_run_and_bad_ones_are_refused(
             weights=[0.4, 0.3, 0.2, 0.1], **fields,
         )  # fmt: skip
         future = client.send_goal_async(goal)
-        assert spin_until(node, future.done, 30.0)
+        assert spin_until(node, future.done, EVENT_TIMEOUT)
         return future.result()
 
-    for bad in ('{"seed": 3}', "not json", "[1, 2]", '{"bogus": 1}'):
-        assert not send(options=bad).accepted, bad
+    for bad, reason in (
+        ('{"seed": 3}', "seed cannot be given as options"),
+        ("not json", "Expecting value"),
+        ("[1, 2]", "must be a JSON object"),
+        ('{"bogus": 1}', "bogus"),
+    ):
+        refused = send(options=bad)  # accepted, then aborted with the reason (issue 12.3)
+        done = refused.get_result_async()
+        assert spin_until(node, done.done, EVENT_TIMEOUT)
+        result = done.result().result.result
+        assert result.status == "failed" and result.run_id == "", bad
+        assert reason in result.message, (bad, result.message)
     handle = send(criterion="minmax", options='{"ideal": "table1"}')
     assert handle.accepted
     done = handle.get_result_async()
