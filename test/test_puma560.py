@@ -64,6 +64,19 @@ def brute_force_objectives(model: PUMA560Model, x: np.ndarray) -> np.ndarray:
     return np.abs(load_magnitudes(loads)).max(axis=1)
 
 
+def chunked_brute_force(model: PUMA560Model, x: np.ndarray, chunk: int = 40_000) -> np.ndarray:
+    """``brute_force_objectives`` over the grid's points in chunks (for the 1-degree grid)."""
+    pts, best = model.points, np.zeros((len(x), 4))
+    for start in range(0, len(pts), chunk):
+        p = pts[start : start + chunk]
+        loads = joint_loads(
+            x, np.radians(p[:, 0]), np.radians(p[:, 1]), p[:, 2:4], p[:, 4:6], model.params,
+            model.variant,
+        )  # fmt: skip
+        np.maximum(best, np.abs(load_magnitudes(loads)).max(axis=1), out=best)
+    return best
+
+
 def table_rows(predicate) -> tuple[Table1Row, ...]:
     return tuple(row for row in TABLE1 if predicate(row))
 
@@ -148,6 +161,28 @@ def test_shortcuts_equal_brute_force_over_full_grid_and_states(step, variant):
     np.testing.assert_allclose(
         model.evaluate(x).objectives, brute_force_objectives(model, x), rtol=1e-12
     )
+
+
+def test_one_degree_grid_equals_brute_force(fine_exact, fine_koski):
+    """The pruned closed-form max (exact support only where a bound can reach the row max)
+    against every grid point and state of the 1-degree grid."""
+    rng = np.random.default_rng(21)
+    x = np.vstack(
+        [random_designs(8, 22), designs()[::5], [LOWER, UPPER], rng.uniform(-40.0, 40.0, (2, 4))]
+    )
+    for model in (fine_exact, fine_koski):
+        np.testing.assert_allclose(
+            model.evaluate(x).objectives, chunked_brute_force(model, x), rtol=1e-12
+        )
+
+
+def test_large_population_equals_brute_force():
+    model = PUMA560Model(10.0)
+    x = np.vstack([random_designs(1000, 23), np.random.default_rng(24).normal(0, 30, (50, 4))])
+    expected = np.vstack(
+        [brute_force_objectives(model, x[i : i + 100]) for i in range(0, 1050, 100)]
+    )
+    np.testing.assert_allclose(model.evaluate(x).objectives, expected, rtol=1e-12)
 
 
 def test_state_reduction_counts_and_phases_profile():

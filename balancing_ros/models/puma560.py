@@ -33,6 +33,7 @@ O(n_theta2 x n_states) and the result equals the brute-force max over the grid t
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,7 +50,7 @@ PROFILES = ("trapezoidal", "trapezoidal_phases")
 VARIANTS = ("exact", "koski1990")
 QUANTITY_NAMES = ("I1", "S1", "M1", "I2", "S2", "M2", "S2v")
 WORLD_LOAD_NAMES = ("tau1", "tau2", "F1x", "F1y", "F2x", "F2y")
-_CHUNK_BYTES = 100e6  # per population chunk, keeps temporaries near 130 MB
+_CHUNK_BYTES = 10e6  # per population chunk: work arrays of about 1 MB stay in cache
 _POINTS_PER_CHUNK = 50_000
 _ANGLE_TOL = 1e-9
 _MAX_GRID = 100_000
@@ -242,29 +243,53 @@ def _check_choice(name: str, value: object, choices: tuple[str, ...]) -> None:
         raise ModelInputError(f"unknown {name} {value!r}; choose one of {', '.join(choices)}")
 
 
-def _grid_support(vx: np.ndarray, vy: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """Max over the grid angles (rad, ascending, span < 2 pi) of vx cos a + vy sin a.
+class _Arc:
+    """The theta1 grid (rad, ascending, span < 2 pi) as unit vectors, for exact support values."""
 
-    Exact: the max of cos(a - alpha) is at the grid angle nearest to alpha = atan2(vy, vx), which
-    is the rounded index on the uniform part of the grid or one of the two ends (the last
-    interval may be shorter, and an alpha outside the arc is nearest to an end).
+    def __init__(self, angles: np.ndarray) -> None:
+        self.n = len(angles)
+        self.cos, self.sin = np.cos(angles), np.sin(angles)
+        self.lower = np.mod(angles[0] + np.pi, 2 * np.pi) - np.pi
+        self.scale = (self.n - 2) / (angles[-2] - angles[0]) if self.n >= 3 else 0.0
+
+    def support(self, vx: np.ndarray, vy: np.ndarray) -> np.ndarray:
+        """Max over the grid angles a of vx cos a + vy sin a (same shape as vx).
+
+        Exact: the max of cos(a - alpha) is at the grid angle nearest to alpha = atan2(vy, vx),
+        which is the rounded index on the uniform part of the grid or one of the two ends (the
+        last interval may be shorter, and an alpha outside the arc is nearest to an end).
+        """
+        cos, sin = self.cos, self.sin
+        best = np.maximum(vx * cos[0] + vy * sin[0], vx * cos[-1] + vy * sin[-1])
+        if self.n < 3:
+            return best
+        index = np.arctan2(vy, vx)
+        index -= self.lower
+        np.add(index, 2 * np.pi, out=index, where=index < 0)
+        index *= self.scale
+        np.rint(index, out=index)
+        np.fmin(index, self.n - 1, out=index)  # a NaN direction picks the last angle, stays NaN
+        k = index.astype(np.intp)
+        nearest = vx * cos[k]
+        nearest += vy * sin[k]
+        return np.maximum(best, nearest, out=best)
+
+
+def _row_max(
+    exact: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    top: np.ndarray,
+    candidates: Callable[[np.ndarray], np.ndarray],
+) -> np.ndarray:
+    """Row max of values known exactly only through ``exact(rows, columns)``, shape (n,).
+
+    top (n,): a column per row whose exact value is a lower bound of the row max;
+    candidates(lower) (n, c): True wherever a value may exceed ``lower`` (n,) (from an upper
+    bound of every value). Only the candidates are evaluated exactly: usually a few per row.
     """
-    cos, sin = np.cos(angles), np.sin(angles)
-    best = np.maximum(vx * cos[0] + vy * sin[0], vx * cos[-1] + vy * sin[-1])
-    n = len(angles)
-    if n < 3:
-        return best
-    lower = np.mod(angles[0] + np.pi, 2 * np.pi) - np.pi
-    index = np.arctan2(vy, vx)
-    index -= lower
-    np.add(index, 2 * np.pi, out=index, where=index < 0)
-    index *= (n - 2) / (angles[-2] - angles[0])
-    np.rint(index, out=index)
-    np.fmin(index, n - 1, out=index)  # a NaN direction picks the last angle, stays NaN
-    k = index.astype(np.intp)
-    nearest = vx * cos[k]
-    nearest += vy * sin[k]
-    return np.maximum(best, nearest, out=best)
+    lower = exact(np.arange(len(top)), top)
+    r, c = np.nonzero(candidates(lower))
+    np.maximum.at(lower, r, exact(r, c))
+    return lower
 
 
 class PUMA560Model(BalancingModel):
@@ -319,7 +344,7 @@ class PUMA560Model(BalancingModel):
             and np.allclose(self.theta2_deg + self.theta2_deg[::-1], 0.0, atol=_ANGLE_TOL)
         )
         self.reduced_states = equivalent_states(self.states, self.mirror_symmetric)
-        self._theta1 = np.radians(self.theta1_deg)
+        self._arc = _Arc(np.radians(self.theta1_deg))
         self._gravity_basis, self._state_basis = self._theta2_bases()
 
     @property
@@ -340,7 +365,7 @@ class PUMA560Model(BalancingModel):
         """Bases of the theta1-free parts of the loads.
 
         Gravity torques G_c cos theta1 + G_s sin theta1 per theta2: (4, 7, n2) for (Gc1, Gs1,
-        Gc2, Gs2). Inertial loads per (theta2, reduced state): (6, 7, n2 * r), for
+        Gc2, Gs2). Inertial loads per (reduced state, theta2), state-major: (6, 7, r * n2), for
         (K1, K2, H1u, H1n, H2u, H2n), the torques and the forces in link-1 axes (along, normal)
         without gravity. At theta1 = 0 the link-1 axes are the world axes.
         """
@@ -350,8 +375,8 @@ class PUMA560Model(BalancingModel):
         g_c = load_basis(zero, theta2, rest, rest, self.params)[:, :2]
         g_s = load_basis(quarter, theta2, rest, rest, self.params)[:, :2]
         gravity = np.stack([g_c[:, 0], g_s[:, 0], g_c[:, 1], g_s[:, 1]]).transpose(0, 2, 1)
-        t2 = np.repeat(theta2, len(states))
-        st = np.tile(states, (len(theta2), 1))
+        t2 = np.tile(theta2, len(states))
+        st = np.repeat(states, len(theta2), axis=0)
         rest = np.zeros_like(st[:, :2])
         inertial = load_basis(0 * t2, t2, st[:, :2], st[:, 2:], self.params) - load_basis(
             0 * t2, t2, rest, rest, self.params
@@ -363,24 +388,49 @@ class PUMA560Model(BalancingModel):
         """Objectives of design quantities q (n, 7), max over theta1 in closed form, (n, 4)."""
         n, n2 = len(q), len(self.theta2_deg)
         gravity = [q @ basis for basis in self._gravity_basis]  # each (n, n2)
-        inertial = [q @ basis for basis in self._state_basis]  # each (n, n2 * r)
-        theta1, out = self._theta1, np.empty((n, 4))
+        inertial = [q @ basis for basis in self._state_basis]  # each (n, r * n2), state-major
+        arc, out = self._arc, np.empty((n, 4))
         for j in range(2):
-            torque = inertial[j].reshape(n, n2, -1)
+            # max |torque| = the larger of max(torque) and max(-torque): both halves at once;
+            # at fixed theta2 and state, torque = const + (G_c, G_s) . (cos theta1, sin theta1)
+            torque = inertial[j].reshape(n, -1, n2)
             g_c, g_s = gravity[2 * j], gravity[2 * j + 1]
-            high = torque.max(axis=2) + _grid_support(g_c, g_s, theta1)
-            low = -torque.min(axis=2) + _grid_support(-g_c, -g_s, theta1)
-            out[:, j] = np.maximum(high, low).max(axis=1)
+            const = np.hstack([torque.max(axis=1), -torque.min(axis=1)])
+            signed_c, signed_s = np.hstack([g_c, -g_c]), np.hstack([g_s, -g_s])
+            bound = np.sqrt(signed_c * signed_c + signed_s * signed_s)
+            bound += const
+
+            def exact(r, c, k=const, vc=signed_c, vs=signed_s):
+                return k[r, c] + arc.support(vc[r, c], vs[r, c])
+
+            def candidates(lower, bound=bound):
+                margin = 1e-13 * (np.abs(lower) + bound.max(axis=1))
+                return bound >= (lower - margin)[:, None]
+
+            out[:, j] = _row_max(exact, bound.argmax(axis=1), candidates)
         masses = (q[:, 2] + q[:, 5], q[:, 5])
         for j, mass in enumerate(masses):
+            # |F|^2 = |H|^2 + W^2 + 2 S, S the support of W (hn, hu) over theta1 (W = g mass);
+            # |F| <= |H| + |W|, so only columns with |H| >= sqrt(lower) - |W| can hold the max
             hu, hn = inertial[2 + 2 * j], inertial[3 + 2 * j]
-            weight = self.params.g * mass[:, None]
-            # the weight in link-1 axes is weight (sin theta1, cos theta1)
-            squared = 2 * _grid_support(weight * hn, weight * hu, theta1)
-            squared += hu**2
-            squared += hn**2
-            squared += weight**2
-            out[:, 2 + j] = np.sqrt(np.maximum(squared.max(axis=1), 0.0))
+            weight = self.params.g * mass
+            h2 = hu * hu
+            h2 += hn * hn
+
+            def exact(r, c, h2=h2, hu=hu, hn=hn, w=weight):
+                return (
+                    h2[r, c]
+                    + w[r] * w[r]
+                    + arc.support(2.0 * w[r] * hn[r, c], 2.0 * w[r] * hu[r, c])
+                )
+
+            def candidates(lower, h2=h2, w=weight):
+                reach = np.sqrt(np.maximum(lower, 0.0)) * (1.0 - 1e-12) - np.abs(w)
+                np.maximum(reach, 0.0, out=reach)
+                return h2 >= (reach * reach)[:, None]
+
+            squared = _row_max(exact, h2.argmax(axis=1), candidates)
+            out[:, 2 + j] = np.sqrt(np.maximum(squared, 0.0))
         return out
 
     def _loads(self, q: np.ndarray) -> np.ndarray:
