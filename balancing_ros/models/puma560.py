@@ -50,7 +50,7 @@ PROFILES = ("trapezoidal", "trapezoidal_phases")
 VARIANTS = ("exact", "koski1990")
 QUANTITY_NAMES = ("I1", "S1", "M1", "I2", "S2", "M2", "S2v")
 WORLD_LOAD_NAMES = ("tau1", "tau2", "F1x", "F1y", "F2x", "F2y")
-_CHUNK_BYTES = 10e6  # per population chunk: work arrays of about 1 MB stay in cache
+_CHUNK_BYTES = 20e6  # per population chunk (1-degree grid: 31 designs, work arrays near cache size)
 _POINTS_PER_CHUNK = 50_000
 _ANGLE_TOL = 1e-9
 _MAX_GRID = 100_000
@@ -345,7 +345,10 @@ class PUMA560Model(BalancingModel):
         )
         self.reduced_states = equivalent_states(self.states, self.mirror_symmetric)
         self._arc = _Arc(np.radians(self.theta1_deg))
-        self._gravity_basis, self._state_basis = self._theta2_bases()
+        gravity, inertial = self._theta2_bases()
+        # one matrix (7, 6 r n2 + 4 n2): the inertial bases, then the gravity bases
+        self._basis = np.concatenate([*inertial, *gravity], axis=1)
+        self._n_state_columns = inertial.shape[2]
 
     @property
     def n_points(self) -> int:
@@ -385,52 +388,56 @@ class PUMA560Model(BalancingModel):
         return gravity.copy(), inertial
 
     def _objectives(self, q: np.ndarray) -> np.ndarray:
-        """Objectives of design quantities q (n, 7), max over theta1 in closed form, (n, 4)."""
-        n, n2 = len(q), len(self.theta2_deg)
-        gravity = [q @ basis for basis in self._gravity_basis]  # each (n, n2)
-        inertial = [q @ basis for basis in self._state_basis]  # each (n, r * n2), state-major
+        """Objectives of design quantities q (n, 7), max over theta1 in closed form, (n, 4).
+
+        Both torques are handled as 2 n rows (design, joint), both forces likewise.
+        """
+        n, n2, c = len(q), len(self.theta2_deg), self._n_state_columns
+        loads = q @ self._basis
+        torque = loads[:, : 2 * c].reshape(n, 2, -1, n2)  # (design, joint, state, theta2)
+        force = loads[:, 2 * c : 6 * c].reshape(n, 2, 2, c)  # (design, joint, u/n, column)
+        gravity = loads[:, 6 * c :].reshape(n, 2, 2, n2)  # (design, joint, cos/sin, theta2)
         arc, out = self._arc, np.empty((n, 4))
-        for j in range(2):
-            # max |torque| = the larger of max(torque) and max(-torque): both halves at once;
-            # at fixed theta2 and state, torque = const + (G_c, G_s) . (cos theta1, sin theta1)
-            torque = inertial[j].reshape(n, -1, n2)
-            g_c, g_s = gravity[2 * j], gravity[2 * j + 1]
-            const = np.hstack([torque.max(axis=1), -torque.min(axis=1)])
-            signed_c, signed_s = np.hstack([g_c, -g_c]), np.hstack([g_s, -g_s])
-            bound = np.sqrt(signed_c * signed_c + signed_s * signed_s)
-            bound += const
 
-            def exact(r, c, k=const, vc=signed_c, vs=signed_s):
-                return k[r, c] + arc.support(vc[r, c], vs[r, c])
+        # max |torque| = the larger of max(torque) and max(-torque): both halves at once; at
+        # fixed theta2 and state, torque = const + (G_c, G_s) . (cos theta1, sin theta1)
+        const = np.concatenate([torque.max(axis=2), -torque.min(axis=2)], axis=2)
+        const = const.reshape(2 * n, 2 * n2)
+        g_c = np.concatenate([gravity[:, :, 0], -gravity[:, :, 0]], axis=2).reshape(2 * n, -1)
+        g_s = np.concatenate([gravity[:, :, 1], -gravity[:, :, 1]], axis=2).reshape(2 * n, -1)
+        bound = np.sqrt(g_c * g_c + g_s * g_s)
+        bound += const
 
-            def candidates(lower, bound=bound):
-                margin = 1e-13 * (np.abs(lower) + bound.max(axis=1))
-                return bound >= (lower - margin)[:, None]
+        def torque_exact(r: np.ndarray, k: np.ndarray) -> np.ndarray:
+            return const[r, k] + arc.support(g_c[r, k], g_s[r, k])
 
-            out[:, j] = _row_max(exact, bound.argmax(axis=1), candidates)
-        masses = (q[:, 2] + q[:, 5], q[:, 5])
-        for j, mass in enumerate(masses):
-            # |F|^2 = |H|^2 + W^2 + 2 S, S the support of W (hn, hu) over theta1 (W = g mass);
-            # |F| <= |H| + |W|, so only columns with |H| >= sqrt(lower) - |W| can hold the max
-            hu, hn = inertial[2 + 2 * j], inertial[3 + 2 * j]
-            weight = self.params.g * mass
-            h2 = hu * hu
-            h2 += hn * hn
+        def torque_candidates(lower: np.ndarray) -> np.ndarray:
+            margin = 1e-13 * (np.abs(lower) + bound.max(axis=1))
+            return bound >= (lower - margin)[:, None]
 
-            def exact(r, c, h2=h2, hu=hu, hn=hn, w=weight):
-                return (
-                    h2[r, c]
-                    + w[r] * w[r]
-                    + arc.support(2.0 * w[r] * hn[r, c], 2.0 * w[r] * hu[r, c])
-                )
+        top = bound.argmax(axis=1)
+        out[:, :2] = _row_max(torque_exact, top, torque_candidates).reshape(n, 2)
 
-            def candidates(lower, h2=h2, w=weight):
-                reach = np.sqrt(np.maximum(lower, 0.0)) * (1.0 - 1e-12) - np.abs(w)
-                np.maximum(reach, 0.0, out=reach)
-                return h2 >= (reach * reach)[:, None]
+        # |F|^2 = |H|^2 + W^2 + 2 S, S the support of W (hn, hu) over theta1 (W = g mass);
+        # |F| <= |H| + |W|, so only columns with |H| >= sqrt(lower) - |W| can hold the max
+        hu, hn = force[:, :, 0], force[:, :, 1]
+        h2 = hu * hu
+        h2 += hn * hn
+        h2 = h2.reshape(2 * n, c)
+        weight = self.params.g * np.stack([q[:, 2] + q[:, 5], q[:, 5]], axis=1).ravel()
 
-            squared = _row_max(exact, h2.argmax(axis=1), candidates)
-            out[:, 2 + j] = np.sqrt(np.maximum(squared, 0.0))
+        def force_exact(r: np.ndarray, k: np.ndarray) -> np.ndarray:
+            i, j, w = r // 2, r % 2, weight[r]
+            support = arc.support(2.0 * w * force[i, j, 1, k], 2.0 * w * force[i, j, 0, k])
+            return h2[r, k] + w * w + support
+
+        def force_candidates(lower: np.ndarray) -> np.ndarray:
+            reach = np.sqrt(np.maximum(lower, 0.0)) * (1.0 - 1e-12) - np.abs(weight)
+            np.maximum(reach, 0.0, out=reach)
+            return h2 >= (reach * reach)[:, None]
+
+        squared = _row_max(force_exact, h2.argmax(axis=1), force_candidates)
+        out[:, 2:] = np.sqrt(np.maximum(squared, 0.0)).reshape(n, 2)
         return out
 
     def _loads(self, q: np.ndarray) -> np.ndarray:
@@ -451,7 +458,7 @@ class PUMA560Model(BalancingModel):
 
     def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
         q = design_quantities(designs, self.params, self.variant)
-        per_design = 8 * (self._state_basis.shape[2] * 10 + self._gravity_basis.shape[2] * 8)
+        per_design = 8 * 10 * self._basis.shape[1]
         chunk = max(1, int(_CHUNK_BYTES // per_design))
         objectives = np.concatenate(
             [self._objectives(q[i : i + chunk]) for i in range(0, len(q), chunk)]

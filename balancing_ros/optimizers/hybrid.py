@@ -105,8 +105,9 @@ class _LeastSquares:
     Deb's rules (``best_u``, its values ``best``).
     """
 
-    def __init__(self, ev: _Evaluator, penalty: float, step: float) -> None:
+    def __init__(self, ev: _Evaluator, penalty: float, step: float, x_scale: str = "jac") -> None:
         self.ev = ev
+        self.x_scale = x_scale
         self.penalty = penalty
         self.step = step
         self.scale = 1.0 / np.sqrt(max(1, ev.problem.model.n_points))
@@ -148,6 +149,7 @@ class _LeastSquares:
             xtol=tol,
             gtol=tol,
             max_nfev=iterations,
+            x_scale=self.x_scale if self.x_scale == "jac" else 1.0,
         )
         return result.x
 
@@ -227,7 +229,7 @@ def _polish(ev: _Evaluator, method: str, u0: np.ndarray, o: dict[str, Any]) -> n
     """One polish from u0 (unit cube); return its end point."""
     if method == "nelder_mead":
         return _NelderMead(ev, o["tol"], o["polish_iterations"]).polish(u0)
-    lsq = _LeastSquares(ev, o["penalty"], o["fd_step"])
+    lsq = _LeastSquares(ev, o["penalty"], o["fd_step"], o.get("x_scale", "jac"))
     end = lsq.polish(u0, o["tol"], o["polish_iterations"])
     _, violation = lsq.seen.get(end.tobytes(), lsq.best)
     if violation > 0.0:
@@ -323,6 +325,7 @@ SPEC = MethodSpec(
         "tol": 1e-12,
         "polish_iterations": 100,
         "restart_distance": 1e-3,
+        "x_scale": "jac",
     },
     min_population=2,
     default_population=_default_population,
