@@ -17,7 +17,13 @@ import numpy as np
 
 from balancing_ros.model_service import ModelSettings, build_model
 from balancing_ros.models import BalancingModel, ModelInputError
-from balancing_ros.optimizers import GenerationInfo, OptimizeResult, minimize, validate_options
+from balancing_ros.optimizers import (
+    GenerationInfo,
+    OptimizeResult,
+    ParetoFront,
+    minimize,
+    validate_options,
+)
 from balancing_ros.optimizers.minmax import CRITERIA, check_weights
 
 STATUS_SUCCEEDED = "succeeded"
@@ -102,7 +108,23 @@ class RunOutcome:
             else [float(v) for v in np.atleast_1d(result.objectives)],
             "evaluations": 0 if result is None else int(result.nfev),
             "generations": 0 if result is None else int(result.nit),
+            **front_fields(None if result is None else result.get("front")),
         }
+
+
+def front_fields(front: ParetoFront | None) -> dict[str, object]:
+    """The RunResult's front_* fields of a run's ``ParetoFront`` (empty without one)."""
+    if front is None:
+        return {"front_size": 0, "front_parameters": [], "front_objectives": [],
+                "front_hypervolume": float("nan"), "front_reference_point": []}  # fmt: skip
+    reference = front.reference_point
+    return {
+        "front_size": len(front.x),
+        "front_parameters": np.asarray(front.x, dtype=np.float64).ravel().tolist(),
+        "front_objectives": np.asarray(front.objectives, dtype=np.float64).ravel().tolist(),
+        "front_hypervolume": float("nan") if front.hypervolume is None else front.hypervolume,
+        "front_reference_point": [] if reference is None else [float(v) for v in reference],
+    }
 
 
 def check_config(config: RunConfig, settings: ModelSettings) -> BalancingModel:

@@ -177,3 +177,35 @@ def test_the_main_job_runs_from_one_command(tmp_path, ros_env) -> None:
     assert len(run.generations) == 21
     assert np.isfinite(run.result.best_fitness)
     assert sys.executable  # the run used this venv's entry points
+
+
+def test_a_pareto_front_reaches_the_run_result_and_the_bag(processes, make_node, tmp_path) -> None:
+    from balancing_ros.bag import read_runs
+    from balancing_ros.models import get_model
+    from balancing_ros.optimizers.nsga2 import hypervolume
+
+    bags = tmp_path / "bags"
+    bags.mkdir()
+    recorder = processes.start("balancing-recorder", *ros_args("-p", f"output_dir:={bags}"))
+    settings = ("model:=puma560", "algorithm:=pareto", "population_size:=20",
+                "max_evaluations:=400", "seed:=3", "min_subscribers:=2")  # fmt: skip
+    args = [a for s in settings for a in ("-p", s)]
+    optimizer = processes.start("balancing-optimizer-node", *ros_args(*args))
+    node = optimizer_client_node(make_node, "front_client")
+    wait_for_service(node.start, optimizer)
+    assert wait_for_recorder(node, recorder)
+    run_id = run_and_wait(node, node.start)
+    live = next(r for r in node.results if r.run_id == run_id)
+    assert live.status == "succeeded", live.message
+    size = live.front_size
+    assert size > 20  # the archive holds more than one population
+    x = np.reshape(live.front_parameters, (size, 4))
+    f = np.reshape(live.front_objectives, (size, 4))
+    np.testing.assert_array_equal(get_model("puma560").evaluate(x).objectives, f)
+    reference = np.asarray(live.front_reference_point)
+    assert reference.tolist() == [250.0, 50.0, 1000.0, 500.0]
+    assert live.front_hypervolume == pytest.approx(hypervolume(f, reference), rel=1e-12)
+    (run,) = read_runs(wait_for_bag(bags, run_id))
+    assert run.result.front_size == size
+    assert np.array_equal(np.asarray(run.result.front_objectives), f.ravel())
+    assert np.array_equal(np.asarray(run.result.front_parameters), x.ravel())

@@ -1,7 +1,10 @@
 """The project's hybrid method: a TLBO global phase, then local polishes of its best designs.
 
 1. Global phase: TLBO as published (``tlbo.run``) on ``global_fraction`` of the budget B, i.e.
-   floor((global_fraction B - n) / 2n) generations of a class of n learners.
+   floor((global_fraction B - n) / 2n) generations of a class of n learners; at least the first
+   class is evaluated. ``global_fraction="auto"`` (default): 0 with least-squares polishes (the
+   class of n random designs is only the pool of starts: on APR 20 the first polish from its best
+   design usually ends at fav < 1e-6 N, a TLBO phase of 0.3 B only delays it), 0.3 otherwise.
 2. Polishes, one after the other, from the designs of TLBO's final class in Deb's order (a
    design closer than ``restart_distance`` in the unit cube to an earlier start or polish end
    is skipped), until the budget is used or the starts run out. Each polish works in the unit
@@ -11,13 +14,16 @@
      bounded trust-region least squares (``scipy.optimize.least_squares``, "trf") on the
      residuals r = (loads.ravel() / sqrt(p), penalty * violation): the model's load components
      at its p points (APR 20: Fx, Fy in N) and the total constraint violation weighted by
-     ``penalty`` (N per unit of violation), so ||r||^2 = mean |F|^2 + (penalty v)^2 >= fav^2;
-     fav = 0 with v = 0 is attainable. The Jacobian is a forward difference of step ``fd_step``
-     in u (backward at the upper bound): every residual request evaluates the design and its m
-     shifted copies as one batch of m + 1 designs, which serves the Jacobian when the step is
-     accepted. If the end point is infeasible, one restoring batch evaluates the segment from
-     the polish's best feasible point (else its start) to the end at t = 1 - 2^-k,
-     k = 1..m + 1, so that a feasible design close to the end is found (Deb's rules keep it).
+     ``penalty`` (N per unit of violation, default 1e4: 1e3 let the polishes settle on
+     infeasible compromises), so ||r||^2 = mean |F|^2 + (penalty v)^2 >= fav^2; fav = 0 with
+     v = 0 is attainable. ``x_scale="jac"`` (default) scales the variables by the Jacobian's
+     column norms (scipy's option of that name; "none": unscaled). The Jacobian is a forward
+     difference of step ``fd_step`` in u (backward at the upper bound): every residual
+     request evaluates the design and its m shifted copies as one batch of m + 1 designs,
+     which serves the Jacobian when the step is accepted. If the end point is infeasible, one
+     restoring batch evaluates the segment from the polish's best feasible point (else its
+     start) to the end at t = 1 - 2^-k, k = 1..m + 1, so that a feasible design close to the
+     end is found (Deb's rules keep it).
    - ``"nelder_mead"`` (default otherwise, e.g. PUMA-560 with its max-type, nonsmooth
      criteria): Nelder-Mead (coefficients 1, 2, 1/2, 1/2) on the fitness with vertices clipped
      to the cube and ordered by Deb's rules. Each iteration evaluates the reflection,
@@ -59,6 +65,7 @@ from balancing_ros.optimizers.settings import (
 )
 
 POLISHES = ("auto", "least_squares", "nelder_mead")
+X_SCALES = ("jac", "none")
 _HUGE = 1e150
 
 
@@ -105,7 +112,7 @@ class _LeastSquares:
     Deb's rules (``best_u``, its values ``best``).
     """
 
-    def __init__(self, ev: _Evaluator, penalty: float, step: float, x_scale: str = "jac") -> None:
+    def __init__(self, ev: _Evaluator, penalty: float, step: float, x_scale: str) -> None:
         self.ev = ev
         self.x_scale = x_scale
         self.penalty = penalty
@@ -149,7 +156,7 @@ class _LeastSquares:
             xtol=tol,
             gtol=tol,
             max_nfev=iterations,
-            x_scale=self.x_scale if self.x_scale == "jac" else 1.0,
+            x_scale="jac" if self.x_scale == "jac" else 1.0,
         )
         return result.x
 
@@ -229,7 +236,7 @@ def _polish(ev: _Evaluator, method: str, u0: np.ndarray, o: dict[str, Any]) -> n
     """One polish from u0 (unit cube); return its end point."""
     if method == "nelder_mead":
         return _NelderMead(ev, o["tol"], o["polish_iterations"]).polish(u0)
-    lsq = _LeastSquares(ev, o["penalty"], o["fd_step"], o.get("x_scale", "jac"))
+    lsq = _LeastSquares(ev, o["penalty"], o["fd_step"], o["x_scale"])
     end = lsq.polish(u0, o["tol"], o["polish_iterations"])
     _, violation = lsq.seen.get(end.tobytes(), lsq.best)
     if violation > 0.0:
@@ -244,6 +251,12 @@ def _polish_method(problem: Problem, polish: str) -> str:
         return polish
     has_loads = problem.n_objectives == 1 and problem.model.n_points > 0
     return "least_squares" if has_loads else "nelder_mead"
+
+
+def _global_fraction(problem: Problem, o: dict[str, Any]) -> float:
+    if o["global_fraction"] != "auto":
+        return o["global_fraction"]
+    return 0.0 if _polish_method(problem, o["polish"]) == "least_squares" else 0.3
 
 
 def _budget(settings: RunSettings) -> int:
@@ -264,7 +277,7 @@ def run(problem: Problem, settings: RunSettings, progress: Progress) -> Optimize
     global_settings = RunSettings(
         method="tlbo",
         seed=settings.seed,
-        generations=max(0, (int(o["global_fraction"] * budget) - n) // (2 * n)),
+        generations=max(0, (int(_global_fraction(problem, o) * budget) - n) // (2 * n)),
         population_size=n,
         max_evaluations=None,
         options=tlbo.check_options(dict(tlbo.SPEC.options), problem.model, n),
@@ -298,7 +311,8 @@ def check_options(
 ) -> dict[str, Any]:
     """Normalise the hybrid method's options or raise ValueError."""
     out = dict(options)
-    out["global_fraction"] = as_float("global_fraction", out["global_fraction"], 0.0, 1.0)
+    if out["global_fraction"] != "auto":
+        out["global_fraction"] = as_float("global_fraction", out["global_fraction"], 0.0, 1.0)
     out["polish"] = as_choice("polish", out["polish"], POLISHES)
     if out["polish"] == "least_squares" and (model.n_objectives != 1 or model.n_points == 0):
         raise ValueError(
@@ -307,6 +321,7 @@ def check_options(
             f"{model.n_points} point(s)"
         )
     out["penalty"] = as_float("penalty", out["penalty"], 0.0, np.inf)
+    out["x_scale"] = as_choice("x_scale", out["x_scale"], X_SCALES)
     out["fd_step"] = as_float("fd_step", out["fd_step"], 0.0, 0.1, open_low=True)
     out["tol"] = as_float("tol", out["tol"], 0.0, 1.0, open_low=True)
     out["polish_iterations"] = as_int("polish_iterations", out["polish_iterations"], 1)
@@ -318,9 +333,9 @@ SPEC = MethodSpec(
     run=run,
     summary="TLBO, then least-squares polishes of the loads (or Nelder-Mead) with restarts",
     options={
-        "global_fraction": 0.3,
+        "global_fraction": "auto",
         "polish": "auto",
-        "penalty": 1e3,
+        "penalty": 1e4,
         "fd_step": 1e-7,
         "tol": 1e-12,
         "polish_iterations": 100,

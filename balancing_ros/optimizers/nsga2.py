@@ -90,28 +90,30 @@ def run(problem: Problem, settings: RunSettings, progress: Progress) -> Optimize
     )
     if not multi:
         return progress.result(Status.GENERATIONS)
-    o = settings.options
-    scalarisation = problem.fitness_of
     opt = algorithm.opt
     feasible = opt.get("CV")[:, 0] <= 0.0
-    if o["pick_weights"] is not None:
-        weights = o["pick_weights"]
+    front = front_of(problem, settings.options, opt.get("X")[feasible], opt.get("F")[feasible])
+    return progress.result(Status.GENERATIONS, front=front)
+
+
+def front_of(
+    problem: Problem, options: dict[str, Any], x: np.ndarray, objectives: np.ndarray
+) -> ParetoFront:
+    """The ``ParetoFront`` of feasible designs x (p, m) with objectives (p, k) for a run's
+    options ``pick_weights`` and ``reference_point`` (see the module docstring)."""
+    scalarisation = problem.fitness_of
+    if options["pick_weights"] is not None:
+        weights = options["pick_weights"]
     elif problem.model.name == "puma560":
         weights = table1_weights()
     else:
         weights = scalarisation.weights[None, :]
-    reference = o["reference_point"]
+    reference = options["reference_point"]
     if reference is None:
         reference = REFERENCE_POINTS.get(problem.model.name)
-    front = pareto_front(
-        opt.get("X")[feasible],
-        opt.get("F")[feasible],
-        weights,
-        scalarisation.criterion,
-        scalarisation.ideal,
-        reference,
+    return pareto_front(
+        x, objectives, weights, scalarisation.criterion, scalarisation.ideal, reference
     )
-    return progress.result(Status.GENERATIONS, front=front)
 
 
 def check_options(

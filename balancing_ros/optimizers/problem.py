@@ -11,6 +11,7 @@ import numpy as np
 from balancing_ros.models.base import BalancingModel, parameters_as_dict
 from balancing_ros.models.puma560 import PUMA560Params
 from balancing_ros.optimizers import minmax
+from balancing_ros.optimizers.archive import ParetoArchive
 from balancing_ros.optimizers.feasibility import deb_best, deb_better
 
 IDEAL_CHOICES = ("model", "table1")
@@ -63,7 +64,8 @@ class Problem:
 
     Every design passed to ``evaluate`` counts as one evaluation (``nfev``); with
     ``max_evaluations`` set the count never exceeds it. The best design evaluated so far (Deb's
-    rules) is kept in ``best_x``, ``best_fitness``, ``best_violation``, ``best_objectives``.
+    rules) is kept in ``best_x``, ``best_fitness``, ``best_violation``, ``best_objectives``. With an
+    ``archive`` (a ``ParetoArchive``) every evaluated batch is also merged into it.
     """
 
     def __init__(
@@ -85,6 +87,7 @@ class Problem:
         self.best_fitness = np.inf
         self.best_violation = np.inf
         self.best_objectives = np.full(self.n_objectives, np.nan)
+        self.archive: ParetoArchive | None = None
 
     @property
     def remaining(self) -> int | None:
@@ -126,6 +129,8 @@ class Problem:
         violation[broken] = np.inf
         batch = Batch(designs.copy(), fitness, violation, objectives, evaluation.loads)
         self._keep_best(batch)
+        if self.archive is not None:
+            self.archive.add(batch.designs, objectives, violation)
         return batch
 
     def _keep_best(self, batch: Batch) -> None:

@@ -2,7 +2,16 @@
 
 from __future__ import annotations
 
-from balancing_ros.optimizers import de, hybrid, minmax_ga, nsga2, pymoo_ga, scipy_local, tlbo
+from balancing_ros.optimizers import (
+    de,
+    hybrid,
+    minmax_ga,
+    nsga2,
+    pareto,
+    pymoo_ga,
+    scipy_local,
+    tlbo,
+)
 from balancing_ros.optimizers.settings import MethodSpec
 
 REGISTRY: dict[str, MethodSpec] = {
@@ -14,4 +23,5 @@ REGISTRY: dict[str, MethodSpec] = {
     "de": de.SPEC,
     "minmax_ga": minmax_ga.SPEC,
     "hybrid": hybrid.SPEC,
+    "pareto": pareto.SPEC,
 }

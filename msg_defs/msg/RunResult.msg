@@ -23,3 +23,12 @@ uint64 evaluations
 uint32 generations
 # Wall time of the optimisation in seconds.
 float64 wall_time
+# The Pareto front of a multi-objective run (algorithms pareto and nsga2; empty otherwise):
+# front_size feasible non-dominated designs, row-major front_size x len(parameter_names) in
+# front_parameters and front_size x len(objective_names) in front_objectives; its hypervolume
+# (objectives divided by front_reference_point, against (1, ..., 1); NaN without a front).
+uint32 front_size
+float64[] front_parameters
+float64[] front_objectives
+float64 front_hypervolume
+float64[] front_reference_point
