@@ -75,9 +75,10 @@ def test_same_seed_same_result_bit_for_bit(apr20) -> None:
     assert not np.array_equal(a.x, c.x)
 
 
-def test_polish_evaluates_the_point_and_its_jacobian_as_one_batch(apr20) -> None:
+def test_trf_polish_evaluates_the_point_and_its_jacobian_as_one_batch(apr20) -> None:
     model = Counting(apr20)
-    result = minimize(model, "hybrid", seed=0, max_evaluations=2000)
+    options = {"polish": "least_squares", "global_fraction": 0.3}
+    result = minimize(model, "hybrid", seed=0, max_evaluations=2000, **options)
     polish = result.history.nfev[result.history.nfev > result.global_nfev]
     batches = np.diff(np.concatenate([[result.global_nfev], polish]))
     m = apr20.n_variables
@@ -85,6 +86,29 @@ def test_polish_evaluates_the_point_and_its_jacobian_as_one_batch(apr20) -> None
     assert 1 <= batches[-1] <= m + 1
     tlbo_calls = 1 + 2 * (result.global_nfev - 50) // 100
     assert model.calls - tlbo_calls == len(polish)
+
+
+def test_marquardt_polish_batches_start_jacobians_and_three_candidates(apr20) -> None:
+    model = Counting(apr20)
+    result = minimize(model, "hybrid", seed=0, max_evaluations=2000)
+    assert result.global_nfev == 50  # default: the first class only, no TLBO generation
+    polish = result.history.nfev[result.history.nfev > result.global_nfev]
+    batches = np.diff(np.concatenate([[result.global_nfev], polish]))
+    m = apr20.n_variables
+    assert set(batches[:-1].tolist()) <= {1, 3, m, m + 1}  # m + 1: a restoring segment
+    assert batches[0] == 1 and batches[1] == m and batches[2] == 3
+    assert model.calls - 1 == len(polish)
+
+
+@pytest.mark.parametrize("case", [1, 2, 3])
+def test_exact_balance_within_a_few_thousand_evaluations(case) -> None:
+    """A feasible fav below 1e-6 N long before the budget (median about 400 evaluations)."""
+    model = get_model("apr20", case=case)
+    result = minimize(model, "hybrid", seed=case, max_evaluations=10_000)
+    h = result.history
+    reached = h.nfev[(h.violation <= 0.0) & (h.fun < 1e-6)]
+    assert len(reached) and reached[0] <= 3000
+    assert result.success and result.fun < 1e-11
 
 
 @pytest.mark.parametrize("seed", [0, 1])

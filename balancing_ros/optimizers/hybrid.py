@@ -51,8 +51,8 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from balancing_ros.models.base import BalancingModel
-from balancing_ros.optimizers import tlbo
-from balancing_ros.optimizers.feasibility import deb_better, deb_order
+from balancing_ros.optimizers import marquardt, tlbo
+from balancing_ros.optimizers.feasibility import deb_best, deb_better, deb_order
 from balancing_ros.optimizers.problem import Batch, Problem
 from balancing_ros.optimizers.progress import Progress
 from balancing_ros.optimizers.result import OptimizeResult, Status
@@ -64,7 +64,8 @@ from balancing_ros.optimizers.settings import (
     as_int,
 )
 
-POLISHES = ("auto", "least_squares", "nelder_mead")
+POLISHES = ("auto", "levenberg_marquardt", "least_squares", "nelder_mead")
+LOAD_POLISHES = ("levenberg_marquardt", "least_squares")
 X_SCALES = ("jac", "none")
 _HUGE = 1e150
 
@@ -161,6 +162,31 @@ class _LeastSquares:
         return result.x
 
 
+class _Residuals:
+    """Residuals (loads.ravel() / sqrt(p), penalty * violation) of unit-cube designs, batched;
+    remembers (fitness, violation) of every design (``seen``) and the best one (``best_u``)."""
+
+    def __init__(self, ev: _Evaluator, penalty: float) -> None:
+        self.ev = ev
+        self.penalty = penalty
+        self.scale = 1.0 / np.sqrt(max(1, ev.problem.model.n_points))
+        self.seen: dict[bytes, tuple[float, float]] = {}
+        self.best_u: np.ndarray | None = None
+        self.best = (np.inf, np.inf)
+
+    def __call__(self, U: np.ndarray) -> np.ndarray:
+        batch = self.ev.evaluate(U, return_loads=True)
+        loads = batch.loads.reshape(len(batch), -1)
+        R = np.hstack([loads * self.scale, self.penalty * batch.violation[:, None]])
+        for u, f, v in zip(U, batch.fitness.tolist(), batch.violation.tolist(), strict=True):
+            self.seen[u.tobytes()] = (f, v)
+        i = deb_best(batch.fitness, batch.violation) if len(batch) > 1 else 0
+        f, v = float(batch.fitness[i]), float(batch.violation[i])
+        if self.best_u is None or deb_better(f, v, *self.best):
+            self.best_u, self.best = U[i].copy(), (f, v)
+        return np.where(np.isfinite(R), R, _HUGE)
+
+
 def _default_population(n_variables: int) -> int:
     """50 learners (the paper's TLBO) for APR 20; 100 for a problem as small as PUMA-560's,
     whose 50-learner global phase can collapse onto the x4 = 0 face and miss the valley at
@@ -236,8 +262,12 @@ def _polish(ev: _Evaluator, method: str, u0: np.ndarray, o: dict[str, Any]) -> n
     """One polish from u0 (unit cube); return its end point."""
     if method == "nelder_mead":
         return _NelderMead(ev, o["tol"], o["polish_iterations"]).polish(u0)
-    lsq = _LeastSquares(ev, o["penalty"], o["fd_step"], o["x_scale"])
-    end = lsq.polish(u0, o["tol"], o["polish_iterations"])
+    if method == "levenberg_marquardt":
+        lsq = _Residuals(ev, o["penalty"])
+        end = marquardt.polish(lsq, u0, o["fd_step"], o["lm_steps"])
+    else:
+        lsq = _LeastSquares(ev, o["penalty"], o["fd_step"], o["x_scale"])
+        end = lsq.polish(u0, o["tol"], o["polish_iterations"])
     _, violation = lsq.seen.get(end.tobytes(), lsq.best)
     if violation > 0.0:
         start = lsq.best_u if lsq.best[1] <= 0.0 else u0
@@ -250,13 +280,13 @@ def _polish_method(problem: Problem, polish: str) -> str:
     if polish != "auto":
         return polish
     has_loads = problem.n_objectives == 1 and problem.model.n_points > 0
-    return "least_squares" if has_loads else "nelder_mead"
+    return "levenberg_marquardt" if has_loads else "nelder_mead"
 
 
 def _global_fraction(problem: Problem, o: dict[str, Any]) -> float:
     if o["global_fraction"] != "auto":
         return o["global_fraction"]
-    return 0.0 if _polish_method(problem, o["polish"]) == "least_squares" else 0.3
+    return 0.0 if _polish_method(problem, o["polish"]) in LOAD_POLISHES else 0.3
 
 
 def _budget(settings: RunSettings) -> int:
@@ -314,14 +344,15 @@ def check_options(
     if out["global_fraction"] != "auto":
         out["global_fraction"] = as_float("global_fraction", out["global_fraction"], 0.0, 1.0)
     out["polish"] = as_choice("polish", out["polish"], POLISHES)
-    if out["polish"] == "least_squares" and (model.n_objectives != 1 or model.n_points == 0):
+    if out["polish"] in LOAD_POLISHES and (model.n_objectives != 1 or model.n_points == 0):
         raise ValueError(
-            "polish='least_squares' needs a one-objective model with per-point loads; "
+            f"polish={out['polish']!r} needs a one-objective model with per-point loads; "
             f"model {model.name!r} has {model.n_objectives} objective(s), "
             f"{model.n_points} point(s)"
         )
     out["penalty"] = as_float("penalty", out["penalty"], 0.0, np.inf)
     out["x_scale"] = as_choice("x_scale", out["x_scale"], X_SCALES)
+    out["lm_steps"] = as_int("lm_steps", out["lm_steps"], 1)
     out["fd_step"] = as_float("fd_step", out["fd_step"], 0.0, 0.1, open_low=True)
     out["tol"] = as_float("tol", out["tol"], 0.0, 1.0, open_low=True)
     out["polish_iterations"] = as_int("polish_iterations", out["polish_iterations"], 1)
@@ -341,6 +372,7 @@ SPEC = MethodSpec(
         "polish_iterations": 100,
         "restart_distance": 1e-3,
         "x_scale": "jac",
+        "lm_steps": 250,
     },
     min_population=2,
     default_population=_default_population,
