@@ -154,8 +154,9 @@ def test_loads_are_mirror_symmetric():
 
 @pytest.mark.parametrize("step", [20.0, 7.0, 45.0])
 @pytest.mark.parametrize("variant", ["exact", "koski1990"])
-def test_shortcuts_equal_brute_force_over_full_grid_and_states(step, variant):
-    model = PUMA560Model(step, variant=variant)
+@pytest.mark.parametrize("engine", ["numpy", "numba"])
+def test_shortcuts_equal_brute_force_over_full_grid_and_states(step, variant, engine):
+    model = PUMA560Model(step, variant=variant, engine=engine)
     outside = np.random.default_rng(12).uniform(-40.0, 40.0, (6, 4))  # negative masses too
     x = np.vstack([random_designs(25, 6), designs()[:4], outside])
     np.testing.assert_allclose(
@@ -174,6 +175,16 @@ def test_one_degree_grid_equals_brute_force(fine_exact, fine_koski):
         np.testing.assert_allclose(
             model.evaluate(x).objectives, chunked_brute_force(model, x), rtol=1e-12
         )
+
+
+def test_numba_and_numpy_engines_agree_on_the_one_degree_grid(fine_exact):
+    numpy_engine = PUMA560Model(step_deg=1.0, engine="numpy")
+    assert fine_exact.engine == "numba" and numpy_engine.engine == "numpy"
+    rng = np.random.default_rng(25)
+    x = np.vstack([random_designs(500, 26), rng.normal(0.0, 30.0, (20, 4)), [LOWER, UPPER]])
+    np.testing.assert_allclose(
+        fine_exact.evaluate(x).objectives, numpy_engine.evaluate(x).objectives, rtol=1e-12
+    )
 
 
 def test_large_population_equals_brute_force():
@@ -304,6 +315,7 @@ def test_grid_includes_both_limits():
         {"step_deg": "fine"},
         {"profile": "sinusoidal"},
         {"variant": "koski"},
+        {"engine": "fortran"},
         {"params": {"m1": 17.0}},
         {"params": dataclasses.replace(PARAMS, theta1_max_deg=400.0)},
         lambda: {"params": dataclasses.replace(PARAMS, e2=float("inf"))},

@@ -47,6 +47,7 @@ from balancing_ros.models.base import (
 )
 
 PROFILES = ("trapezoidal", "trapezoidal_phases")
+ENGINES = ("auto", "numpy", "numba")
 VARIANTS = ("exact", "koski1990")
 QUANTITY_NAMES = ("I1", "S1", "M1", "I2", "S2", "M2", "S2v")
 WORLD_LOAD_NAMES = ("tau1", "tau2", "F1x", "F1y", "F2x", "F2y")
@@ -243,6 +244,15 @@ def _check_choice(name: str, value: object, choices: tuple[str, ...]) -> None:
         raise ModelInputError(f"unknown {name} {value!r}; choose one of {', '.join(choices)}")
 
 
+def _load_kernel() -> object | None:
+    """``puma560_kernel.objectives`` when numba is installed, else None."""
+    try:
+        from balancing_ros.models.puma560_kernel import objectives
+    except ImportError:
+        return None
+    return objectives
+
+
 class _Arc:
     """The theta1 grid (rad, ascending, span < 2 pi) as unit vectors, for exact support values."""
 
@@ -322,7 +332,13 @@ class PUMA560Model(BalancingModel):
         profile: str = "trapezoidal",
         variant: str = "exact",
         params: PUMA560Params | None = None,
+        engine: str = "auto",
     ) -> None:
+        _check_choice("engine", engine, ENGINES)
+        self._kernel = _load_kernel() if engine in ("auto", "numba") else None
+        if engine == "numba" and self._kernel is None:
+            raise ModelInputError("engine='numba' needs the numba package")
+        self.engine = "numba" if self._kernel is not None else "numpy"
         try:
             step = float(step_deg)
         except (TypeError, ValueError):
@@ -390,10 +406,17 @@ class PUMA560Model(BalancingModel):
     def _objectives(self, q: np.ndarray) -> np.ndarray:
         """Objectives of design quantities q (n, 7), max over theta1 in closed form, (n, 4).
 
-        Both torques are handled as 2 n rows (design, joint), both forces likewise.
+        Both torques are handled as 2 n rows (design, joint), both forces likewise. With the
+        numba engine the same maxima come from ``puma560_kernel.objectives``.
         """
         n, n2, c = len(q), len(self.theta2_deg), self._n_state_columns
         loads = q @ self._basis
+        if self._kernel is not None:
+            out = np.empty((n, 4))
+            weight = self.params.g * np.stack([q[:, 2] + q[:, 5], q[:, 5]], axis=1)
+            a = self._arc
+            self._kernel(loads, weight, a.cos, a.sin, a.lower, a.scale, n2, c, out)
+            return out
         torque = loads[:, : 2 * c].reshape(n, 2, -1, n2)  # (design, joint, state, theta2)
         force = loads[:, 2 * c : 6 * c].reshape(n, 2, 2, c)  # (design, joint, u/n, column)
         gravity = loads[:, 6 * c :].reshape(n, 2, 2, n2)  # (design, joint, cos/sin, theta2)
