@@ -89,6 +89,7 @@ class Outcome:
     front_x: np.ndarray | None = None
     front_f: np.ndarray | None = None
     hypervolume: float | None = None
+    cpu_seconds: float = 0.0
 
 
 _MODELS: dict[tuple[float, str], BalancingModel] = {}
@@ -116,6 +117,13 @@ def printed_tolerance(row: Table1Row) -> float:
 
 
 def run_task(task: Task) -> Outcome:
+    """One optimisation run and its process CPU time (model construction included)."""
+    cpu = time.process_time()
+    outcome = _run_task(task)
+    return replace(outcome, cpu_seconds=time.process_time() - cpu)
+
+
+def _run_task(task: Task) -> Outcome:
     """One optimisation run; designs are evaluated on the 1-degree grid by the caller."""
     b, w = task.budget, WEIGHTS[task.weight_index]
     start = time.perf_counter()
@@ -318,7 +326,14 @@ class Report:
             seconds = np.mean([o.seconds for o in runs])
             nfev = np.mean([o.nfev for o in runs])
             parts.append(f"{method} {seconds:.2f} s ({nfev:.0f} evaluations)")
-        return "Mean wall time per run: " + ", ".join(parts) + "."
+        cpu = sum(o.cpu_seconds for o in self.outcomes)
+        return (
+            "Mean wall time per run: "
+            + ", ".join(parts)
+            + f". CPU time of all {len(self.outcomes)}"
+            f" runs (the worker processes, model construction included): {cpu:.0f} s, i.e. "
+            f"{cpu / 2:.0f} s on 2 cores if nothing else runs."
+        )
 
     def plot(self, path: Path) -> None:
         """Pairwise projections of the front with the Table 1 and hybrid designs marked."""
@@ -383,8 +398,9 @@ def section(report: Report, args: argparse.Namespace, budget: Budget, elapsed: f
         )
     return f"""## Table 1 of the second seed, redone (PUMA-560)
 
-Written by `python bench/reproduce_table1.py {" ".join(flags)}` ({elapsed:.0f} s, {args.workers}
-worker processes). Model variant `{args.variant}`; every design evaluated on the 1-degree grid,
+Written by `python bench/reproduce_table1.py {" ".join(flags)}` ({elapsed:.0f} s wall,
+{args.workers} worker processes, on a machine shared with other work; the CPU time below is the
+campaign's own cost). Model variant `{args.variant}`; every design evaluated on the 1-degree grid,
 as Table 1. L_p is eq. (14) with Table 1's ideal vector f0 = ({f0}); for the four one-hot
 weight vectors (the ideal vector's rows) the column holds Table 1's measure f_i - f0_i in N m or
 N (negative: below Table 1's f0). Compromise weight vectors minimise eq. (13) as printed.
