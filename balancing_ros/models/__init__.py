@@ -11,7 +11,7 @@ def get_model(name: str, **settings: object) -> BalancingModel:
     """Build a model by name.
 
     name: "apr20" (settings: case 1-3, grid, constraints, params) or "puma560"
-    (settings: step_deg, profile, variant, params). Raises ModelInputError for an unknown
+    (settings: step_deg, profile, variant, params, engine). Raises ModelInputError for an unknown
     name or invalid settings.
     """
     if name == "apr20":
