@@ -2,14 +2,15 @@
 
 Same model (APR 20, exact statics, 4 corners, deflection constraints), budget and seeds for:
 the project's ``tlbo`` and ``hybrid`` (``minimize``; ``hybrid_tlbo_first`` is hybrid with the
-settings it had before its TLBO phase was dropped for least squares: global_fraction 0.3,
-penalty 1e3, unscaled variables), mealpy's ``OriginalTLO`` (population 50, 100 epochs),
+settings it had before: TLBO on 30 % of the budget first, then scipy "trf" polishes, penalty
+1e3, unscaled variables), mealpy's ``OriginalTLO`` (population 50, 100 epochs),
 ``scipy.optimize.differential_evolution`` with its default settings (vectorized=True with
 updating="deferred", and vectorized=False), pymoo's ``GA`` (its defaults, the violation as its
 inequality constraint) and multi-start ``scipy.optimize.least_squares`` (``scipy_lsq``: from
 uniform random starts in the bounds, "trf" with the bounds, its 2-point Jacobian, i.e. 12
 evaluations per Jacobian, on the 8 force components; each restart ends after at most 200
-function calls; the deflection constraints are checked on each restart's result, whose fav
+function calls by scipy's count, ``max_nfev=200``, which leaves out the Jacobian's; the
+deflection constraints are checked on each restart's result, whose fav
 counts only if it is feasible). mealpy and scipy DE get the objective fav + 1e6 v (v: total
 violation; mealpy has no constraint handling, scipy's would evaluate the model twice): mealpy
 and the unvectorised DE evaluate one design per call. Every model call counts its designs as
@@ -123,7 +124,7 @@ def _project(method: str, **options: object) -> Runner:
 
 
 class _RestartDone(Exception):
-    """A least_squares restart used its function calls."""
+    """The budget ended during a least_squares restart."""
 
 
 def _scipy_lsq(model: BalancingModel, seed: int, budget: int) -> tuple:
@@ -133,12 +134,11 @@ def _scipy_lsq(model: BalancingModel, seed: int, budget: int) -> tuple:
     rng = np.random.default_rng(seed)
     tracker = Tracker()
     lower, upper = model.lower_bounds, model.upper_bounds
-    state: dict[str, object] = {"calls": 0, "last": None}
+    state: dict[str, object] = {"last": None}
 
     def residuals(x: np.ndarray) -> np.ndarray:
-        if state["calls"] >= LSQ_RESTART_CALLS or tracker.count >= budget:
+        if tracker.count >= budget:
             raise _RestartDone
-        state["calls"] = int(state["calls"]) + 1
         tracker.count += 1
         state["last"] = x.copy()
         r = model.evaluate(x, return_loads=True).loads.ravel()
@@ -146,10 +146,10 @@ def _scipy_lsq(model: BalancingModel, seed: int, budget: int) -> tuple:
 
     best_x, best = None, (False, -np.inf)
     while tracker.count < budget:
-        state["calls"] = 0
         try:
-            x = least_squares(residuals, rng.uniform(lower, upper), bounds=(lower, upper),
-                              method="trf", jac="2-point").x  # fmt: skip
+            start = rng.uniform(lower, upper)
+            x = least_squares(residuals, start, bounds=(lower, upper), method="trf",
+                              jac="2-point", max_nfev=LSQ_RESTART_CALLS).x  # fmt: skip
         except _RestartDone:
             x = state["last"]
         if x is None:
@@ -222,7 +222,9 @@ def _pymoo_ga(model: BalancingModel, seed: int, budget: int) -> tuple:
 RUNNERS = {
     "tlbo": _project("tlbo"),
     "hybrid": _project("hybrid"),
-    "hybrid_tlbo_first": _project("hybrid", global_fraction=0.3, penalty=1e3, x_scale="none"),
+    "hybrid_tlbo_first": _project(
+        "hybrid", global_fraction=0.3, penalty=1e3, x_scale="none", polish="least_squares"
+    ),
     "scipy_lsq": _scipy_lsq,
     "mealpy_tlo": _mealpy_tlo,
     "scipy_de_vectorized": _scipy_de(True),
@@ -359,7 +361,8 @@ work: wall times are noisy, compare the ratios). Versions: {versions(peers)}. Bu
 and scipy DE minimise fav + {PENALTY:g} v (v: total constraint violation, m), pymoo gets v as
 its inequality constraint, the project's methods use Deb's rules, scipy `least_squares`
 restarts from uniform random starts (trf, bounds, 2-point Jacobian = 12 evaluations, at most
-{LSQ_RESTART_CALLS} calls per restart) and keeps a restart's result only if it is feasible.
+{LSQ_RESTART_CALLS} calls per restart by scipy's count) and keeps a restart's result only if it
+is feasible.
 scipy DE: its defaults (popsize 15 per variable = 180, best1bin, tol 0.01) with polish=False
 and maxiter {args.evaluations // 180 - 1} to stay within the budget. "to < 1e-6 N": evaluations
 until a feasible fav below 1e-6 N was first reached (median over the seeds that reached it
