@@ -154,8 +154,9 @@ report, on their model (its printed designs do not give these values in the exac
 
 {table(runs, args.seeds, args.evaluations)}
 
-Hybrid (TLBO on 30 % of the budget, then batched least-squares polishes of the per-point
-forces, restarts): median fav {", ".join(f"case {c}: {v:.2g} N" for c, v in hybrid.items())};
+Hybrid (batched Levenberg-Marquardt polishes of the per-point forces from the best of
+50 random designs, restarts): median fav
+{", ".join(f"case {c}: {v:.2g} N" for c, v in hybrid.items())};
 target below 0.01 N in every case: {"met" if max(hybrid.values()) < 0.01 else "not met"}.
 
 Convergence (best feasible fav against evaluations; median line, 10-90 % band):
