@@ -29,6 +29,10 @@ state every load is K + G . (cos theta1, sin theta1) (a force, in link-1 axes: |
 (g M)^2 + 2 g M H . (sin theta1, cos theta1)), and the max of a linear form over the grid's unit
 vectors is at the grid angle nearest to the form's direction. The work per design is
 O(n_theta2 x n_states) and the result equals the brute-force max over the grid to rounding.
+That nearest angle (an atan2) is needed only where an upper bound of the value (|G| added to a
+torque's constant part, (|H| + |W|)^2 for a force) can reach the exact value at the column of
+the largest bound: a few columns per design. Engines: "numba" (a compiled loop per design,
+``puma560_kernel``, default when numba is installed) and "numpy"; both give the same maxima.
 """
 
 from __future__ import annotations
@@ -310,7 +314,8 @@ class PUMA560Model(BalancingModel):
     states) or "trapezoidal_phases" (81 states), see ``velocity_states``. variant: "exact"
     (rigid-body dynamics) or "koski1990" (a literature-reproduction mode that is not physics).
     Loads, when asked: (n, n_grid * n_states, 4) = (tau1 [N m], tau2 [N m], |F1| [N], |F2| [N]),
-    point-major in the order of ``points``; torques are signed.
+    point-major in the order of ``points``; torques are signed. engine: "auto" (numba when
+    installed, else numpy), "numpy" or "numba" (``engine`` tells which one is used).
     """
 
     name = "puma560"
