@@ -29,10 +29,15 @@ state every load is K + G . (cos theta1, sin theta1) (a force, in link-1 axes: |
 (g M)^2 + 2 g M H . (sin theta1, cos theta1)), and the max of a linear form over the grid's unit
 vectors is at the grid angle nearest to the form's direction. The work per design is
 O(n_theta2 x n_states) and the result equals the brute-force max over the grid to rounding.
+That nearest angle (an atan2) is needed only where an upper bound of the value (|G| added to a
+torque's constant part, (|H| + |W|)^2 for a force) can reach the exact value at the column of
+the largest bound: a few columns per design. Engines: "numba" (a compiled loop per design,
+``puma560_kernel``, default when numba is installed) and "numpy"; both give the same maxima.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,10 +51,11 @@ from balancing_ros.models.base import (
 )
 
 PROFILES = ("trapezoidal", "trapezoidal_phases")
+ENGINES = ("auto", "numpy", "numba")
 VARIANTS = ("exact", "koski1990")
 QUANTITY_NAMES = ("I1", "S1", "M1", "I2", "S2", "M2", "S2v")
 WORLD_LOAD_NAMES = ("tau1", "tau2", "F1x", "F1y", "F2x", "F2y")
-_CHUNK_BYTES = 100e6  # per population chunk, keeps temporaries near 130 MB
+_CHUNK_BYTES = 20e6  # per population chunk (1-degree grid: 31 designs, work arrays near cache size)
 _POINTS_PER_CHUNK = 50_000
 _ANGLE_TOL = 1e-9
 _MAX_GRID = 100_000
@@ -242,29 +248,62 @@ def _check_choice(name: str, value: object, choices: tuple[str, ...]) -> None:
         raise ModelInputError(f"unknown {name} {value!r}; choose one of {', '.join(choices)}")
 
 
-def _grid_support(vx: np.ndarray, vy: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """Max over the grid angles (rad, ascending, span < 2 pi) of vx cos a + vy sin a.
+def _load_kernel() -> object | None:
+    """``puma560_kernel.objectives`` when numba is installed, else None."""
+    try:
+        from balancing_ros.models.puma560_kernel import objectives
+    except ImportError:
+        return None
+    return objectives
 
-    Exact: the max of cos(a - alpha) is at the grid angle nearest to alpha = atan2(vy, vx), which
-    is the rounded index on the uniform part of the grid or one of the two ends (the last
-    interval may be shorter, and an alpha outside the arc is nearest to an end).
+
+class _Arc:
+    """The theta1 grid (rad, ascending, span < 2 pi) as unit vectors, for exact support values."""
+
+    def __init__(self, angles: np.ndarray) -> None:
+        self.n = len(angles)
+        self.cos, self.sin = np.cos(angles), np.sin(angles)
+        self.lower = np.mod(angles[0] + np.pi, 2 * np.pi) - np.pi
+        self.scale = (self.n - 2) / (angles[-2] - angles[0]) if self.n >= 3 else 0.0
+
+    def support(self, vx: np.ndarray, vy: np.ndarray) -> np.ndarray:
+        """Max over the grid angles a of vx cos a + vy sin a (same shape as vx).
+
+        Exact: the max of cos(a - alpha) is at the grid angle nearest to alpha = atan2(vy, vx),
+        which is the rounded index on the uniform part of the grid or one of the two ends (the
+        last interval may be shorter, and an alpha outside the arc is nearest to an end).
+        """
+        cos, sin = self.cos, self.sin
+        best = np.maximum(vx * cos[0] + vy * sin[0], vx * cos[-1] + vy * sin[-1])
+        if self.n < 3:
+            return best
+        index = np.arctan2(vy, vx)
+        index -= self.lower
+        np.add(index, 2 * np.pi, out=index, where=index < 0)
+        index *= self.scale
+        np.rint(index, out=index)
+        np.fmin(index, self.n - 1, out=index)  # a NaN direction picks the last angle, stays NaN
+        k = index.astype(np.intp)
+        nearest = vx * cos[k]
+        nearest += vy * sin[k]
+        return np.maximum(best, nearest, out=best)
+
+
+def _row_max(
+    exact: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    top: np.ndarray,
+    candidates: Callable[[np.ndarray], np.ndarray],
+) -> np.ndarray:
+    """Row max of values known exactly only through ``exact(rows, columns)``, shape (n,).
+
+    top (n,): a column per row whose exact value is a lower bound of the row max;
+    candidates(lower) (n, c): True wherever a value may exceed ``lower`` (n,) (from an upper
+    bound of every value). Only the candidates are evaluated exactly: usually a few per row.
     """
-    cos, sin = np.cos(angles), np.sin(angles)
-    best = np.maximum(vx * cos[0] + vy * sin[0], vx * cos[-1] + vy * sin[-1])
-    n = len(angles)
-    if n < 3:
-        return best
-    lower = np.mod(angles[0] + np.pi, 2 * np.pi) - np.pi
-    index = np.arctan2(vy, vx)
-    index -= lower
-    np.add(index, 2 * np.pi, out=index, where=index < 0)
-    index *= (n - 2) / (angles[-2] - angles[0])
-    np.rint(index, out=index)
-    np.fmin(index, n - 1, out=index)  # a NaN direction picks the last angle, stays NaN
-    k = index.astype(np.intp)
-    nearest = vx * cos[k]
-    nearest += vy * sin[k]
-    return np.maximum(best, nearest, out=best)
+    lower = exact(np.arange(len(top)), top)
+    r, c = np.nonzero(candidates(lower))
+    np.maximum.at(lower, r, exact(r, c))
+    return lower
 
 
 class PUMA560Model(BalancingModel):
@@ -275,7 +314,8 @@ class PUMA560Model(BalancingModel):
     states) or "trapezoidal_phases" (81 states), see ``velocity_states``. variant: "exact"
     (rigid-body dynamics) or "koski1990" (a literature-reproduction mode that is not physics).
     Loads, when asked: (n, n_grid * n_states, 4) = (tau1 [N m], tau2 [N m], |F1| [N], |F2| [N]),
-    point-major in the order of ``points``; torques are signed.
+    point-major in the order of ``points``; torques are signed. engine: "auto" (numba when
+    installed, else numpy), "numpy" or "numba" (``engine`` tells which one is used).
     """
 
     name = "puma560"
@@ -297,7 +337,13 @@ class PUMA560Model(BalancingModel):
         profile: str = "trapezoidal",
         variant: str = "exact",
         params: PUMA560Params | None = None,
+        engine: str = "auto",
     ) -> None:
+        _check_choice("engine", engine, ENGINES)
+        self._kernel = _load_kernel() if engine in ("auto", "numba") else None
+        if engine == "numba" and self._kernel is None:
+            raise ModelInputError("engine='numba' needs the numba package")
+        self.engine = "numba" if self._kernel is not None else "numpy"
         try:
             step = float(step_deg)
         except (TypeError, ValueError):
@@ -319,8 +365,11 @@ class PUMA560Model(BalancingModel):
             and np.allclose(self.theta2_deg + self.theta2_deg[::-1], 0.0, atol=_ANGLE_TOL)
         )
         self.reduced_states = equivalent_states(self.states, self.mirror_symmetric)
-        self._theta1 = np.radians(self.theta1_deg)
-        self._gravity_basis, self._state_basis = self._theta2_bases()
+        self._arc = _Arc(np.radians(self.theta1_deg))
+        gravity, inertial = self._theta2_bases()
+        # one matrix (7, 6 r n2 + 4 n2): the inertial bases, then the gravity bases
+        self._basis = np.concatenate([*inertial, *gravity], axis=1)
+        self._n_state_columns = inertial.shape[2]
 
     @property
     def n_points(self) -> int:
@@ -340,7 +389,7 @@ class PUMA560Model(BalancingModel):
         """Bases of the theta1-free parts of the loads.
 
         Gravity torques G_c cos theta1 + G_s sin theta1 per theta2: (4, 7, n2) for (Gc1, Gs1,
-        Gc2, Gs2). Inertial loads per (theta2, reduced state): (6, 7, n2 * r), for
+        Gc2, Gs2). Inertial loads per (reduced state, theta2), state-major: (6, 7, r * n2), for
         (K1, K2, H1u, H1n, H2u, H2n), the torques and the forces in link-1 axes (along, normal)
         without gravity. At theta1 = 0 the link-1 axes are the world axes.
         """
@@ -350,8 +399,8 @@ class PUMA560Model(BalancingModel):
         g_c = load_basis(zero, theta2, rest, rest, self.params)[:, :2]
         g_s = load_basis(quarter, theta2, rest, rest, self.params)[:, :2]
         gravity = np.stack([g_c[:, 0], g_s[:, 0], g_c[:, 1], g_s[:, 1]]).transpose(0, 2, 1)
-        t2 = np.repeat(theta2, len(states))
-        st = np.tile(states, (len(theta2), 1))
+        t2 = np.tile(theta2, len(states))
+        st = np.repeat(states, len(theta2), axis=0)
         rest = np.zeros_like(st[:, :2])
         inertial = load_basis(0 * t2, t2, st[:, :2], st[:, 2:], self.params) - load_basis(
             0 * t2, t2, rest, rest, self.params
@@ -360,27 +409,63 @@ class PUMA560Model(BalancingModel):
         return gravity.copy(), inertial
 
     def _objectives(self, q: np.ndarray) -> np.ndarray:
-        """Objectives of design quantities q (n, 7), max over theta1 in closed form, (n, 4)."""
-        n, n2 = len(q), len(self.theta2_deg)
-        gravity = [q @ basis for basis in self._gravity_basis]  # each (n, n2)
-        inertial = [q @ basis for basis in self._state_basis]  # each (n, n2 * r)
-        theta1, out = self._theta1, np.empty((n, 4))
-        for j in range(2):
-            torque = inertial[j].reshape(n, n2, -1)
-            g_c, g_s = gravity[2 * j], gravity[2 * j + 1]
-            high = torque.max(axis=2) + _grid_support(g_c, g_s, theta1)
-            low = -torque.min(axis=2) + _grid_support(-g_c, -g_s, theta1)
-            out[:, j] = np.maximum(high, low).max(axis=1)
-        masses = (q[:, 2] + q[:, 5], q[:, 5])
-        for j, mass in enumerate(masses):
-            hu, hn = inertial[2 + 2 * j], inertial[3 + 2 * j]
-            weight = self.params.g * mass[:, None]
-            # the weight in link-1 axes is weight (sin theta1, cos theta1)
-            squared = 2 * _grid_support(weight * hn, weight * hu, theta1)
-            squared += hu**2
-            squared += hn**2
-            squared += weight**2
-            out[:, 2 + j] = np.sqrt(np.maximum(squared.max(axis=1), 0.0))
+        """Objectives of design quantities q (n, 7), max over theta1 in closed form, (n, 4).
+
+        Both torques are handled as 2 n rows (design, joint), both forces likewise. With the
+        numba engine the same maxima come from ``puma560_kernel.objectives``.
+        """
+        n, n2, c = len(q), len(self.theta2_deg), self._n_state_columns
+        loads = q @ self._basis
+        if self._kernel is not None:
+            out = np.empty((n, 4))
+            weight = self.params.g * np.stack([q[:, 2] + q[:, 5], q[:, 5]], axis=1)
+            a = self._arc
+            self._kernel(loads, weight, a.cos, a.sin, a.lower, a.scale, n2, c, out)
+            return out
+        torque = loads[:, : 2 * c].reshape(n, 2, -1, n2)  # (design, joint, state, theta2)
+        force = loads[:, 2 * c : 6 * c].reshape(n, 2, 2, c)  # (design, joint, u/n, column)
+        gravity = loads[:, 6 * c :].reshape(n, 2, 2, n2)  # (design, joint, cos/sin, theta2)
+        arc, out = self._arc, np.empty((n, 4))
+
+        # max |torque| = the larger of max(torque) and max(-torque): both halves at once; at
+        # fixed theta2 and state, torque = const + (G_c, G_s) . (cos theta1, sin theta1)
+        const = np.concatenate([torque.max(axis=2), -torque.min(axis=2)], axis=2)
+        const = const.reshape(2 * n, 2 * n2)
+        g_c = np.concatenate([gravity[:, :, 0], -gravity[:, :, 0]], axis=2).reshape(2 * n, -1)
+        g_s = np.concatenate([gravity[:, :, 1], -gravity[:, :, 1]], axis=2).reshape(2 * n, -1)
+        bound = np.sqrt(g_c * g_c + g_s * g_s)
+        bound += const
+
+        def torque_exact(r: np.ndarray, k: np.ndarray) -> np.ndarray:
+            return const[r, k] + arc.support(g_c[r, k], g_s[r, k])
+
+        def torque_candidates(lower: np.ndarray) -> np.ndarray:
+            margin = 1e-13 * (np.abs(lower) + bound.max(axis=1))
+            return bound >= (lower - margin)[:, None]
+
+        top = bound.argmax(axis=1)
+        out[:, :2] = _row_max(torque_exact, top, torque_candidates).reshape(n, 2)
+
+        # |F|^2 = |H|^2 + W^2 + 2 S, S the support of W (hn, hu) over theta1 (W = g mass);
+        # |F| <= |H| + |W|, so only columns with |H| >= sqrt(lower) - |W| can hold the max
+        hu, hn = force[:, :, 0], force[:, :, 1]
+        h2 = hu * hu
+        h2 += hn * hn
+        h2 = h2.reshape(2 * n, c)
+        weight = self.params.g * np.stack([q[:, 2] + q[:, 5], q[:, 5]], axis=1).ravel()
+
+        def force_exact(r: np.ndarray, k: np.ndarray) -> np.ndarray:
+            i, j, w = r // 2, r % 2, weight[r]
+            support = arc.support(2.0 * w * force[i, j, 1, k], 2.0 * w * force[i, j, 0, k])
+            return h2[r, k] + w * w + support
+
+        def force_candidates(lower: np.ndarray) -> np.ndarray:
+            reach = np.sqrt(np.maximum(lower, 0.0)) * (1.0 - 1e-12) - np.abs(weight)
+            np.maximum(reach, 0.0, out=reach)
+            return h2 >= (reach * reach)[:, None]
+
+        squared = _row_max(force_exact, h2.argmax(axis=1), force_candidates)
+        out[:, 2:] = np.sqrt(np.maximum(squared, 0.0)).reshape(n, 2)
         return out
 
     def _loads(self, q: np.ndarray) -> np.ndarray:
@@ -401,7 +486,7 @@ class PUMA560Model(BalancingModel):
 
     def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
         q = design_quantities(designs, self.params, self.variant)
-        per_design = 8 * (self._state_basis.shape[2] * 10 + self._gravity_basis.shape[2] * 8)
+        per_design = 8 * 10 * self._basis.shape[1]
         chunk = max(1, int(_CHUNK_BYTES // per_design))
         objectives = np.concatenate(
             [self._objectives(q[i : i + chunk]) for i in range(0, len(q), chunk)]

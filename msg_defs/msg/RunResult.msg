@@ -36,3 +36,12 @@ string settings_hash
 string settings
 # GenerationReports this run published on ~/generation (a recorder checks its bag against it).
 uint32 reports_published
+# The Pareto front of a multi-objective run (algorithms pareto and nsga2; empty otherwise):
+# front_size feasible non-dominated designs, row-major front_size x len(parameter_names) in
+# front_parameters and front_size x len(objective_names) in front_objectives; its hypervolume
+# (objectives divided by front_reference_point, against (1, ..., 1); NaN without a front).
+uint32 front_size
+float64[] front_parameters
+float64[] front_objectives
+float64 front_hypervolume
+float64[] front_reference_point
