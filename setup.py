@@ -46,6 +46,7 @@ setup(
             "balancing-run = balancing_ros.cli.run:main",
             "balancing-replay = balancing_ros.cli.replay:main",
             "balancing-report = balancing_ros.cli.report:main",
+            "balancing-campaign = balancing_ros.cli.campaign.cli:main",
         ],
     },
 )

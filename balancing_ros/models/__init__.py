@@ -17,7 +17,7 @@ def get_model(name: str, **settings: object) -> BalancingModel:
     """Build a model by name with its constructor's keyword arguments.
 
     name: "apr20" (settings: case 1-3, grid, constraints, params) or "puma560"
-    (settings: step_deg, profile, variant, params) or "urdf" (settings: see
+    (settings: step_deg, profile, variant, params, engine) or "urdf" (settings: see
     ``balancing_ros.models.urdf.UrdfModel``). Raises ModelInputError for an unknown
     name or invalid settings.
     """

@@ -11,6 +11,7 @@ accepted, and one that cannot run is aborted with the reason in its result.
 
 from __future__ import annotations
 
+import json
 import sys
 import threading
 import time
@@ -99,6 +100,14 @@ NODE_SETTINGS = (
             3600.0),
 )  # fmt: skip
 """The optimiser node's own parameters besides RUN_PARAMETERS and the model settings."""
+
+
+def goal_options(text: str) -> dict[str, object]:
+    """A goal's ``options`` (a JSON object of further minimize options; '' for none)."""
+    options = json.loads(text) if text else {}
+    if not isinstance(options, dict):
+        raise ValueError(f"goal options must be a JSON object, got {text!r}")
+    return options
 
 
 class OptimizerNode(Node):
@@ -207,7 +216,8 @@ class OptimizerNode(Node):
             max_evaluations=int(goal.max_evaluations),
             seed=int(goal.seed),
             weights=tuple(float(w) for w in goal.weights) or defaults.weights,
-            criterion=defaults.criterion,
+            criterion=goal.criterion or defaults.criterion,
+            options=goal_options(goal.options),
             wall_time_limit=float(goal.wall_time_limit) or defaults.wall_time_limit,
         )
 

@@ -8,7 +8,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from balancing_ros.models.base import BalancingModel
+from balancing_ros.optimizers.archive import ParetoArchive
 from balancing_ros.optimizers.feasibility import deb_best, deb_better
+from balancing_ros.optimizers.scalarisation import Scalarisation  # its old home, kept
+
+__all__ = ["Batch", "BudgetExhausted", "Problem", "Scalarisation"]
 
 
 class BudgetExhausted(Exception):
@@ -38,7 +42,8 @@ class Problem:
 
     Every design passed to ``evaluate`` counts as one evaluation (``nfev``); with
     ``max_evaluations`` set the count never exceeds it. The best design evaluated so far (Deb's
-    rules) is kept in ``best_x``, ``best_fitness``, ``best_violation``, ``best_objectives``.
+    rules) is kept in ``best_x``, ``best_fitness``, ``best_violation``, ``best_objectives``. With an
+    ``archive`` (a ``ParetoArchive``) every evaluated batch is also merged into it.
     """
 
     def __init__(
@@ -60,6 +65,7 @@ class Problem:
         self.best_fitness = np.inf
         self.best_violation = np.inf
         self.best_objectives = np.full(self.n_objectives, np.nan)
+        self.archive: ParetoArchive | None = None
 
     @property
     def remaining(self) -> int | None:
@@ -101,6 +107,8 @@ class Problem:
         violation[broken] = np.inf
         batch = Batch(designs.copy(), fitness, violation, objectives, evaluation.loads)
         self._keep_best(batch)
+        if self.archive is not None:
+            self.archive.add(batch.designs, objectives, violation)
         return batch
 
     def _keep_best(self, batch: Batch) -> None:

@@ -25,7 +25,9 @@ from balancing_ros.optimizers import (
     METHODS,
     GenerationInfo,
     OptimizeResult,
+    ParetoFront,
     minimize,
+    minimize_objective,
     validate_options,
 )
 from balancing_ros.optimizers.memory import check_memory
@@ -41,6 +43,12 @@ STATUS_FAILED = "failed"
 MAX_SEED = 2**63 - 1
 DEFAULT_MODEL = next(iter(REGISTRY))
 _ALL_CASES = [c for spec in REGISTRY.values() for c in (*spec.cases, *spec.case_aliases)]
+OBJECTIVE_OPTION = "objective"
+#: Settings of a run (and arguments of minimize) that options must not repeat.
+RESERVED_OPTIONS = frozenset(
+    {"seed", "callback", "model", "method", "case_id", "algorithm", "population_size",
+     "generations", "max_evaluations", "weights", "criterion", "wall_time_limit"}
+)  # fmt: skip
 
 
 def _parameter(
@@ -59,6 +67,8 @@ class RunConfig:
     seed < 0 draws a fresh seed (the outcome reports it); weights and criterion apply to models
     with several objectives only; wall_time_limit in seconds, 0 for none (the run ends with the
     best design so far).
+    options: further ``minimize`` options; ``objective`` (an index) minimises that objective
+    alone with ``minimize_objective`` instead (the ideal vector's rows of Table 1).
     """
 
     model: str = field(
@@ -131,14 +141,14 @@ class RunConfig:
             return self.case_id
 
     def minimize_kwargs(self, model: BalancingModel) -> dict[str, Any]:
-        """Keyword arguments of ``minimize`` (all but model, method and seed)."""
+        """Keyword arguments of ``minimize`` (all but model, method and seed; no objective)."""
         kwargs: dict[str, Any] = {
             "generations": self.generations or None,
             "max_evaluations": self.max_evaluations or None,
             "population_size": self.population_size or None,
-            **self.options,
+            **{k: v for k, v in self.options.items() if k != OBJECTIVE_OPTION},
         }
-        if model.n_objectives > 1:
+        if model.n_objectives > 1 and OBJECTIVE_OPTION not in self.options:
             kwargs["weights"] = np.asarray(self.weights, dtype=np.float64)
             kwargs["criterion"] = self.criterion
         return kwargs
@@ -180,7 +190,23 @@ class RunOutcome:
             else [float(v) for v in np.atleast_1d(result.objectives)],
             "evaluations": 0 if result is None else int(result.nfev),
             "generations": 0 if result is None else int(result.nit),
+            **front_fields(None if result is None else result.get("front")),
         }
+
+
+def front_fields(front: ParetoFront | None) -> dict[str, object]:
+    """The RunResult's front_* fields of a run's ``ParetoFront`` (empty without one)."""
+    if front is None:
+        return {"front_size": 0, "front_parameters": [], "front_objectives": [],
+                "front_hypervolume": float("nan"), "front_reference_point": []}  # fmt: skip
+    reference = front.reference_point
+    return {
+        "front_size": len(front.x),
+        "front_parameters": np.asarray(front.x, dtype=np.float64).ravel().tolist(),
+        "front_objectives": np.asarray(front.objectives, dtype=np.float64).ravel().tolist(),
+        "front_hypervolume": float("nan") if front.hypervolume is None else front.hypervolume,
+        "front_reference_point": [] if reference is None else [float(v) for v in reference],
+    }
 
 
 def check_config(config: RunConfig, settings: ModelSettings) -> BalancingModel:
@@ -191,6 +217,12 @@ def check_config(config: RunConfig, settings: ModelSettings) -> BalancingModel:
     check_memory(
         config.algorithm, run.population_size, model.n_variables, model.n_objectives, model.n_points
     )
+    if OBJECTIVE_OPTION in config.options:
+        index = config.options[OBJECTIVE_OPTION]
+        if isinstance(index, bool) or not isinstance(index, int):
+            raise ValueError(f"option objective must be an objective index, got {index!r}")
+        if not 0 <= index < model.n_objectives:
+            raise ValueError(f"option objective must be 0..{model.n_objectives - 1}, got {index}")
     return model
 
 
@@ -213,6 +245,9 @@ def check_run(config: RunConfig) -> None:
     if config.criterion not in CRITERIA:
         choices = ", ".join(CRITERIA)
         raise ValueError(f"criterion must be one of {choices}, got {config.criterion!r}")
+    reserved = sorted(set(config.options) & RESERVED_OPTIONS)
+    if reserved:
+        raise ValueError(f"{', '.join(reserved)} cannot be given as options (they are settings)")
 
 
 def new_run_id(config: RunConfig, seed: int) -> str:
@@ -267,7 +302,12 @@ def execute_run(
         objective_names=tuple(model.objective_names),
     )
     try:
-        result = minimize(
+        objective = config.options.get(OBJECTIVE_OPTION)
+        if objective is None:
+            run = minimize
+        else:
+            run = lambda m, method, **kw: minimize_objective(m, objective, method, **kw)  # noqa: E731
+        result = run(
             guarded, config.algorithm, seed=seed, callback=callback, **config.minimize_kwargs(model)
         )
     except RunInterrupted as stop:
