@@ -13,15 +13,16 @@ run:
 	@tools/bootstrap.sh runtime
 	@$(BIN)/balancing-run --launch
 
-## test: lint, then the whole test suite
-test:
-	@tools/bootstrap.sh test
-	@$(BIN)/ruff check . && $(BIN)/ruff format --check .
+## test: lint and type checks, then the whole test suite
+test: lint
 	@$(PY) -m pytest test
 
+## lint: ruff, and mypy (the numerical core and the service strict, the rest checked)
 lint:
 	@tools/bootstrap.sh test
 	@$(BIN)/ruff check . && $(BIN)/ruff format --check .
+	@$(BIN)/mypy --strict --no-warn-return-any balancing_ros/models balancing_ros/optimizers balancing_ros/service
+	@$(BIN)/mypy balancing_ros
 
 format:
 	@tools/bootstrap.sh test

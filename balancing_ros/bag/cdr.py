@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import struct
 from functools import cache
+from typing import Any
 
 from rosbags.interfaces import Nodetype
 
@@ -34,13 +35,14 @@ _PRIMITIVES = {
 # Plan steps: (kind, name, format char, count); kind is "prim", "str", "seq" (of the format
 # char's primitive), "seqstr", "arr" (fixed count of primitives), "arrstr", "seqmsg" (count is the
 # nested plan).
-Step = tuple[str, str | None, str, object]
+Step = tuple[str, str | None, str, Any]
 
 
 @cache
 def _plan(msgtype: str, top: bool = True) -> tuple[Step, ...]:
     steps: list[Step] = []
-    for name, (node, detail) in typestore().fielddefs[msgtype][1]:
+    fields: Any = typestore().fielddefs[msgtype][1]  # rosbags' field definitions
+    for name, (node, detail) in fields:
         label = name if top else None
         if node == Nodetype.NAME:
             steps += _plan(detail, False)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import re
 from io import BytesIO
 from pathlib import Path
-from typing import ClassVar
+from typing import Any, ClassVar
 
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.storage_mcap import Channel, McapWriter, write_channel, write_string
@@ -28,7 +28,7 @@ def _jazzy_metadata(text: str) -> str:
 class JazzyMcapWriter(McapWriter):
     """MCAP storage whose channels carry ``offered_qos_profiles`` and ``topic_type_hash``."""
 
-    def add_connection(self, connection: object, offered_qos_profiles: str) -> None:
+    def add_connection(self, connection: Any, offered_qos_profiles: str) -> None:
         metadata = BytesIO()
         write_string(metadata, "offered_qos_profiles")
         write_string(metadata, offered_qos_profiles)
@@ -59,7 +59,7 @@ class JazzySqlite3Writer(Sqlite3Writer):
 class JazzyWriter(Writer):
     """rosbags' Writer with Jazzy's storage details (see the module docstring)."""
 
-    STORAGE_PLUGINS: ClassVar = {
+    STORAGE_PLUGINS: ClassVar = {  # type: ignore[misc]  # rosbags declares it per instance
         StoragePlugin.SQLITE3: JazzySqlite3Writer,
         StoragePlugin.MCAP: JazzyMcapWriter,
     }

@@ -22,6 +22,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
+from typing import Any
 
 import yaml
 from rosbags.interfaces import (
@@ -99,7 +100,7 @@ def qos_from_dict(data: dict) -> Qos:
         "durability": QosDurability,
         "liveliness": QosLiveliness,
     }
-    values = {}
+    values: dict[str, Any] = {}
     for key, value in data.items():
         if key in kinds:
             values[key] = kinds[key][value]
@@ -140,7 +141,7 @@ class RunBag:
         self._journal.write(conn, timestamp, data)
         self.messages += 1
 
-    def note(self, **facts: object) -> None:
+    def note(self, **facts: Any) -> None:
         """Facts for the bag's ``custom_data`` (e.g. ``missing_reports=3``)."""
         self._journal.note({key: str(value) for key, value in facts.items()})
 

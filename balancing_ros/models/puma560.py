@@ -39,6 +39,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -249,7 +250,7 @@ def _check_choice(name: str, value: object, choices: tuple[str, ...]) -> None:
         raise ModelInputError(f"unknown {name} {value!r}; choose one of {', '.join(choices)}")
 
 
-def _load_kernel() -> object | None:
+def _load_kernel() -> Callable[..., Any] | None:
     """``puma560_kernel.objectives`` when numba is installed, else None."""
     try:
         from balancing_ros.models.puma560_kernel import objectives

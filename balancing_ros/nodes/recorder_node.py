@@ -37,6 +37,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from balancing_interfaces.srv import GetReports
 from rclpy.client import Client
@@ -86,7 +87,7 @@ def bag_qos(profile: QoSProfile, resolved: bool = False) -> Qos:
     publisher is no longer seen.
     """
 
-    def duration(value: object) -> QosTime:
+    def duration(value: Any) -> QosTime:
         nanoseconds = int(value.nanoseconds)
         if resolved and nanoseconds == 0:
             nanoseconds = INFINITE_NS
@@ -120,7 +121,7 @@ class OpenRun:
     qos: dict[str, list[Qos]] = field(default_factory=dict)
     have: set[int] = field(default_factory=set)  # generation numbers in the journal
     duplicates: int = 0
-    result: object | None = None  # the RunResult, once it arrived
+    result: Any | None = None  # the RunResult, once it arrived
     result_at: float = 0.0
     pending_result: tuple | None = None  # (topic, stamp, data) of a result not yet written
     recovered: int = 0
@@ -288,7 +289,7 @@ class RecorderNode(Node):
                 self._on_message(topic, kind, *taken)
 
         subscription.append(
-            self.create_subscription(kind.msg_type, topic, on_message, qos, raw=True)
+            self.create_subscription(kind.msg_type, topic, on_message, qos, raw=True)  # type: ignore[arg-type]
         )
 
     def _on_message(self, topic: str, kind: TopicKind, data: bytes, info: dict) -> None:
@@ -342,15 +343,19 @@ class RecorderNode(Node):
 
     def _write(self, run: OpenRun, topic: str, kind: TopicKind, stamp: int, data: bytes) -> bool:
         """Append to the run's journal; False (one error per run) when the disk refuses it."""
-        if (run.bag is None and not self._open_bag(run)) or run.bag.closed:
-            return False  # no bag yet (full disk), or one being built
+        if run.bag is None and not self._open_bag(run):
+            return False  # no bag yet (full disk)
+        bag = run.bag
+        assert bag is not None  # opened above
+        if bag.closed:
+            return False  # one being built
         qos = run.qos.get(topic)
         if qos is None:
             qos = run.qos[topic] = self._offered_qos(topic, kind)
         try:
-            run.bag.write(topic, kind.type_name, qos, stamp, data)
+            bag.write(topic, kind.type_name, qos, stamp, data)
         except OSError as exc:
-            self._fault(run, f"cannot write to {run.bag.journal_path}: {exc.strerror or exc}")
+            self._fault(run, f"cannot write to {bag.journal_path}: {exc.strerror or exc}")
             return False
         return True
 
@@ -470,7 +475,7 @@ class RecorderNode(Node):
         subs = self.subscriptions
         return [s.topic_name for s in subs if kind_of_topic(s.topic_name) is GENERATION]
 
-    def _on_reports(self, run_id: str, future: object, why: str) -> None:
+    def _on_reports(self, run_id: str, future: Any, why: str) -> None:
         run = self._runs.get(run_id)
         if run is None or run.fetch_deadline is None:
             return  # closed meanwhile (timed out)

@@ -94,7 +94,7 @@ class ReportArchive:
         """Drop finished runs, oldest first, then the oldest reports of the rest."""
         for run_id, kept in sorted(
             ((r, k) for r, k in self._runs.items() if k.finished_at is not None),
-            key=lambda item: item[1].finished_at,
+            key=lambda item: item[1].finished_at or 0.0,
         ):
             if self._count <= self._size:
                 return

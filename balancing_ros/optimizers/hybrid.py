@@ -46,6 +46,7 @@ polish_starts (polishes run).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -130,6 +131,7 @@ class _LeastSquares:
         """Residuals at u, (n_points * n_components + 1,); caches the Jacobian at u."""
         h = np.where(u + self.step <= 1.0, self.step, -self.step)
         batch = self.ev.evaluate(np.vstack([u, u + np.diag(h)]), return_loads=True)
+        assert batch.loads is not None  # asked for
         loads = batch.loads.reshape(len(batch), -1)
         R = np.hstack([loads * self.scale, self.penalty * batch.violation[:, None]])
         R = np.where(np.isfinite(R), R, _HUGE)
@@ -144,6 +146,7 @@ class _LeastSquares:
     def jac(self, u: np.ndarray, *_: Any) -> np.ndarray:
         if self._u is None or not np.array_equal(u, self._u):
             self.fun(u)
+        assert self._jac is not None  # computed with the residuals at u
         return self._jac
 
     def polish(self, u0: np.ndarray, tol: float, iterations: int) -> np.ndarray:
@@ -177,6 +180,7 @@ class _Residuals:
 
     def __call__(self, U: np.ndarray) -> np.ndarray:
         batch = self.ev.evaluate(U, return_loads=True)
+        assert batch.loads is not None  # asked for
         loads = batch.loads.reshape(len(batch), -1)
         R = np.hstack([loads * self.scale, self.penalty * batch.violation[:, None]])
         for u, f, v in zip(U, batch.fitness.tolist(), batch.violation.tolist(), strict=True):
@@ -231,6 +235,7 @@ class _NelderMead:
                 d = c - S[-1]
                 C, fc = self._values(np.vstack([c + d, c + 2.0 * d, c + 0.5 * d, c - 0.5 * d]))
                 fr, fe, foc, fic = fc
+                new: int | None
                 if fr < f[0]:
                     new = 1 if fe < fr else 0
                 elif fr < f[-2]:
@@ -259,16 +264,18 @@ class _NelderMead:
         return u
 
 
-def _polish(ev: _Evaluator, method: str, u0: np.ndarray, o: dict[str, Any]) -> np.ndarray:
+def _polish(ev: _Evaluator, method: str, u0: np.ndarray, o: Mapping[str, Any]) -> np.ndarray:
     """One polish from u0 (unit cube); return its end point."""
     if method == "nelder_mead":
         return _NelderMead(ev, o["tol"], o["polish_iterations"]).polish(u0)
+    lsq: _Residuals | _LeastSquares
     if method == "levenberg_marquardt":
         lsq = _Residuals(ev, o["penalty"])
         end = marquardt.polish(lsq, u0, o["fd_step"], o["lm_steps"])
     else:
-        lsq = _LeastSquares(ev, o["penalty"], o["fd_step"], o["x_scale"])
-        end = lsq.polish(u0, o["tol"], o["polish_iterations"])
+        squares = _LeastSquares(ev, o["penalty"], o["fd_step"], o["x_scale"])
+        end = squares.polish(u0, o["tol"], o["polish_iterations"])
+        lsq = squares
     _, violation = lsq.seen.get(end.tobytes(), lsq.best)
     if violation > 0.0:
         start = lsq.best_u if lsq.best[1] <= 0.0 else u0
@@ -284,7 +291,7 @@ def _polish_method(problem: Problem, polish: str) -> str:
     return "levenberg_marquardt" if has_loads else "nelder_mead"
 
 
-def _global_fraction(problem: Problem, o: dict[str, Any]) -> float:
+def _global_fraction(problem: Problem, o: Mapping[str, Any]) -> float:
     if o["global_fraction"] != "auto":
         return o["global_fraction"]
     return 0.0 if _polish_method(problem, o["polish"]) in LOAD_POLISHES else 0.3

@@ -40,6 +40,7 @@ def run(problem: Problem, settings: RunSettings, progress: Progress) -> Optimize
     if not multi:
         return progress.result(Status.GENERATIONS)
     archive = problem.archive
+    assert archive is not None  # set by this run
     front = nsga2.front_of(problem, settings.options, archive.x, archive.objectives)
     return progress.result(Status.GENERATIONS, front=front)
 

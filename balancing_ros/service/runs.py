@@ -302,7 +302,7 @@ def execute_run(
         objective_names=tuple(model.objective_names),
     )
     try:
-        objective = config.options.get(OBJECTIVE_OPTION)
+        objective: Any = config.options.get(OBJECTIVE_OPTION)  # an index (check_config)
         if objective is None:
             run = minimize
         else:

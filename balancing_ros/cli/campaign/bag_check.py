@@ -7,6 +7,7 @@ The generations a run must have reported are checked here; the recorder's own co
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from balancing_ros.bag.completeness import completeness
 from balancing_ros.bag.reader import BagError, Run, read_runs
@@ -54,7 +55,7 @@ def missing_from_run(
     return problems
 
 
-def check_bag(path: Path | None, result: object, publish_every: int) -> str:
+def check_bag(path: Path | None, result: Any, publish_every: int) -> str:
     """``complete`` or what is wrong with the bag of a run (campaign.csv's bag_check); result is
     the run's RunResult as the campaign received it."""
     if path is None:

@@ -17,9 +17,10 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -177,6 +178,7 @@ class Recording:
         from balancing_ros.bag.reader import run_id_of
 
         name = safe_name(run_id)
+        assert self.bags is not None  # checked by the caller
         for index in range(10):
             path = self.bags / (name if index == 0 else f"{name}-{index}")
             if not (path / "metadata.yaml").is_file():
@@ -249,7 +251,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     stop = threading.Event()
     received: list[int] = []
 
-    def interrupt(sig: int, _: object) -> None:
+    def interrupt(sig: int, _: Any) -> None:
         received.append(sig)
         stop.set()
 
@@ -311,6 +313,7 @@ def run_campaign(
     from balancing_ros.cli.campaign.dispatch import Dispatcher
 
     def exit_code(name: str) -> int | None:
+        assert system is not None  # used only with launched nodes
         return next((p.poll() for n, p in system.processes if n == name), None)
 
     progress = Progress(len(runs), len(runs) - len(todo))
@@ -341,7 +344,7 @@ def run_campaign(
             on_finished=recording.add,
             stop=stop,
             on_sent=lambda run, node: progress.note(f"{run.label} -> {node}"),
-            tick=lambda: (recording.poll(), progress.show()),
+            tick=lambda: _both(recording.poll, progress.show),
         )
         if stop.is_set():
             dispatcher.interrupt(timeout=15.0)
@@ -371,6 +374,11 @@ def finish(
         return EXIT_INTERRUPTED
     bad = [r for r in rows if r["status"] != "succeeded" or r["bag_check"] != BAG_COMPLETE]
     return 1 if bad else 0
+
+
+def _both(first: Callable[[], None], second: Callable[[], None]) -> None:
+    first()
+    second()
 
 
 if __name__ == "__main__":

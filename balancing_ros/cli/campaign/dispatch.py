@@ -16,6 +16,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import rclpy
 from balancing_interfaces.action import Optimize
@@ -63,9 +64,9 @@ class Attempt:
     sent: float
     heard: float
     publish_every: int
-    handle: object | None = None  # the goal handle, once accepted
+    handle: Any | None = None  # the goal handle, once accepted
     rejected: bool = False
-    result: object | None = None  # the RunResult, once in
+    result: Any | None = None  # the RunResult, once in
 
 
 @dataclass
@@ -74,8 +75,8 @@ class Worker:
 
     name: str
     action: ActionClient
-    set_client: object
-    get_client: object
+    set_client: Any
+    get_client: Any
     publish_every: int = 1
     attempt: Attempt | None = None
     gone: str = ""
@@ -198,7 +199,7 @@ class Dispatcher:
 
     # Parameter calls -----------------------------------------------------------------------------
 
-    def _call(self, client: object, request: object) -> object:
+    def _call(self, client: Any, request: Any) -> Any:
         if not client.wait_for_service(timeout_sec=self.call_timeout):
             raise TimeoutError(f"{client.srv_name} is not available")
         event = threading.Event()
@@ -208,7 +209,7 @@ class Dispatcher:
             raise TimeoutError(f"no reply from {client.srv_name} within {self.call_timeout:g} s")
         return future.result()
 
-    def _get(self, worker: Worker, name: str) -> object:
+    def _get(self, worker: Worker, name: str) -> Any:
         reply = self._call(worker.get_client, GetParameters.Request(names=[name]))
         return parameter_value_to_python(reply.values[0])
 
@@ -218,7 +219,9 @@ class Dispatcher:
             if name not in worker.initial:
                 worker.initial[name] = self._get(worker, name)
         target = {**worker.initial, **wanted}
-        changes = {n: v for n, v in target.items() if worker.current.get(n, worker.initial[n]) != v}
+        changes: dict[str, Any] = {
+            n: v for n, v in target.items() if worker.current.get(n, worker.initial[n]) != v
+        }
         if not changes:
             return ""
         request = SetParametersAtomically.Request(
@@ -309,6 +312,7 @@ class Dispatcher:
                         "node's settings, or the node is busy with another client's run",
                         worker.name, attempt.number, attempt.publish_every,
                     )  # fmt: skip
+                assert isinstance(outcome, Finished)
                 on_finished(outcome)
             if tick is not None:
                 tick()
@@ -338,13 +342,13 @@ class Dispatcher:
     # reply that comes before the request is registered from another thread is dropped).
 
     def _send_goal(self, worker: Worker, attempt: Attempt) -> None:
-        def heard(_: object) -> None:
+        def heard(_: Any) -> None:
             attempt.heard = time.monotonic()
 
         future = worker.action.send_goal_async(goal_of(attempt.run), feedback_callback=heard)
         future.add_done_callback(lambda done: self._on_goal_response(attempt, done))
 
-    def _on_goal_response(self, attempt: Attempt, future: object) -> None:
+    def _on_goal_response(self, attempt: Attempt, future: Any) -> None:
         handle = future.result()
         if handle is None or not handle.accepted:
             attempt.rejected = True
@@ -356,7 +360,7 @@ class Dispatcher:
                 handle.cancel_goal_async()
         self._wake.set()
 
-    def _on_result(self, attempt: Attempt, future: object) -> None:
+    def _on_result(self, attempt: Attempt, future: Any) -> None:
         attempt.result = future.result().result.result
         self._wake.set()
 

@@ -24,6 +24,7 @@ import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -85,13 +86,13 @@ def run_key(columns: Mapping[str, str]) -> str:
     return "|".join(str(columns.get(name, "")) for name in KEY_COLUMNS)
 
 
-def _list(value: object, where: str) -> list:
+def _list(value: Any, where: str) -> list:
     if value is None:
         raise SpecError(f"{where}: missing")
     return list(value) if isinstance(value, list | tuple) else [value]
 
 
-def _seeds(value: object, where: str) -> list[int]:
+def _seeds(value: Any, where: str) -> list[int]:
     if isinstance(value, Mapping):
         unknown = set(value) - {"first", "count"}
         if unknown or "count" not in value:
@@ -109,8 +110,8 @@ def _seeds(value: object, where: str) -> list[int]:
     return seeds
 
 
-def _algorithms(value: object, where: str) -> list[tuple[str, dict]]:
-    result = []
+def _algorithms(value: Any, where: str) -> list[tuple[str, dict]]:
+    result: list[tuple[str, dict]] = []
     for item in _list(value, where):
         if isinstance(item, str):
             result.append((item, {}))
@@ -124,14 +125,14 @@ def _algorithms(value: object, where: str) -> list[tuple[str, dict]]:
     return result
 
 
-def _budget(value: object, where: str) -> dict[str, int]:
+def _budget(value: Any, where: str) -> dict[str, int]:
     value = value or {}
     if not isinstance(value, Mapping) or set(value) - set(BUDGET_KEYS):
         raise SpecError(f"{where}: budget takes {', '.join(BUDGET_KEYS)}")
     return {k: int(v) for k, v in value.items()}
 
 
-def _model_points(models: object, where: str) -> list[tuple[str, int, tuple[float, ...]]]:
+def _model_points(models: Any, where: str) -> list[tuple[str, int, tuple[float, ...]]]:
     """(model, case, weights) of a sweep's ``models`` mapping."""
     if not isinstance(models, Mapping) or not models:
         raise SpecError(f"{where}: models must map a model name to its cases or weights")
@@ -148,7 +149,7 @@ def _model_points(models: object, where: str) -> list[tuple[str, int, tuple[floa
     return points
 
 
-def _sweep(sweep: object, where: str) -> list[tuple[RunConfig, dict]]:
+def _sweep(sweep: Any, where: str) -> list[tuple[RunConfig, dict]]:
     allowed = {"models", "algorithms", "seeds", "budget", "parameters", "criterion"}
     if not isinstance(sweep, Mapping) or set(sweep) - allowed:
         raise SpecError(f"{where}: a sweep takes {', '.join(sorted(allowed))}")
@@ -177,7 +178,7 @@ def _run_budget(budget: Mapping[str, int]) -> dict[str, int]:
     return {"population_size": 0, "generations": 0, "max_evaluations": 0, **budget}
 
 
-def _row(row: object, where: str) -> tuple[RunConfig, dict]:
+def _row(row: Any, where: str) -> tuple[RunConfig, dict]:
     allowed = {"model", "case", "algorithm", "options", "seed", "weights", "criterion",
                "parameters", *BUDGET_KEYS}  # fmt: skip
     if not isinstance(row, Mapping) or set(row) - allowed or not {"model", "algorithm"} <= set(row):
@@ -201,11 +202,13 @@ def _row(row: object, where: str) -> tuple[RunConfig, dict]:
     return config, dict(row.get("parameters") or {})
 
 
-def expand(document: object) -> list[CampaignRun]:
+def expand(document: Any) -> list[CampaignRun]:
     """The runs of a parsed campaign file, numbered from 1; SpecError says what is wrong."""
     if not isinstance(document, Mapping) or set(document) - {"sweeps", "runs"}:
         raise SpecError("a campaign file is a mapping with 'sweeps' and/or 'runs'")
-    parts = [(f"sweeps[{i}]", _sweep, s) for i, s in enumerate(document.get("sweeps") or [])]
+    parts: list[tuple[str, Any, Any]] = [
+        (f"sweeps[{i}]", _sweep, s) for i, s in enumerate(document.get("sweeps") or [])
+    ]
     parts += [
         (f"runs[{i}]", lambda r, w: [_row(r, w)], r)
         for i, r in enumerate(document.get("runs") or [])

@@ -7,6 +7,7 @@ import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -31,7 +32,7 @@ class Finished:
     node: str = ""
     attempts: int = 1
     publish_every: int = 1
-    result: object | None = None  # the RunResult, when the node sent one
+    result: Any | None = None  # the RunResult, when the node sent one
 
 
 def row_of(finished: Finished) -> dict[str, object]:
@@ -92,7 +93,7 @@ class CampaignTable:
             stream.flush()
 
 
-def _text(value: object) -> str:
+def _text(value: Any) -> str:
     if isinstance(value, float):
         return repr(value)
     return str(value)
