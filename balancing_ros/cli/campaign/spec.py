@@ -30,7 +30,7 @@ import yaml
 
 from balancing_ros.models import MODELS, ModelInputError
 from balancing_ros.models.registry import REGISTRY
-from balancing_ros.service.model_service import settings_from_flat
+from balancing_ros.service.model_service import ModelSettings, settings_from_flat
 from balancing_ros.service.runs import RunConfig, check_config
 
 BUDGET_KEYS = ("population_size", "generations", "max_evaluations")
@@ -228,7 +228,12 @@ def expand(document: Any) -> list[CampaignRun]:
     for index, (config, parameters, where) in enumerate(entries, start=1):
         run = CampaignRun(index, config, parameters)
         try:
-            model = check_config(config, settings_from_flat(parameters))
+            try:
+                model = check_config(config, settings_from_flat(parameters))
+            except (ValueError, TypeError):
+                # parameters the node will refuse when the run is sent (a row with the reason);
+                # the run itself must be valid with the node's defaults
+                model = check_config(config, ModelSettings())
         except (ValueError, TypeError, ModelInputError) as exc:
             raise SpecError(
                 f"{where}: run {run.label} ({config.model}, {config.algorithm}): {exc}"
