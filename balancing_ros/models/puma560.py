@@ -289,6 +289,11 @@ class _Arc:
         return np.maximum(best, nearest, out=best)
 
 
+def grid_support(vx: np.ndarray, vy: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Max over the grid ``angles`` (rad, ascending, span < 2 pi) of vx cos a + vy sin a, exact."""
+    return _Arc(angles).support(vx, vy)
+
+
 def _row_max(
     exact: Callable[[np.ndarray, np.ndarray], np.ndarray],
     top: np.ndarray,

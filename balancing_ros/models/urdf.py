@@ -42,7 +42,7 @@ import numpy as np
 import pinocchio as pin
 
 from balancing_ros.models.base import BalancingModel, Evaluation
-from balancing_ros.models.puma560 import PROFILES, _grid_support, joint_grid
+from balancing_ros.models.puma560 import PROFILES, grid_support, joint_grid
 from balancing_ros.models.urdf_inputs import (
     Counterweight,
     UrdfInputError,
@@ -522,8 +522,8 @@ class UrdfModel(BalancingModel):
         out = np.empty((n, self.n_objectives))
         for b in range(n_b):
             torque = loads[:, b]
-            high = torque.max(axis=2) + _grid_support(g_c[:, b, :, 0], g_s[:, b, :, 0], angles)
-            low = _grid_support(-g_c[:, b, :, 0], -g_s[:, b, :, 0], angles) - torque.min(axis=2)
+            high = torque.max(axis=2) + grid_support(g_c[:, b, :, 0], g_s[:, b, :, 0], angles)
+            low = grid_support(-g_c[:, b, :, 0], -g_s[:, b, :, 0], angles) - torque.min(axis=2)
             out[:, b] = np.maximum(high, low).max(axis=1)
         if not self.reaction_forces:
             return out
@@ -531,7 +531,7 @@ class UrdfModel(BalancingModel):
             axes = range(n_b + 3 * b, n_b + 3 * b + 3)
             linear_c = sum(loads[:, i] * g_c[:, i] for i in axes)
             linear_s = sum(loads[:, i] * g_s[:, i] for i in axes)
-            squared = _grid_support(linear_c, linear_s, angles)
+            squared = grid_support(linear_c, linear_s, angles)
             squared *= 2
             squared += sum(loads[:, i] ** 2 + g_c[:, i] ** 2 for i in axes)
             out[:, n_b + b] = np.sqrt(np.maximum(squared.reshape(n, -1).max(axis=1), 0.0))
