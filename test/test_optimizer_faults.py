@@ -65,7 +65,16 @@ def result_of(node, run_id: str, timeout: float = 300.0):
     assert spin_until(node, lambda: any(r.run_id == run_id for r in node.results), timeout), (
         f"no result for {run_id}"
     )
-    return next(r for r in node.results if r.run_id == run_id)
+    result = next(r for r in node.results if r.run_id == run_id)
+    if result.reports_published:  # the topics arrive independently: wait for the last report
+        spin_until(
+            node,
+            lambda: any(
+                r.run_id == run_id and r.generation == result.generations for r in node.reports
+            ),
+            EVENT_TIMEOUT,
+        )
+    return result
 
 
 BAD_PARAMETERS = [

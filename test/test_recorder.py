@@ -543,22 +543,26 @@ def test_recover_command_on_bad_paths_and_foreign_or_empty_journals(tmp_path, ro
 
 @pytest.mark.parametrize("n", [0, 1, 3, 12])
 def test_the_cdr_scan_finds_the_fields_and_end_rclpy_serialises(n: int) -> None:
-    from rclpy.serialization import serialize_message
+    from rclpy.serialization import deserialize_message, serialize_message
 
     from balancing_ros.bag.cdr import scan, trim
+    from balancing_ros.bag.types import typestore
 
     report = generation("r" * n + "-run", 7 + n)
     report.header.frame_id = "f" * n
     report.best_parameters = [0.5 * i for i in range(n)]
     report.parameter_names = [f"p{'x' * i}" for i in range(n)]
     final = result("z" * (n + 1), 40 + n)
+    store = typestore()
     for msg, msgtype in ((report, GENERATION_TYPE), (final, RESULT_TYPE)):
-        data = serialize_message(msg)
+        data = serialize_message(msg)  # rclpy can leave bytes of its buffer past the end
         end, fields = scan(data, msgtype)
-        assert end <= len(data) < end + 4
+        assert end <= len(data)
         assert fields["run_id"] == msg.run_id and fields["seed"] == msg.seed
-        padded = data + bytes(-len(data) % 4)  # CDR pads a message to 4 bytes
-        assert trim(data + bytes(9), msgtype) == padded  # bytes past that are cut off
+        kept = trim(data + bytes(9), msgtype)  # bytes past the end and its padding are cut off
+        assert kept[:end] == data[:end] and len(kept) == end + (-end % 4)  # padded to 4 bytes
+        assert deserialize_message(kept, type(msg)) == msg
+        store.deserialize_cdr(kept, msgtype)  # rosbags refuses more than 3 bytes past the end
         with pytest.raises(ValueError):
             scan(data[: end - 9], msgtype)
     assert scan(serialize_message(report), GENERATION_TYPE)[1]["generation"] == 7 + n

@@ -7,12 +7,13 @@ where a test needs a misbehaving peer, a model node that lies).
 from __future__ import annotations
 
 import json
+import re
 import resource
 import time
 from pathlib import Path
 
 import pytest
-from conftest import spin_until
+from conftest import EVENT_TIMEOUT, spin_until
 from test_optimizer_faults import (
     REMOTE_RUN,
     optimizer_starter,
@@ -289,30 +290,32 @@ def race_start_and_goal(node, client, goal) -> None:
     node.reports.clear()
     started = node.start.call_async(Trigger.Request())
     sent = client.send_goal_async(goal)
-    assert spin_until(node, lambda: started.done() and sent.done(), 30.0)
+    assert spin_until(node, lambda: started.done() and sent.done(), EVENT_TIMEOUT)
     handle = sent.result()
     assert handle.accepted
     finished = handle.get_result_async()
     start_won = started.result().success
     if start_won:
         run_id = started.result().message
-        assert spin_until(node, finished.done, 30.0)
+        assert spin_until(node, finished.done, EVENT_TIMEOUT)
         assert finished.result().status == GoalStatus.STATUS_ABORTED
         refusal = finished.result().result.result
         assert refusal.status == "failed" and f"a run is going ({run_id})" in refusal.message
     else:
-        assert spin_until(node, lambda: bool(node.reports), 30.0)
-        run_id = node.reports[0].run_id
-        assert f"a run is going ({run_id})" in started.result().message
+        refused = re.search(r"a run is going \(([^)]+)\)", started.result().message)
+        assert refused, started.result().message
+        run_id = refused[1]  # the goal's run: it reports, and it is not an earlier, ended run
+        assert not any(r.run_id == run_id for r in node.results)
+        assert spin_until(node, lambda: count_reports(node, run_id) > 0, EVENT_TIMEOUT)
 
     other = client.send_goal_async(goal)
-    assert spin_until(node, other.done, 30.0)
+    assert spin_until(node, other.done, EVENT_TIMEOUT)
     other_done = other.result().get_result_async()
     cancel_other = other.result().cancel_goal_async()
-    assert spin_until(node, lambda: cancel_other.done() and other_done.done(), 30.0)
+    assert spin_until(node, lambda: cancel_other.done() and other_done.done(), EVENT_TIMEOUT)
     assert other_done.result().result.result.status == "failed"
     seen = count_reports(node, run_id)
-    assert spin_until(node, lambda: count_reports(node, run_id) >= seen + 3, 30.0), (
+    assert spin_until(node, lambda: count_reports(node, run_id) >= seen + 3, EVENT_TIMEOUT), (
         "the run stopped after another goal's cancel"
     )
     assert not any(r.run_id == run_id for r in node.results)
@@ -321,11 +324,11 @@ def race_start_and_goal(node, client, goal) -> None:
         assert trigger(node, node.cancel).success
     else:
         cancelling = handle.cancel_goal_async()
-        assert spin_until(node, cancelling.done, 30.0)
+        assert spin_until(node, cancelling.done, EVENT_TIMEOUT)
     stopped = result_of(node, run_id)
     assert stopped.status == "cancelled", stopped.message
     if not start_won:
-        assert spin_until(node, finished.done, 30.0)
+        assert spin_until(node, finished.done, EVENT_TIMEOUT)
         assert finished.result().status == GoalStatus.STATUS_CANCELED
 
 
@@ -337,7 +340,7 @@ def test_start_and_goal_at_once_run_exactly_one_and_a_goal_cancels_only_its_own_
 
     node = optimizer("-p", "generations:=1000000", "-p", "population_size:=10")
     client = ActionClient(node, Optimize, "/balancing_optimizer/optimize")
-    assert spin_until(node, client.server_is_ready, 20.0)
+    assert spin_until(node, client.server_is_ready, EVENT_TIMEOUT)
     goal = Optimize.Goal(population_size=10, generations=1_000_000, seed=4)
     for _ in range(6):
         race_start_and_goal(node, client, goal)
