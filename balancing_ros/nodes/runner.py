@@ -22,7 +22,11 @@ def run_node(
     parameters, including values outside a parameter's declared range or of the wrong type)
     exit with 2 after printing the reason on one line.
     """
-    rclpy.init(args=list(args) if args is not None else sys.argv)
+    try:
+        rclpy.init(args=list(args) if args is not None else sys.argv)
+    except Exception as exc:  # arguments rcl cannot parse (e.g. a -p value): one line, exit 2
+        print(f"error: invalid arguments: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
     node = None
     executor = None
     try:
