@@ -226,7 +226,12 @@ def test_fuzzed_parameters_at_start_up_start_the_node_or_exit_2_with_a_reason(
         else:
             out = log_of(proc)
             assert proc.returncode == 2, (chosen, out)
-            assert out.startswith("error: invalid"), (chosen, out)
-            assert "Traceback" not in out and len(out.strip().splitlines()) == 1, out
+            # a list rcl itself cannot parse (a subnormal among numbers reads as text) also gets
+            # rcl's own log line before the node's
+            lines = out.strip().splitlines()
+            if len(lines) == 2 and "[rcl]: Failed to parse global arguments" in lines[0]:
+                lines = lines[1:]
+            assert len(lines) == 1 and lines[0].startswith("error: invalid"), (chosen, out)
+            assert "Traceback" not in out, out
 
     start_with()

@@ -30,12 +30,17 @@ def run_node(
     node = None
     executor = None
     try:
-        # the executor first: a signal that ends the context while the node is being built then
-        # interrupts only the node's construction, which ends quietly below
-        executor = executor_factory()
-        node = make_node()
-        executor.add_node(node)
-        executor.spin()
+        try:
+            # the executor first: a signal that ends the context while the node is being built
+            # then interrupts only the node's construction, which ends quietly
+            executor = executor_factory()
+            node = make_node()
+            executor.add_node(node)
+            executor.spin()
+        except Exception:
+            if rclpy.ok():
+                raise
+            # SIGINT/SIGTERM arrived while the node was being built: a clean shutdown
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except StartupError as exc:
@@ -45,10 +50,6 @@ def run_node(
         reason = " ".join(str(exc).split())
         print(f"error: invalid parameters: {reason}", file=sys.stderr)
         return 2
-    except Exception:
-        if rclpy.ok():
-            raise
-        # SIGINT/SIGTERM arrived while the node was being built: a clean shutdown
     finally:
         if node is not None:
             close = getattr(node, "close", None)
