@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -138,6 +140,16 @@ def test_an_unconfigured_urdf_model_fails_at_request_time_and_the_others_serve(
     assert server.poll() is None
 
 
+def until(answered: Callable[[], bool], timeout: float) -> bool:
+    """Ask again (each request waits for its reply) until the answer is yes or time is up."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if answered():
+            return True
+        time.sleep(0.1)  # pace the requests; each one waits for its reply
+    return False
+
+
 def publish_description(processes, text_file: Path, topic: str = "/robot_description"):
     """Another process publishes a file's text on a topic, transient local, as
     robot_state_publisher does, then keeps running."""
@@ -177,7 +189,7 @@ def test_the_robot_description_topic_of_another_process_is_picked_up(
     def served() -> bool:
         return evaluate(node, "urdf", 0, designs).success
 
-    assert spin_until(node, served, 60.0), evaluate(node, "urdf", 0, designs).message
+    assert until(served, 60.0), evaluate(node, "urdf", 0, designs).message
     assert_serves_puma560(node, 20.0, n=10, seed=4)
     assert publisher.poll() is None and server.poll() is None
     # a file and a topic at once are refused
@@ -202,7 +214,7 @@ def test_an_optimiser_runs_the_topic_fed_model_on_the_model_node(
                                          str(params))  # fmt: skip
     model = get_model("puma560")
     designs = random_designs(model, 2)
-    assert spin_until(node, lambda: evaluate(node, "urdf", 0, designs).success, 60.0)
+    assert until(lambda: evaluate(node, "urdf", 0, designs).success, 60.0)
     optimizer = processes.start(
         "balancing-optimizer-node",
         "--ros-args",
@@ -254,7 +266,7 @@ def test_a_bad_robot_description_fails_requests_and_the_node_keeps_serving(
         reply = evaluate(node, "urdf", 0, designs)
         return not reply.success and "well-formed" in reply.message
 
-    assert spin_until(node, refused, 60.0), evaluate(node, "urdf", 0, designs).message
+    assert until(refused, 60.0), evaluate(node, "urdf", 0, designs).message
     assert evaluate(node, "puma560", 0, designs).success
     assert server.poll() is None
 
