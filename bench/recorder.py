@@ -31,9 +31,9 @@ import time
 from pathlib import Path
 
 from results_md import RESULTS, write_section
+from support.ros_env import free_domain, isolated_env, start_script, stop
 
 from balancing_ros.bag import check_bag
-from balancing_ros.tools.ros_env import free_domain, isolated_env, start_script, stop
 
 SLOW_SECONDS = 0.2
 SLOW_SUBSCRIBER = """

@@ -17,8 +17,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
-
-from balancing_ros.tools.ros_env import isolated_env, reserve_domain
+from support.ros_env import isolated_env, reserve_domain
 
 BIN = Path(sys.executable).parent
 # How long a test waits for an event (a process serving, a reply, a message) before failing:

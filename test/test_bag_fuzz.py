@@ -174,8 +174,8 @@ def test_fuzzed_bags_are_shown_or_refused_with_one_line(sent) -> None:
     import io
 
     from balancing_ros.bag import BagError
-    from balancing_ros.nodes.replay import replayable
-    from balancing_ros.report import main
+    from balancing_ros.cli.replay import replayable
+    from balancing_ros.cli.report import main
 
     with tempfile.TemporaryDirectory() as folder:
         bag = write_any_bag(Path(folder), sent)

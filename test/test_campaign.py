@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 from conftest import entry_point, log_of
 
-from balancing_ros.campaign.bag_check import BAG_COMPLETE, missing_from_run
-from balancing_ros.campaign.spec import SpecError, expand
-from balancing_ros.campaign.table import summary
-from balancing_ros.model_service import ModelSettings
-from balancing_ros.runs import RunConfig, check_config, execute_run
+from balancing_ros.cli.campaign.bag_check import BAG_COMPLETE, missing_from_run
+from balancing_ros.cli.campaign.spec import SpecError, expand
+from balancing_ros.cli.campaign.table import summary
+from balancing_ros.service.model_service import ModelSettings
+from balancing_ros.service.runs import RunConfig, check_config, execute_run
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "config" / "campaign_example.yaml"

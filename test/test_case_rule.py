@@ -8,9 +8,9 @@ from conftest import call, spin_until, wait_for_service
 from test_optimizer_faults import get_parameter, result_of, set_parameters, trigger
 from test_optimizer_node import optimizer_client_node, ros_args
 
-from balancing_ros.model_service import ModelService, canonical_case
 from balancing_ros.models import ModelInputError, get_model
-from balancing_ros.runs import RunConfig
+from balancing_ros.service.model_service import ModelService, canonical_case
+from balancing_ros.service.runs import RunConfig
 
 
 @pytest.mark.parametrize(

@@ -6,10 +6,10 @@ import os
 import signal
 
 import pytest
+from support.ros_env import reserve_domain
 
-from balancing_ros.graph import choose_graph
-from balancing_ros.stop_signals import StopSignals
-from balancing_ros.tools.ros_env import reserve_domain
+from balancing_ros.cli.graph import choose_graph
+from balancing_ros.cli.stop_signals import StopSignals
 
 
 def test_the_default_is_a_reserved_domain_on_localhost() -> None:

@@ -7,12 +7,12 @@ import threading
 import numpy as np
 import pytest
 
-from balancing_ros.interruptible import InterruptibleModel, RunInterrupted
-from balancing_ros.model_service import ModelSettings
 from balancing_ros.models import get_model
 from balancing_ros.optimizers import METHODS, minimize
 from balancing_ros.optimizers.memory import check_memory, estimate_run_memory
-from balancing_ros.runs import RunConfig, check_config, execute_run
+from balancing_ros.service.interruptible import InterruptibleModel, RunInterrupted
+from balancing_ros.service.model_service import ModelSettings
+from balancing_ros.service.runs import RunConfig, check_config, execute_run
 
 
 @pytest.mark.parametrize("model", ["apr20", "puma560"])

@@ -244,8 +244,8 @@ def test_a_client_refuses_two_optimisers_of_one_name(processes, ros_env, monkeyp
     The command line client counts them once discovery has been quiet for a moment (a second
     optimiser discovered later still goes unseen); here the client has seen both.
     """
+    from balancing_ros.cli.run import alone
     from balancing_ros.nodes.client import OptimizerClient
-    from balancing_ros.run_client import alone
 
     for _ in range(2):
         processes.start("balancing-optimizer-node")

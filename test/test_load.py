@@ -16,8 +16,7 @@ from conftest import (
     subscriptions_matched,
     wait_for_service,
 )
-
-from balancing_ros.tools.load import LoadSpec, run_load
+from support.load import LoadSpec, run_load
 
 GENERATIONS = 100
 SLEEP = 0.2  # seconds the slow subscriber spends on each GenerationReport

@@ -10,6 +10,7 @@ import xml.etree.ElementTree as ElementTree
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -36,7 +37,7 @@ class Counterweight:
     name: str = ""
 
 
-def settings_from_parameters(params: Mapping[str, object]) -> dict[str, object]:
+def settings_from_parameters(params: Mapping[str, Any]) -> dict[str, Any]:
     """``UrdfModel`` keyword arguments from flat parameters (the ROS ``urdf.*`` names, unprefixed).
 
     Counterweight c is given by the c-th entry of ``counterweight_links`` (and of
@@ -45,7 +46,7 @@ def settings_from_parameters(params: Mapping[str, object]) -> dict[str, object]:
     ``counterweight_mass_bounds``; ``held_joints`` pairs with ``held_positions``. Other keys are
     passed on unchanged; empty lists mean "not given".
     """
-    rest = dict(params)
+    rest: dict[str, Any] = dict(params)
     links = list(rest.pop("counterweight_links", None) or [])
     names = list(rest.pop("counterweight_names", None) or [])
     flat = {
@@ -66,10 +67,10 @@ def settings_from_parameters(params: Mapping[str, object]) -> dict[str, object]:
     rest["counterweights"] = [
         Counterweight(
             link=str(link),
-            origin=tuple(flat["origins"][3 * c : 3 * c + 3]),
-            direction=tuple(flat["directions"][3 * c : 3 * c + 3]),
-            position_bounds=tuple(flat["position_bounds"][2 * c : 2 * c + 2]),
-            mass_bounds=tuple(flat["mass_bounds"][2 * c : 2 * c + 2]),
+            origin=_triple(flat["origins"][3 * c : 3 * c + 3]),
+            direction=_triple(flat["directions"][3 * c : 3 * c + 3]),
+            position_bounds=_pair(flat["position_bounds"][2 * c : 2 * c + 2]),
+            mass_bounds=_pair(flat["mass_bounds"][2 * c : 2 * c + 2]),
             name=str(names[c]) if names else "",
         )
         for c, link in enumerate(links)
@@ -87,10 +88,20 @@ def settings_from_parameters(params: Mapping[str, object]) -> dict[str, object]:
     return rest
 
 
-def numbers(name: str, values: object) -> list[float]:
+def _triple(values: Any) -> tuple[float, float, float]:
+    a, b, c = values
+    return (float(a), float(b), float(c))
+
+
+def _pair(values: Any) -> tuple[float, float]:
+    a, b = values
+    return (float(a), float(b))
+
+
+def numbers(name: str, values: Any) -> list[float]:
     """values as a list of finite floats, or UrdfInputError naming ``name``."""
     try:
-        out = [float(v) for v in values]  # type: ignore[union-attr]
+        out = [float(v) for v in values]
     except (TypeError, ValueError):
         raise UrdfInputError(f"{name} must be a list of numbers, got {values!r}") from None
     if not all(math.isfinite(v) for v in out):

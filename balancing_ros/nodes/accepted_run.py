@@ -13,9 +13,9 @@ import threading
 from dataclasses import dataclass, field
 from functools import cached_property
 
-from balancing_ros.model_service import model_fingerprint, settings_hash
 from balancing_ros.models import BalancingModel
-from balancing_ros.runs import RunConfig
+from balancing_ros.service.model_service import model_fingerprint, settings_hash
+from balancing_ros.service.runs import RunConfig
 
 
 @dataclass(frozen=True)
@@ -34,7 +34,7 @@ class AcceptedRun:
     run_id: str
     seed: int
     config: RunConfig
-    model: BalancingModel
+    model: BalancingModel | None  # None: described by the model nodes when the run starts
     evaluator: Evaluator
     publish_every: int
     min_subscribers: int = 0
@@ -64,7 +64,11 @@ class AcceptedRun:
                 "remote_timeout": self.evaluator.timeout,
             },
             "publish_every": self.publish_every,
-            "model_settings": model_fingerprint(self.model),
+            "model_settings": (
+                {"model": c.model, "from": "the model nodes"}
+                if self.model is None
+                else model_fingerprint(self.model)
+            ),
         }
 
     @cached_property
@@ -76,8 +80,9 @@ class AcceptedRun:
         return settings_hash(self.settings)
 
     @cached_property
-    def model_hash(self) -> str:
-        return settings_hash(model_fingerprint(self.model))
+    def model_hash(self) -> str | None:
+        """Of the model's settings; None when the model nodes hold them (a topic's input)."""
+        return None if self.model is None else settings_hash(model_fingerprint(self.model))
 
 
 class RunSlot:

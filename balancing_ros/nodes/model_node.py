@@ -1,34 +1,35 @@
-"""Model node: answers batched force/torque evaluations for the APR 20 and PUMA-560 models.
+"""Model node: answers batched force/torque evaluations for every registered model.
 
 Services: ``~/evaluate`` (balancing_interfaces/srv/EvaluateDesigns) and ``~/describe``
-(DescribeModel). Parameters set the models' grid, constraints and fixed parameters; an update
-that no model accepts is refused with the reason, and the old value stays.
+(DescribeModel). Parameters set the models' settings and fixed parameters; an update that a
+model does not accept is refused with the reason, and the old value stays. A model whose input
+comes from a topic its settings name (such as a robot description on ``/robot_description``,
+transient local, from robot_state_publisher) is rebuilt on every message; a message it cannot
+use makes its requests fail with the reason while the other models keep serving.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import sys
 
 from balancing_interfaces.srv import DescribeModel, EvaluateDesigns
 from rcl_interfaces.msg import ParameterType, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
+from std_msgs.msg import String
 
-from balancing_ros.model_service import DescriptionReply, EvaluationReply, ModelService
 from balancing_ros.models import ModelInputError
+from balancing_ros.models.registry import REGISTRY
 from balancing_ros.nodes.conversions import float_array, uint_array
-from balancing_ros.nodes.model_parameters import declare_model_parameters, model_settings
+from balancing_ros.nodes.parameters import declare_model_parameters, model_settings
+from balancing_ros.nodes.qos import DESCRIPTION_QOS, SERVICE_QOS
 from balancing_ros.nodes.runner import StartupError, run_node
+from balancing_ros.service.model_service import DescriptionReply, EvaluationReply, ModelService
 
 NODE_NAME = "balancing_model"
-
-# Requests queued while one is evaluated: the default service depth (10) drops requests when
-# many clients send at once.
-SERVICE_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
-)
 
 
 class ModelNode(Node):
@@ -38,16 +39,21 @@ class ModelNode(Node):
         super().__init__(NODE_NAME)
         declare_model_parameters(self)
         self._service = ModelService()
+        self._topics: dict[str, tuple[str, Subscription]] = {}
         try:
             self._service.configure(model_settings(self))
         except (ModelInputError, TypeError, ValueError) as exc:
             raise StartupError(f"invalid model parameters: {exc}") from None
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(lambda _: self._follow_topics())
+        self._follow_topics()
         self.create_service(
             EvaluateDesigns, "~/evaluate", self._on_evaluate, qos_profile=SERVICE_QOS
         )
         self.create_service(DescribeModel, "~/describe", self._on_describe, qos_profile=SERVICE_QOS)
         self.get_logger().info("serving ~/evaluate and ~/describe")
+
+    # Settings ---------------------------------------------------------------------------------
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         pending = {p.name: p for p in params}
@@ -63,6 +69,34 @@ class ModelNode(Node):
                 successful=False, reason=f"cannot apply the update: {type(exc).__name__}: {exc}"
             )
         return SetParametersResult(successful=True)
+
+    def _follow_topics(self) -> None:
+        """Subscribe to each topic the models' settings name (and leave those no longer named)."""
+        wanted = self._service.topics()
+        for name, (topic, subscription) in list(self._topics.items()):
+            if wanted.get(name) != topic:
+                self.destroy_subscription(subscription)
+                del self._topics[name]
+        for name, topic in wanted.items():
+            if name not in self._topics:
+                subscription = self.create_subscription(
+                    String, topic, functools.partial(self._on_fed, name), DESCRIPTION_QOS
+                )
+                self._topics[name] = (topic, subscription)
+                self.get_logger().info(f"{name}: waiting for its input on {topic}")
+
+    def _on_fed(self, model_name: str, msg: String) -> None:
+        """New text on a model's topic: rebuild it (requests report a text it cannot use)."""
+        topic = self._topics[model_name][0]
+        self._service.feed(model_name, str(msg.data))
+        try:
+            self._service.model(model_name, REGISTRY[model_name].cases[0])
+        except Exception as exc:  # any text is input: its requests fail with the reason
+            self.get_logger().error(f"{model_name}: the text on {topic} cannot be used: {exc}")
+            return
+        self.get_logger().info(f"{model_name}: built from the text on {topic}")
+
+    # Services ---------------------------------------------------------------------------------
 
     def _on_evaluate(
         self, request: EvaluateDesigns.Request, response: EvaluateDesigns.Response

@@ -15,6 +15,7 @@ import json
 import sys
 import threading
 import time
+from typing import Any
 
 from balancing_interfaces.action import Optimize
 from balancing_interfaces.msg import GenerationReport, RunResult
@@ -27,28 +28,33 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from balancing_ros.model_service import CASE_RULE, ModelSettings, check_settings
 from balancing_ros.models import BalancingModel
+from balancing_ros.models.registry import REGISTRY
+from balancing_ros.models.spec import Setting
 from balancing_ros.nodes.accepted_run import AcceptedRun, Evaluator, RunSlot
 from balancing_ros.nodes.conversions import float_array
-from balancing_ros.nodes.model_parameters import (
+from balancing_ros.nodes.parameters import (
+    Pending,
     check_in_range,
     declare_model_parameters,
-    descriptor,
-    float_range,
-    integer_range,
+    declare_settings,
     model_settings,
+    values_of,
 )
 from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS
 from balancing_ros.nodes.remote_model import RemoteModel
 from balancing_ros.nodes.report_archive import ReportArchive
 from balancing_ros.nodes.runner import StartupError, run_node
 from balancing_ros.optimizers import GenerationInfo
-from balancing_ros.runs import (
+from balancing_ros.service.model_service import ModelSettings, check_settings, local_input
+from balancing_ros.service.runs import (
+    RUN_PARAMETERS,
     STATUS_FAILED,
     RunConfig,
     RunOutcome,
     check_config,
+    check_run,
+    config_from_values,
     execute_run,
     new_run_id,
     resolve_seed,
@@ -56,6 +62,44 @@ from balancing_ros.runs import (
 
 NODE_NAME = "balancing_optimizer"
 EVALUATORS = ("local", "remote")
+
+NODE_SETTINGS = (
+    Setting(
+        "evaluator",
+        "string",
+        "local",
+        "'local': evaluate in this process; 'remote': on the model_nodes",
+    ),
+    Setting(
+        "model_nodes",
+        "string_array",
+        ["/balancing_model"],
+        "model nodes for remote evaluation; each population is split across them",
+    ),
+    Setting(
+        "remote_timeout", "double", 10.0, "seconds to wait for a model node's reply", 0.01, 3600.0
+    ),
+    Setting(
+        "publish_every",
+        "integer",
+        1,
+        "publish every Nth generation report (the last is always published)",
+        1,
+        10**6,
+    ),
+    Setting(
+        "min_subscribers",
+        "integer",
+        0,
+        "before a run starts, wait until ~/generation and ~/result each have this many matched "
+        "subscriptions (e.g. a recorder), up to subscriber_timeout seconds",
+        0,
+        1000,
+    ),
+    Setting("subscriber_timeout", "double", 10.0, "seconds to wait for min_subscribers", 0.0,
+            3600.0),
+)  # fmt: skip
+"""The optimiser node's own parameters besides RUN_PARAMETERS and the model settings."""
 
 
 def goal_options(text: str) -> dict[str, object]:
@@ -71,93 +115,8 @@ class OptimizerNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        defaults = RunConfig()
-        self.declare_parameter("model", defaults.model, descriptor("'apr20' or 'puma560'"))
-        self.declare_parameter(
-            "case_id", defaults.case_id, descriptor(CASE_RULE, **integer_range(0, 3))
-        )
-        self.declare_parameter(
-            "algorithm", defaults.algorithm, descriptor("optimiser: one of optimizers.METHODS")
-        )
-        self.declare_parameter(
-            "population_size",
-            defaults.population_size,
-            descriptor(
-                "designs per generation (0: the algorithm's default)", **integer_range(0, 10**6)
-            ),
-        )
-        self.declare_parameter(
-            "generations",
-            defaults.generations,
-            descriptor("generations (0: until max_evaluations)", **integer_range(0, 10**7)),
-        )
-        self.declare_parameter(
-            "max_evaluations",
-            defaults.max_evaluations,
-            descriptor(
-                "evaluation budget (0: no limit beyond generations)", **integer_range(0, 10**10)
-            ),
-        )
-        self.declare_parameter(
-            "seed", defaults.seed, descriptor("random seed; negative draws one (reported)")
-        )
-        self.declare_parameter(
-            "weights",
-            list(defaults.weights),
-            descriptor("PUMA-560 min-max weights of f1..f4, non-negative, summing to 1"),
-        )
-        self.declare_parameter(
-            "criterion",
-            defaults.criterion,
-            descriptor(
-                "PUMA-560 fitness: 'weighted_sum' (Table 1 as printed) or 'minmax' (eq. 12)"
-            ),
-        )
-        self.declare_parameter(
-            "evaluator",
-            "local",
-            descriptor("'local': evaluate in this process; 'remote': on the model_nodes"),
-        )
-        self.declare_parameter(
-            "model_nodes",
-            ["/balancing_model"],
-            descriptor("model nodes for remote evaluation; each population is split across them"),
-        )
-        self.declare_parameter(
-            "remote_timeout",
-            10.0,
-            descriptor("seconds to wait for a model node's reply", **float_range(0.01, 3600.0)),
-        )
-        self.declare_parameter(
-            "publish_every",
-            1,
-            descriptor(
-                "publish every Nth generation report (the last is always published)",
-                **integer_range(1, 10**6),
-            ),
-        )
-        self.declare_parameter(
-            "min_subscribers",
-            0,
-            descriptor(
-                "before a run starts, wait until ~/generation and ~/result each have this many "
-                "matched subscriptions (e.g. a recorder), up to subscriber_timeout seconds",
-                **integer_range(0, 1000),
-            ),
-        )
-        self.declare_parameter(
-            "subscriber_timeout",
-            10.0,
-            descriptor("seconds to wait for min_subscribers", **float_range(0.0, 3600.0)),
-        )
-        self.declare_parameter(
-            "wall_time_limit",
-            defaults.wall_time_limit,
-            descriptor(
-                "seconds a run may take; it then ends with its best design (0: no limit)",
-                **float_range(0.0, 1e7),
-            ),
-        )
+        declare_settings(self, RUN_PARAMETERS)
+        declare_settings(self, NODE_SETTINGS)
         declare_model_parameters(self)
         try:
             check_settings(model_settings(self))
@@ -190,39 +149,39 @@ class OptimizerNode(Node):
 
     # Configuration -------------------------------------------------------------------------
 
-    def _value(self, name: str, pending: dict[str, Parameter]) -> object:
-        return (pending.get(name) or self.get_parameter(name)).value
+    def _config_from(self, pending: Pending) -> RunConfig:
+        return config_from_values(values_of(self, RUN_PARAMETERS, "", pending))
 
-    def _config_from(self, pending: dict[str, Parameter]) -> RunConfig:
-        value = lambda name: self._value(name, pending)  # noqa: E731
-        return RunConfig(
-            model=str(value("model")),
-            case_id=int(value("case_id")),
-            algorithm=str(value("algorithm")),
-            population_size=int(value("population_size")),
-            generations=int(value("generations")),
-            max_evaluations=int(value("max_evaluations")),
-            seed=int(value("seed")),
-            weights=tuple(float(w) for w in value("weights")),
-            criterion=str(value("criterion")),
-            wall_time_limit=float(value("wall_time_limit")),
-        )
+    def _node_values(self, pending: Pending) -> dict[str, object]:
+        """The node's own parameters (NODE_SETTINGS), typed and checked."""
+        return values_of(self, NODE_SETTINGS, "", pending)
 
-    def _evaluator_from(self, pending: dict[str, Parameter]) -> Evaluator:
+    def _evaluator_from(self, pending: Pending) -> Evaluator:
+        values = self._node_values(pending)
         return Evaluator(
-            str(self._value("evaluator", pending)),
-            tuple(str(n) for n in self._value("model_nodes", pending)),
-            float(self._value("remote_timeout", pending)),
+            str(values["evaluator"]),
+            tuple(str(n) for n in values["model_nodes"]),  # type: ignore[attr-defined]
+            float(values["remote_timeout"]),  # type: ignore[arg-type]
         )
 
     @staticmethod
-    def _check(config: RunConfig, settings: ModelSettings, evaluator: Evaluator) -> BalancingModel:
+    def _check(
+        config: RunConfig, settings: ModelSettings, evaluator: Evaluator
+    ) -> BalancingModel | None:
+        """The run's model, built and checked once; raises ValueError.
+
+        None for a remote run of a model whose input the model nodes take from a topic: they
+        describe it when the run starts (and the run fails with the reason if they cannot).
+        """
         if evaluator.kind not in EVALUATORS:
             raise ValueError(
                 f"evaluator must be one of {', '.join(EVALUATORS)}, got {evaluator.kind!r}"
             )
         if evaluator.kind == "remote" and not evaluator.model_nodes:
             raise ValueError("evaluator 'remote' needs at least one name in model_nodes")
+        if evaluator.kind == "remote" and not local_input(settings, config.model):
+            check_run(config)
+            return None
         return check_config(config, settings)
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -232,6 +191,7 @@ class OptimizerNode(Node):
         try:
             settings = model_settings(self, pending)
             check_settings(settings)
+            self._node_values(pending)
             self._check(self._config_from(pending), settings, self._evaluator_from(pending))
         except (ValueError, TypeError, ArithmeticError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
@@ -249,7 +209,7 @@ class OptimizerNode(Node):
         model = goal.model or defaults.model
         return RunConfig(
             model=model,
-            case_id=int(goal.case_id) or (0 if model == "puma560" else defaults.case_id),
+            case_id=int(goal.case_id) or _default_case(model, defaults.case_id),
             algorithm=goal.algorithm or defaults.algorithm,
             population_size=int(goal.population_size),
             generations=int(goal.generations),
@@ -265,21 +225,22 @@ class OptimizerNode(Node):
         """Fix a run's whole configuration now; raise ValueError when it cannot run."""
         model = self._check(config, model_settings(self), self._evaluator_from({}))
         seed = resolve_seed(config.seed)
+        values = self._node_values({})
         return AcceptedRun(
             run_id=new_run_id(config, seed),
             seed=seed,
             config=config,
             model=model,
             evaluator=self._evaluator_from({}),
-            publish_every=int(self.get_parameter("publish_every").value),
-            min_subscribers=int(self.get_parameter("min_subscribers").value),
-            subscriber_timeout=float(self.get_parameter("subscriber_timeout").value),
+            publish_every=int(values["publish_every"]),  # type: ignore[call-overload]
+            min_subscribers=int(values["min_subscribers"]),  # type: ignore[call-overload]
+            subscriber_timeout=float(values["subscriber_timeout"]),  # type: ignore[arg-type]
             goal_id=goal_id,
         )
 
     # Runs ----------------------------------------------------------------------------------
 
-    def _run(self, run: AcceptedRun, feedback: object | None = None) -> RunResult:
+    def _run(self, run: AcceptedRun, feedback: Any | None = None) -> RunResult:
         """Execute a reserved run, publishing reports; publish and return its RunResult.
 
         Whatever happens in the run, it ends with a result and frees the slot.
@@ -307,7 +268,7 @@ class OptimizerNode(Node):
     def _failed(run: AcceptedRun, message: str) -> RunOutcome:
         return RunOutcome(run.run_id, run.config, run.seed, STATUS_FAILED, message, None, 0.0)
 
-    def _execute(self, run: AcceptedRun, feedback: object | None) -> RunOutcome:
+    def _execute(self, run: AcceptedRun, feedback: Any | None) -> RunOutcome:
         self._wait_for_subscribers(run)
         config, remote = run.config, None
         last: list[GenerationReport] = []
@@ -324,6 +285,7 @@ class OptimizerNode(Node):
                     settings_hash=run.model_hash,
                 )
                 model = remote
+            assert model is not None  # a local run's model was built when it was accepted
 
             def on_generation(info: GenerationInfo) -> None:
                 report = self._report(run, model, info)
@@ -362,7 +324,7 @@ class OptimizerNode(Node):
             if run.cancel.wait(0.02):
                 return
 
-    def _publish(self, publisher: object, msg: object) -> None:
+    def _publish(self, publisher: Any, msg: Any) -> None:
         """Publish unless the node is shutting down (a run cancelled by SIGINT ends quietly)."""
         try:
             publisher.publish(msg)
@@ -370,7 +332,7 @@ class OptimizerNode(Node):
             if self.context.ok():
                 raise
 
-    def _publish_report(self, report: GenerationReport, feedback: object | None) -> None:
+    def _publish_report(self, report: GenerationReport, feedback: Any | None) -> None:
         self._archive.add(report)
         self._publish(self._generation_pub, report)
         if feedback is not None and self.context.ok():
@@ -489,6 +451,12 @@ class OptimizerNode(Node):
         if self._worker is not None:
             self._worker.join(timeout=10.0)
         self._action.destroy()
+
+
+def _default_case(model_name: str, node_case: int) -> int:
+    """A goal's case when it gives none: a one-case model's case, else the node's case_id."""
+    spec = REGISTRY.get(model_name)
+    return spec.cases[0] if spec is not None and len(spec.cases) == 1 else node_case
 
 
 def main(args: list[str] | None = None) -> int:

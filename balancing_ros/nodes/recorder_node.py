@@ -37,9 +37,9 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from balancing_interfaces.srv import GetReports
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.client import Client
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -59,6 +59,7 @@ from balancing_ros.bag import RunBag, list_runs, recover, typestore
 from balancing_ros.bag.cdr import scan
 from balancing_ros.bag.recover import recover_command
 from balancing_ros.bag.writer import MISSING_KEY, STORAGES, custom_data
+from balancing_ros.nodes.parameters import float_range, integer_range, read_only
 from balancing_ros.nodes.qos import (
     GENERATION,
     GENERATION_TOPIC,
@@ -86,7 +87,7 @@ def bag_qos(profile: QoSProfile, resolved: bool = False) -> Qos:
     publisher is no longer seen.
     """
 
-    def duration(value: object) -> QosTime:
+    def duration(value: Any) -> QosTime:
         nanoseconds = int(value.nanoseconds)
         if resolved and nanoseconds == 0:
             nanoseconds = INFINITE_NS
@@ -120,7 +121,7 @@ class OpenRun:
     qos: dict[str, list[Qos]] = field(default_factory=dict)
     have: set[int] = field(default_factory=set)  # generation numbers in the journal
     duplicates: int = 0
-    result: object | None = None  # the RunResult, once it arrived
+    result: Any | None = None  # the RunResult, once it arrived
     result_at: float = 0.0
     pending_result: tuple | None = None  # (topic, stamp, data) of a result not yet written
     recovered: int = 0
@@ -142,10 +143,6 @@ class OpenRun:
         if result is not None and (result.reports_published or result.generations == 0):
             return int(result.reports_published)
         return self.archive_published
-
-
-def _read_only(description: str, **ranges: object) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, read_only=True, **ranges)
 
 
 def check_output_dir(path: str, create: bool) -> Path:
@@ -178,66 +175,66 @@ class RecorderNode(Node):
         output_dir = self.declare_parameter(
             "output_dir",
             "bags",
-            _read_only("Folder for the bags (relative: to the working folder)"),
+            read_only("Folder for the bags (relative: to the working folder)"),
         ).value
         create = self.declare_parameter(
-            "create_output_dir", False, _read_only("Create output_dir when it does not exist")
+            "create_output_dir", False, read_only("Create output_dir when it does not exist")
         ).value
         topics = self.declare_parameter(
             "topics",
             [GENERATION_TOPIC, RESULT_TOPIC],
-            _read_only("Topics to record; each name ends in 'generation' or 'result'"),
+            read_only("Topics to record; each name ends in 'generation' or 'result'"),
         ).value
         self._storage = self.declare_parameter(
-            "storage", "mcap", _read_only(f"Bag storage: {' or '.join(STORAGES)}")
+            "storage", "mcap", read_only(f"Bag storage: {' or '.join(STORAGES)}")
         ).value
         self._sync = self.declare_parameter(
             "journal_sync",
             1000,
-            _read_only(
+            read_only(
                 "Sync the journal to disk every N messages, and at the end of each run (0: only "
                 "then); an operating-system crash loses at most N, a killed recorder none it wrote",
-                integer_range=[IntegerRange(from_value=0, to_value=1_000_000, step=1)],
+                **integer_range(0, 1_000_000),
             ),
         ).value
         depth = self.declare_parameter(
             "queue_depth",
             100_000,
-            _read_only(
+            read_only(
                 "Messages each subscription queues while the recorder is busy",
-                integer_range=[IntegerRange(from_value=1, to_value=10_000_000, step=1)],
+                **integer_range(1, 10_000_000),
             ),
         ).value
         self._close_timeout = self.declare_parameter(
             "close_timeout",
             5.0,
-            _read_only(
+            read_only(
                 "Seconds without a message of a run, after its result, before the reports still "
                 "missing are fetched from the optimiser and the bag is closed (DDS repairs a "
                 "dropped sample only after the publisher's next heartbeat, a few seconds)",
-                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0)],
+                **float_range(0.0, 3600.0),
             ),
         ).value
         self._idle_timeout = self.declare_parameter(
             "idle_timeout",
             0.0,
-            _read_only(
+            read_only(
                 "Close a run's bag after this many seconds without its messages (0: never)",
-                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6)],
+                **float_range(0.0, 1e6),
             ),
         ).value
         self._fetch_timeout = self.declare_parameter(
             "fetch_timeout",
             10.0,
-            _read_only(
+            read_only(
                 "Seconds to wait for each reply of the optimiser's ~/get_reports",
-                floating_point_range=[FloatingPointRange(from_value=0.1, to_value=3600.0)],
+                **float_range(0.1, 3600.0),
             ),
         ).value
         recover_on_start = self.declare_parameter(
             "recover_on_start",
             True,
-            _read_only("Turn journals left by a killed recorder into bags"),
+            read_only("Turn journals left by a killed recorder into bags"),
         ).value
         if self._storage not in STORAGES:
             raise StartupError(f"storage must be {' or '.join(STORAGES)}, not {self._storage!r}")
@@ -292,7 +289,7 @@ class RecorderNode(Node):
                 self._on_message(topic, kind, *taken)
 
         subscription.append(
-            self.create_subscription(kind.msg_type, topic, on_message, qos, raw=True)
+            self.create_subscription(kind.msg_type, topic, on_message, qos, raw=True)  # type: ignore[arg-type]
         )
 
     def _on_message(self, topic: str, kind: TopicKind, data: bytes, info: dict) -> None:
@@ -346,15 +343,19 @@ class RecorderNode(Node):
 
     def _write(self, run: OpenRun, topic: str, kind: TopicKind, stamp: int, data: bytes) -> bool:
         """Append to the run's journal; False (one error per run) when the disk refuses it."""
-        if (run.bag is None and not self._open_bag(run)) or run.bag.closed:
-            return False  # no bag yet (full disk), or one being built
+        if run.bag is None and not self._open_bag(run):
+            return False  # no bag yet (full disk)
+        bag = run.bag
+        assert bag is not None  # opened above
+        if bag.closed:
+            return False  # one being built
         qos = run.qos.get(topic)
         if qos is None:
             qos = run.qos[topic] = self._offered_qos(topic, kind)
         try:
-            run.bag.write(topic, kind.type_name, qos, stamp, data)
+            bag.write(topic, kind.type_name, qos, stamp, data)
         except OSError as exc:
-            self._fault(run, f"cannot write to {run.bag.journal_path}: {exc.strerror or exc}")
+            self._fault(run, f"cannot write to {bag.journal_path}: {exc.strerror or exc}")
             return False
         return True
 
@@ -474,7 +475,7 @@ class RecorderNode(Node):
         subs = self.subscriptions
         return [s.topic_name for s in subs if kind_of_topic(s.topic_name) is GENERATION]
 
-    def _on_reports(self, run_id: str, future: object, why: str) -> None:
+    def _on_reports(self, run_id: str, future: Any, why: str) -> None:
         run = self._runs.get(run_id)
         if run is None or run.fetch_deadline is None:
             return  # closed meanwhile (timed out)

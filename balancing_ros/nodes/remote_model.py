@@ -14,29 +14,24 @@ from __future__ import annotations
 
 import threading
 import time
+from typing import Any
 
 import numpy as np
 from balancing_interfaces.srv import DescribeModel, EvaluateDesigns
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.client import Client
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from balancing_ros.models.base import BalancingModel, Evaluation
 from balancing_ros.nodes.conversions import float_array, to_numpy
-
-# A service's replies reach all its clients, each keeping its own: with the default depth (10)
-# other clients' replies can push this one's out under load.
-CLIENT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
-)
+from balancing_ros.nodes.qos import SERVICE_QOS
 
 
 class RemoteEvaluationError(RuntimeError):
     """No model node could evaluate a batch."""
 
 
-def _wait(future: object, timeout: float) -> bool:
+def _wait(future: Any, timeout: float) -> bool:
     """Wait until an rclpy future is done (it is completed by the executor's threads)."""
     if future.done():
         return True
@@ -74,10 +69,10 @@ class RemoteModel(BalancingModel):
         for name in model_nodes:
             base = name.rstrip("/")
             self._clients[name] = node.create_client(
-                EvaluateDesigns, f"{base}/evaluate", callback_group=group, qos_profile=CLIENT_QOS
+                EvaluateDesigns, f"{base}/evaluate", callback_group=group, qos_profile=SERVICE_QOS
             )
             self._describers[name] = node.create_client(
-                DescribeModel, f"{base}/describe", callback_group=group, qos_profile=CLIENT_QOS
+                DescribeModel, f"{base}/describe", callback_group=group, qos_profile=SERVICE_QOS
             )
         self._live = list(model_nodes)
         self._describe()
@@ -227,7 +222,7 @@ class RemoteModel(BalancingModel):
                 f"of {self.name} as described (loads {shape})"
             )
 
-    def _send(self, name: str, designs: np.ndarray, return_loads: bool) -> object:
+    def _send(self, name: str, designs: np.ndarray, return_loads: bool) -> Any:
         request = EvaluateDesigns.Request(
             model=self.name,
             case_id=self.case_id,

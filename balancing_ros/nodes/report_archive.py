@@ -18,7 +18,7 @@ from balancing_interfaces.srv import GetReports
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 
-from balancing_ros.nodes.model_parameters import descriptor, float_range, integer_range
+from balancing_ros.nodes.parameters import descriptor, float_range, integer_range
 
 SERVICE = "get_reports"
 MAX_REPLY = 2000  # reports in one reply at most (about 1 MB)
@@ -94,7 +94,7 @@ class ReportArchive:
         """Drop finished runs, oldest first, then the oldest reports of the rest."""
         for run_id, kept in sorted(
             ((r, k) for r, k in self._runs.items() if k.finished_at is not None),
-            key=lambda item: item[1].finished_at,
+            key=lambda item: item[1].finished_at or 0.0,
         ):
             if self._count <= self._size:
                 return

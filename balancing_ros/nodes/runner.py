@@ -22,14 +22,25 @@ def run_node(
     parameters, including values outside a parameter's declared range or of the wrong type)
     exit with 2 after printing the reason on one line.
     """
-    rclpy.init(args=list(args) if args is not None else sys.argv)
+    try:
+        rclpy.init(args=list(args) if args is not None else sys.argv)
+    except Exception as exc:  # arguments rcl cannot parse (e.g. a -p value): one line, exit 2
+        print(f"error: invalid arguments: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
     node = None
     executor = None
     try:
-        node = make_node()
-        executor = executor_factory()
-        executor.add_node(node)
-        executor.spin()
+        try:
+            # the executor first: a signal that ends the context while the node is being built
+            # then interrupts only the node's construction, which ends quietly
+            executor = executor_factory()
+            node = make_node()
+            executor.add_node(node)
+            executor.spin()
+        except Exception:
+            if rclpy.ok():
+                raise
+            # SIGINT/SIGTERM arrived while the node was being built: a clean shutdown
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except StartupError as exc:

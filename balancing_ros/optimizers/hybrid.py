@@ -3,17 +3,18 @@
 1. Global phase: TLBO as published (``tlbo.run``) on ``global_fraction`` of the budget B, i.e.
    floor((global_fraction B - n) / 2n) generations of a class of n learners; at least the first
    class is evaluated. ``global_fraction="auto"`` (default): 0 with least-squares polishes (the
-   class of n random designs is only the pool of starts: on APR 20 the first polish from its best
-   design usually ends at fav < 1e-6 N, a TLBO phase of 0.3 B only delays it), 0.3 otherwise.
+   class of n random designs is only the pool of starts: on the first seed's spring problem the
+   first polish from its best design usually ends at fav < 1e-6 N, a TLBO phase of 0.3 B only
+   delays it), 0.3 otherwise.
 2. Polishes, one after the other, from the designs of TLBO's final class in Deb's order (a
    design closer than ``restart_distance`` in the unit cube to an earlier start or polish end
    is skipped), until the budget is used or the starts run out. Each polish works in the unit
    cube u = (x - lower) / (upper - lower) and lasts at most ``polish_iterations`` batches:
 
-   - ``"least_squares"`` (default for a one-objective model with per-point loads, i.e. APR 20):
+   - ``"least_squares"`` (default for a one-objective model with per-point loads):
      bounded trust-region least squares (``scipy.optimize.least_squares``, "trf") on the
      residuals r = (loads.ravel() / sqrt(p), penalty * violation): the model's load components
-     at its p points (APR 20: Fx, Fy in N) and the total constraint violation weighted by
+     at its p points (e.g. forces in N) and the total constraint violation weighted by
      ``penalty`` (N per unit of violation, default 1e4: 1e3 let the polishes settle on
      infeasible compromises), so ||r||^2 = mean |F|^2 + (penalty v)^2 >= fav^2; fav = 0 with
      v = 0 is attainable. ``x_scale="jac"`` (default) scales the variables by the Jacobian's
@@ -24,7 +25,7 @@
      restoring batch evaluates the segment from the polish's best feasible point (else its
      start) to the end at t = 1 - 2^-k, k = 1..m + 1, so that a feasible design close to the
      end is found (Deb's rules keep it).
-   - ``"nelder_mead"`` (default otherwise, e.g. PUMA-560 with its max-type, nonsmooth
+   - ``"nelder_mead"`` (default otherwise, e.g. for max-type, nonsmooth objectives and min-max
      criteria): Nelder-Mead (coefficients 1, 2, 1/2, 1/2) on the fitness with vertices clipped
      to the cube and ordered by Deb's rules. Each iteration evaluates the reflection,
      expansion and both contractions as one batch of 4, a shrink the m moved vertices as one
@@ -45,6 +46,7 @@ polish_starts (polishes run).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -129,6 +131,7 @@ class _LeastSquares:
         """Residuals at u, (n_points * n_components + 1,); caches the Jacobian at u."""
         h = np.where(u + self.step <= 1.0, self.step, -self.step)
         batch = self.ev.evaluate(np.vstack([u, u + np.diag(h)]), return_loads=True)
+        assert batch.loads is not None  # asked for
         loads = batch.loads.reshape(len(batch), -1)
         R = np.hstack([loads * self.scale, self.penalty * batch.violation[:, None]])
         R = np.where(np.isfinite(R), R, _HUGE)
@@ -143,6 +146,7 @@ class _LeastSquares:
     def jac(self, u: np.ndarray, *_: Any) -> np.ndarray:
         if self._u is None or not np.array_equal(u, self._u):
             self.fun(u)
+        assert self._jac is not None  # computed with the residuals at u
         return self._jac
 
     def polish(self, u0: np.ndarray, tol: float, iterations: int) -> np.ndarray:
@@ -176,6 +180,7 @@ class _Residuals:
 
     def __call__(self, U: np.ndarray) -> np.ndarray:
         batch = self.ev.evaluate(U, return_loads=True)
+        assert batch.loads is not None  # asked for
         loads = batch.loads.reshape(len(batch), -1)
         R = np.hstack([loads * self.scale, self.penalty * batch.violation[:, None]])
         for u, f, v in zip(U, batch.fitness.tolist(), batch.violation.tolist(), strict=True):
@@ -188,9 +193,9 @@ class _Residuals:
 
 
 def _default_population(n_variables: int) -> int:
-    """50 learners (the paper's TLBO) for APR 20; 100 for a problem as small as PUMA-560's,
-    whose 50-learner global phase can collapse onto the x4 = 0 face and miss the valley at
-    x2 = 0.2 on some seeds."""
+    """50 learners (the first seed's TLBO, 12 variables); 100 for problems of 4 variables or
+    fewer, whose 50-learner global phase can collapse onto a face of the box and miss a narrow
+    valley on some seeds (the second seed's counterweights: x4 = 0 and x2 = 0.2)."""
     return 100 if n_variables <= 4 else 50
 
 
@@ -230,6 +235,7 @@ class _NelderMead:
                 d = c - S[-1]
                 C, fc = self._values(np.vstack([c + d, c + 2.0 * d, c + 0.5 * d, c - 0.5 * d]))
                 fr, fe, foc, fic = fc
+                new: int | None
                 if fr < f[0]:
                     new = 1 if fe < fr else 0
                 elif fr < f[-2]:
@@ -258,16 +264,18 @@ class _NelderMead:
         return u
 
 
-def _polish(ev: _Evaluator, method: str, u0: np.ndarray, o: dict[str, Any]) -> np.ndarray:
+def _polish(ev: _Evaluator, method: str, u0: np.ndarray, o: Mapping[str, Any]) -> np.ndarray:
     """One polish from u0 (unit cube); return its end point."""
     if method == "nelder_mead":
         return _NelderMead(ev, o["tol"], o["polish_iterations"]).polish(u0)
+    lsq: _Residuals | _LeastSquares
     if method == "levenberg_marquardt":
         lsq = _Residuals(ev, o["penalty"])
         end = marquardt.polish(lsq, u0, o["fd_step"], o["lm_steps"])
     else:
-        lsq = _LeastSquares(ev, o["penalty"], o["fd_step"], o["x_scale"])
-        end = lsq.polish(u0, o["tol"], o["polish_iterations"])
+        squares = _LeastSquares(ev, o["penalty"], o["fd_step"], o["x_scale"])
+        end = squares.polish(u0, o["tol"], o["polish_iterations"])
+        lsq = squares
     _, violation = lsq.seen.get(end.tobytes(), lsq.best)
     if violation > 0.0:
         start = lsq.best_u if lsq.best[1] <= 0.0 else u0
@@ -283,7 +291,7 @@ def _polish_method(problem: Problem, polish: str) -> str:
     return "levenberg_marquardt" if has_loads else "nelder_mead"
 
 
-def _global_fraction(problem: Problem, o: dict[str, Any]) -> float:
+def _global_fraction(problem: Problem, o: Mapping[str, Any]) -> float:
     if o["global_fraction"] != "auto":
         return o["global_fraction"]
     return 0.0 if _polish_method(problem, o["polish"]) in LOAD_POLISHES else 0.3
@@ -362,7 +370,6 @@ def check_options(
 
 SPEC = MethodSpec(
     run=run,
-    summary="TLBO, then least-squares polishes of the loads (or Nelder-Mead) with restarts",
     options={
         "global_fraction": "auto",
         "polish": "auto",

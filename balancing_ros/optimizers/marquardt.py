@@ -14,10 +14,10 @@ which evaluates the designs U (k, m) as one batch and returns R (k, m_r). Merit:
   lambda / 3), else lam *= 100 after a fresh Jacobian.
 - End: after 5 failed steps in a row, ``steps`` steps (batches of candidates) or at r = 0.
 
-Measured on APR 20 (4 corners, deflection constraints) from the best of 50 random designs:
-a feasible fav below 1e-6 N after a median of about 350-450 evaluations (10 seeds per case),
-against 900-1900 for scipy's "trf" polish on the same residuals; candidate factors (1e-3, 1e-1,
-1e1, 1e3) or (1e-4, ..., 1e4) needed 1.5-2 times as many.
+Measured on the first seed's spring model (4 corners, deflection constraints) from the best of
+50 random designs: a feasible fav below 1e-6 N after a median of about 350-450 evaluations (10
+seeds per case), against 900-1900 for scipy's "trf" polish on the same residuals; candidate
+factors (1e-3, 1e-1, 1e1, 1e3) or (1e-4, ..., 1e4) needed 1.5-2 times as many.
 """
 
 from __future__ import annotations

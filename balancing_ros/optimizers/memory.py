@@ -97,7 +97,7 @@ def check_memory(
     estimate = estimate_run_memory(method, population_size, n_variables, n_objectives, n_points)
     available = available_memory()
     if available is not None and estimate.need > available:
-        largest = max(estimate.parts, key=estimate.parts.get)
+        largest = max(estimate.parts, key=lambda part: estimate.parts[part])
         raise ValueError(
             f"the run would need about {gib(estimate.need)} of memory ({method}, population "
             f"{population_size}, {n_variables} variables, {n_points} points; {largest}: "

@@ -1,15 +1,16 @@
 """NSGA-II: pymoo's ``NSGA2`` (SBX, polynomial mutation, rank and crowding survival),
 feasibility-first constraints.
 
-On a one-objective model (APR 20) it minimises the fitness. On several objectives (PUMA-560) it
+On a one-objective model it minimises the fitness. On several objectives it
 works on the raw objectives and the result gains ``front``, a ``ParetoFront`` of the final
 population's non-dominated feasible designs with
 
 - its hypervolume: objectives divided by the reference point, against (1, ..., 1), i.e. the
-  dominated fraction of the box [0, reference]. The fixed reference for PUMA-560 is
-  ``REFERENCE_POINTS["puma560"]`` = (250 N m, 50 N m, 1000 N, 500 N), above every value in Table 1
-  (largest: 216.76, 41.94, 891.62, 452.31); option ``reference_point`` overrides it;
-- per weight vector (option ``pick_weights``, default Table 1's 15 for PUMA-560, else the run's
+  dominated fraction of the box [0, reference]. The reference is the one the model's registry
+  entry declares (``REFERENCE_POINTS``; for the second seed's arm one above every value of its
+  Table 1), option ``reference_point`` overrides it, none: no hypervolume;
+- per weight vector (option ``pick_weights``, default the front weights the model's registry
+  entry declares, e.g. Table 1's 15, else the run's
   weights) the member minimising the run's criterion with the run's ideal vector.
 
 ``x``, ``fun`` stay the best design evaluated under the run's fitness (as for every method).
@@ -17,6 +18,7 @@ population's non-dominated feasible designs with
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -24,24 +26,30 @@ from pymoo.algorithms.moo.nsga2 import NSGA2
 from pymoo.indicators.hv import HV
 
 from balancing_ros.models.base import BalancingModel
-from balancing_ros.models.puma560_table1 import TABLE1
+from balancing_ros.models.registry import REGISTRY, published_front_weights, reference_points
 from balancing_ros.optimizers import minmax
 from balancing_ros.optimizers.problem import Problem
 from balancing_ros.optimizers.progress import Progress
 from balancing_ros.optimizers.pymoo_support import PymooAdapter, run_pymoo
 from balancing_ros.optimizers.result import OptimizeResult, ParetoFront, Status
+from balancing_ros.optimizers.scalarisation import Scalarisation
 from balancing_ros.optimizers.settings import MethodSpec, RunSettings
 
-REFERENCE_POINTS: dict[str, np.ndarray] = {"puma560": np.array([250.0, 50.0, 1000.0, 500.0])}
+REFERENCE_POINTS: dict[str, np.ndarray] = reference_points()
+"""Model name -> the hypervolume reference point its registry entry declares."""
 
 
 def table1_weights() -> np.ndarray:
     """The 15 weight vectors of Table 1 in printed order, shape (15, 4)."""
-    weights: list[tuple[float, ...]] = []
-    for row in TABLE1:
-        if row.weights not in weights:
-            weights.append(row.weights)
-    return np.array(weights, dtype=np.float64)
+    return published_front_weights("table1")
+
+
+def default_pick_weights(model: BalancingModel, run_weights: np.ndarray) -> np.ndarray:
+    """The weight vectors a front reports picks for: the model's published ones, else the run's."""
+    spec = REGISTRY.get(model.name)
+    if spec is not None and spec.front_weights:
+        return np.array(next(iter(spec.front_weights.values())), dtype=np.float64)
+    return run_weights[None, :]
 
 
 def hypervolume(objectives: np.ndarray, reference: np.ndarray) -> float:
@@ -97,17 +105,18 @@ def run(problem: Problem, settings: RunSettings, progress: Progress) -> Optimize
 
 
 def front_of(
-    problem: Problem, options: dict[str, Any], x: np.ndarray, objectives: np.ndarray
+    problem: Problem, options: Mapping[str, Any], x: np.ndarray, objectives: np.ndarray
 ) -> ParetoFront:
     """The ``ParetoFront`` of feasible designs x (p, m) with objectives (p, k) for a run's
     options ``pick_weights`` and ``reference_point`` (see the module docstring)."""
     scalarisation = problem.fitness_of
+    assert isinstance(scalarisation, Scalarisation)
+    assert scalarisation.weights is not None and scalarisation.ideal is not None
+    assert scalarisation.criterion is not None
     if options["pick_weights"] is not None:
         weights = options["pick_weights"]
-    elif problem.model.name == "puma560":
-        weights = table1_weights()
     else:
-        weights = scalarisation.weights[None, :]
+        weights = default_pick_weights(problem.model, scalarisation.weights)
     reference = options["reference_point"]
     if reference is None:
         reference = REFERENCE_POINTS.get(problem.model.name)
@@ -135,7 +144,6 @@ def check_options(
 
 SPEC = MethodSpec(
     run=run,
-    summary="NSGA-II (pymoo); on several objectives also the Pareto front and its hypervolume",
     options={"reference_point": None, "pick_weights": None},
     min_population=4,
     default_population=lambda n_variables: 100,

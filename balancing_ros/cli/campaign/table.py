@@ -7,11 +7,12 @@ import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from balancing_ros.campaign.bag_check import BAG_COMPLETE
-from balancing_ros.campaign.spec import KEY_COLUMNS, CampaignRun, run_key
+from balancing_ros.cli.campaign.bag_check import BAG_COMPLETE
+from balancing_ros.cli.campaign.spec import KEY_COLUMNS, CampaignRun, run_key
 
 COLUMNS = (
     "run", "run_id", *KEY_COLUMNS, "status", "message", "best_fitness", "best_violation",
@@ -31,7 +32,7 @@ class Finished:
     node: str = ""
     attempts: int = 1
     publish_every: int = 1
-    result: object | None = None  # the RunResult, when the node sent one
+    result: Any | None = None  # the RunResult, when the node sent one
 
 
 def row_of(finished: Finished) -> dict[str, object]:
@@ -92,7 +93,7 @@ class CampaignTable:
             stream.flush()
 
 
-def _text(value: object) -> str:
+def _text(value: Any) -> str:
     if isinstance(value, float):
         return repr(value)
     return str(value)
@@ -114,8 +115,8 @@ def summary(rows: Iterable[Mapping[str, str]], title: str = "Campaign summary") 
     lines = [
         f"# {title}",
         "",
-        "best fitness of the runs that succeeded (APR 20: fav in N; PUMA-560: the criterion); "
-        "std with ddof 1; bags: complete / recorded.",
+        "best fitness of the runs that succeeded (one objective: its value; several: the "
+        "criterion); std with ddof 1; bags: complete / recorded.",
         "",
         "| model | case | algorithm | options | weights | budget | runs | succeeded | best "
         "| median | mean | worst | std | evaluations | s/run | bags |",

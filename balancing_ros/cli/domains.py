@@ -1,4 +1,6 @@
-"""Isolated ROS environments and node processes for benchmarks (real processes, real DDS)."""
+"""ROS domain ids reserved on this machine: a lock file per id that every launcher, test run and
+benchmark of this project respects, and a check that no DDS participant holds the id's ports.
+"""
 
 from __future__ import annotations
 
@@ -6,29 +8,11 @@ import errno
 import fcntl
 import os
 import random
-import signal
 import socket
-import subprocess
-import sys
 import tempfile
-import time
 from dataclasses import dataclass
 from pathlib import Path
-
-BIN = Path(sys.executable).parent
-
-
-def isolated_env(domain: int, **extra: str) -> dict[str, str]:
-    """The environment of a process on its own ROS domain, discovering on localhost only."""
-    env = dict(os.environ)
-    env.update(
-        ROS_DOMAIN_ID=str(domain),
-        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-        PYTHONUNBUFFERED="1",
-        **extra,
-    )
-    return env
-
+from typing import Any
 
 # Fast DDS (RTPS) port mapping: a participant of domain D with participant id i takes the UDP
 # metatraffic unicast port PB + DG * D + D1 + PG * i and the user-data port one above it.
@@ -60,7 +44,7 @@ class DomainReservation:
     """A ROS domain id held by this process (an flock on a lock file) until released."""
 
     domain: int
-    _handle: object
+    _handle: Any  # the open lock file
 
     def release(self) -> None:
         if self._handle is not None:
@@ -106,26 +90,6 @@ def reserve_domain(
     raise RuntimeError(f"every ROS domain id from {low} to {high} is in use on this machine")
 
 
-def domain_is_empty(domain: int, wait: float = 1.0) -> bool:
-    """True when no other ROS node is seen on a domain during ``wait`` seconds."""
-    import rclpy
-    from rclpy.context import Context
-
-    context = Context()
-    rclpy.init(context=context, domain_id=domain)
-    node = rclpy.create_node(f"domain_probe_{os.getpid()}", context=context)
-    try:
-        deadline = time.monotonic() + wait
-        while time.monotonic() < deadline:
-            if len(node.get_node_names()) > 1:
-                return False
-            time.sleep(0.05)
-        return True
-    finally:
-        node.destroy_node()
-        context.try_shutdown()
-
-
 _held: list[DomainReservation] = []
 
 
@@ -134,25 +98,3 @@ def free_domain(low: int = DOMAIN_RANGE[0], high: int = DOMAIN_RANGE[1]) -> int:
     reservation = reserve_domain(low, high)
     _held.append(reservation)
     return reservation.domain
-
-
-def start_script(
-    name: str, args: list[str], env: dict[str, str], log: Path | None = None
-) -> subprocess.Popen:
-    """Start one of the package's console scripts with its output to log (or discarded)."""
-    output = log.open("w") if log is not None else subprocess.DEVNULL
-    return subprocess.Popen(
-        [str(BIN / name), *args], env=env, stdout=output, stderr=subprocess.STDOUT
-    )
-
-
-def stop(proc: subprocess.Popen, timeout: float = 10.0) -> int:
-    """SIGINT a process and wait for it (SIGKILL after timeout); its exit code."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    return proc.returncode

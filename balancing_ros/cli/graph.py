@@ -13,7 +13,7 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from balancing_ros.tools.ros_env import DomainReservation, reserve_domain
+from balancing_ros.cli.domains import DomainReservation, reserve_domain
 
 MAX_DOMAIN_ID = 232  # the largest id Fast DDS maps to valid UDP ports on Linux
 DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "SYSTEM_DEFAULT", "OFF")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import signal
 import threading
+from typing import Any
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
@@ -20,15 +21,16 @@ class StopSignals:
         self.received: list[signal.Signals] = []
         self.requested = threading.Event()
         self.hurry = threading.Event()
-        self._previous: dict[int, object] = {}
+        self._previous: dict[int, Any] = {}
 
     def _handle(self, number: int, _: object) -> None:
         self.received.append(signal.Signals(number))
         (self.hurry if self.requested.is_set() else self.requested).set()
 
     @property
-    def first(self) -> signal.Signals | None:
-        return self.received[0] if self.received else None
+    def first(self) -> signal.Signals:
+        """The first signal received (SIGINT when none was: check ``requested`` first)."""
+        return self.received[0] if self.received else signal.SIGINT
 
     @property
     def exit_code(self) -> int:

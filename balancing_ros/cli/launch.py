@@ -1,7 +1,7 @@
 """``balancing-launch``: start the model node, optimiser node and recorder as processes.
 
 Each node runs from its console script with a params file, on a private ROS graph unless told
-otherwise (see balancing_ros.graph). The nodes die with the launcher: each is started in a
+otherwise (see balancing_ros.cli.graph). The nodes die with the launcher: each is started in a
 process group of its own (a Ctrl-C on the terminal reaches only the launcher, which stops them
 in order) with the kernel's parent-death signal set, so even a SIGKILLed launcher takes them
 along. SIGINT, SIGTERM and SIGHUP stop every node; the launcher waits until all have exited.
@@ -18,17 +18,17 @@ import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from balancing_ros.graph import Graph, choose_graph
-from balancing_ros.stop_signals import StopSignals
+from balancing_ros.cli.graph import Graph, choose_graph
+from balancing_ros.cli.stop_signals import StopSignals
 
 STOP_TIMEOUT = 10.0
-DIE_WITH_PARENT = Path(__file__).resolve().parent / "tools" / "die_with_parent.py"
+DIE_WITH_PARENT = Path(__file__).resolve().parent / "die_with_parent.py"
 KINDS = ("generation", "result")
 
 
 def default_params_file() -> Path:
     """The installed config/balancing.yaml, or the source tree's."""
-    source = Path(__file__).resolve().parent.parent / "config" / "balancing.yaml"
+    source = Path(__file__).resolve().parents[2] / "config" / "balancing.yaml"
     if source.exists():
         return source
     installed = Path(sys.prefix) / "share" / "balancing_ros" / "config" / "balancing.yaml"

@@ -2,7 +2,7 @@
 
 ``balancing-report BAG [--output DIR]`` prints each run's summary and writes
 ``<name>-convergence.png`` (best fitness against generation and against evaluations, log scale
-when every value is positive) and, for runs with several objectives (PUMA-560),
+when every value is positive) and, for runs with several objectives,
 ``<name>-objectives.png`` (each generation's best design in every pair of objectives). DIR
 defaults to the bag's folder; in a bag of several runs each run's name is its id, made
 file-safe, with a hash of the id when that changed it (so ids "a b" and "a_b" never share a
@@ -171,6 +171,7 @@ def objectives_figure(run: Run) -> Figure | None:
     for ax in axes[len(pairs) :]:
         ax.set_visible(False)
     axes[0].legend(loc="best")
+    assert points is not None  # at least one pair
     fig.colorbar(points, ax=list(axes[: len(pairs)]), label="generation")
     fig.suptitle(f"Best design per generation in objective space: {_title(run)}")
     return fig

@@ -23,23 +23,26 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 from types import SimpleNamespace
+from typing import Any
 
-from balancing_ros.launch import System, add_graph_arguments, default_params_file, graph_or_error
-from balancing_ros.stop_signals import StopSignals
+from balancing_ros.cli.launch import (
+    System,
+    add_graph_arguments,
+    default_params_file,
+    graph_or_error,
+)
+from balancing_ros.cli.stop_signals import StopSignals
+from balancing_ros.service.runs import RUN_PARAMETERS, STATUS_SUCCEEDED
 
 OPTIMIZER = "/balancing_optimizer"
 READY_TIMEOUT = 60.0  # seconds for the optimiser to come up (a loaded machine is slow)
 CANCEL_WAIT = 15.0  # seconds to wait for a cancelled run's result
 BAG_WAIT = 10.0  # seconds to wait for the recorder to close a run's bag
+# the run parameters settable from the command line (weights: --weights, several values)
 PARAMETER_OPTIONS = {
-    "model": str,
-    "case_id": int,
-    "algorithm": str,
-    "population_size": int,
-    "generations": int,
-    "max_evaluations": int,
-    "seed": int,
-    "criterion": str,
+    s.name: {"integer": int, "double": float, "string": str}[s.type]
+    for s in RUN_PARAMETERS
+    if not s.type.endswith("_array")
 }
 
 
@@ -52,7 +55,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--no-recorder", action="store_true", help="with --launch: no recorder")
     for name, kind in PARAMETER_OPTIONS.items():
         parser.add_argument(f"--{name.replace('_', '-')}", type=kind, dest=name)
-    parser.add_argument("--weights", type=float, nargs=4, help="PUMA-560 min-max weights")
+    parser.add_argument(
+        "--weights", type=float, nargs="+", help="min-max weights, one per objective"
+    )
     parser.add_argument(
         "--timeout",
         type=float,
@@ -73,7 +78,7 @@ def error(text: str) -> None:
     say(f"error: {text}", sys.stderr)
 
 
-def overrides(args: argparse.Namespace) -> dict[str, object]:
+def overrides(args: argparse.Namespace) -> dict[str, Any]:
     values = {n: getattr(args, n) for n in PARAMETER_OPTIONS if getattr(args, n) is not None}
     if args.weights is not None:
         values["weights"] = [float(w) for w in args.weights]
@@ -109,7 +114,7 @@ class Progress:
             self.stream.write("\n")
 
 
-def format_result(result: object, bag: Path | None) -> str:
+def format_result(result: Any, bag: Path | None) -> str:
     """The run result as the lines balancing-run prints."""
     lines = [
         f"run        {result.run_id}",
@@ -130,9 +135,7 @@ def format_result(result: object, bag: Path | None) -> str:
     return "\n".join(lines)
 
 
-def find_bag(
-    output_dir: Path, run_id: str, timeout: float, stop: object | None = None
-) -> Path | None:
+def find_bag(output_dir: Path, run_id: str, timeout: float, stop: Any | None = None) -> Path | None:
     """The closed bag of a run in the recorder's output folder (waits up to timeout, or until
     the ``stop`` event is set)."""
     from balancing_ros.bag import list_bags
@@ -149,29 +152,55 @@ def find_bag(
         time.sleep(0.1)
 
 
-def params_file_config(path: Path) -> dict[str, object]:
-    """The optimiser's run settings from a params file (the fields RunConfig knows)."""
+def params_file_parameters(path: Path, node: str = OPTIMIZER) -> dict[str, object]:
+    """A node's parameters in a params file, flat (``a.b.c``): its own section over ``/**``."""
     import yaml
-
-    from balancing_ros.runs import RunConfig
 
     with path.open() as stream:
         document = yaml.safe_load(stream) or {}
-    params = document.get("balancing_optimizer", {}).get("ros__parameters", {})
-    known = set(RunConfig.__dataclass_fields__)
+    if not isinstance(document, dict):
+        raise ValueError(f"{path} is not a ROS params file (a mapping of node names)")
+    flat: dict[str, object] = {}
+    for section in ("/**", node.lstrip("/"), node):
+        params = (document.get(section) or {}).get("ros__parameters") or {}
+        flat |= _flatten(params)
+    return flat
+
+
+def _flatten(params: dict[str, object], prefix: str = "") -> dict[str, object]:
+    out: dict[str, object] = {}
+    for key, value in params.items():
+        if isinstance(value, dict):
+            out |= _flatten(value, f"{prefix}{key}.")
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def params_file_config(path: Path) -> dict[str, Any]:
+    """The optimiser's run settings from a params file (the fields RunConfig knows)."""
+    params = params_file_parameters(path)
+    known = {s.name for s in RUN_PARAMETERS}
     values = {k: v for k, v in params.items() if k in known}
     if "weights" in values:
-        values["weights"] = tuple(float(w) for w in values["weights"])
+        values["weights"] = tuple(float(w) for w in values["weights"])  # type: ignore[attr-defined]
     return values
 
 
 def run_in_process(args: argparse.Namespace, stop: StopSignals) -> int:
-    from balancing_ros.model_service import ModelSettings
-    from balancing_ros.runs import RunConfig, check_config, execute_run, new_run_id, resolve_seed
+    from balancing_ros.service.model_service import settings_from_flat
+    from balancing_ros.service.runs import (
+        RunConfig,
+        check_config,
+        execute_run,
+        new_run_id,
+        resolve_seed,
+    )
 
     try:
         config = RunConfig(**{**params_file_config(args.params_file), **overrides(args)})
-        model = check_config(config, ModelSettings())
+        settings = settings_from_flat(params_file_parameters(args.params_file))
+        model = check_config(config, settings)
     except (OSError, ValueError, TypeError) as exc:
         error(str(exc))
         return 2
@@ -189,17 +218,17 @@ def run_in_process(args: argparse.Namespace, stop: StopSignals) -> int:
     say(format_result(SimpleNamespace(**outcome.summary()), None))
     if stop.requested.is_set():
         return stop.exit_code
-    return 0 if outcome.status == "succeeded" else 1
+    return 0 if outcome.status == STATUS_SUCCEEDED else 1
 
 
 class Run:
     """What one run through ROS came to: exit code, result (if any) and run id (if started)."""
 
-    def __init__(self, code: int, result: object | None = None, run_id: str = "") -> None:
+    def __init__(self, code: int, result: Any | None = None, run_id: str = "") -> None:
         self.code, self.result, self.run_id = code, result, run_id
 
 
-def alone(client: object, private: bool) -> bool:
+def alone(client: Any, private: bool) -> bool:
     """False (after saying why) when more than one optimiser of the name is on the graph.
 
     Their replies cannot be told apart: a run started on one would be followed on the other.
@@ -217,7 +246,7 @@ def alone(client: object, private: bool) -> bool:
 
 
 def drive(
-    client: object,
+    client: Any,
     args: argparse.Namespace,
     system: System | None,
     stop: StopSignals,
@@ -227,7 +256,7 @@ def drive(
 
     ``private``: the nodes are on a domain reserved for them (no other optimiser to expect).
     """
-    from balancing_ros.nodes.client import OptimizerGone
+    from balancing_ros.cli.client import OptimizerGone
 
     if not client.wait_ready(READY_TIMEOUT, system, stop.requested):
         if stop.requested.is_set():
@@ -260,7 +289,7 @@ def drive(
         return Run(2)
     say(f"started run {run_id}")
 
-    def on_report(report: object) -> None:
+    def on_report(report: Any) -> None:
         progress.update(report.generation, report.evaluations, report.best_fitness)
 
     code = 0
@@ -284,13 +313,13 @@ def drive(
         error(f"{exc}; run {run_id} has no result")
         return Run(stop.exit_code if stop.requested.is_set() else 1, None, run_id)
     progress.finish()
-    if code == 0 and (result is None or result.status != "succeeded"):
+    if code == 0 and (result is None or result.status != STATUS_SUCCEEDED):
         code = 1
     return Run(code, result, run_id)
 
 
 def run_through_ros(args: argparse.Namespace, stop: StopSignals) -> int:
-    from balancing_ros.nodes.client import OptimizerClient
+    from balancing_ros.cli.client import OptimizerClient
 
     system = graph = None
     if args.launch:

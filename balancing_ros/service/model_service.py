@@ -14,14 +14,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from balancing_ros.models import MODELS, BalancingModel, ModelInputError, get_model
+from balancing_ros.models import BalancingModel, ModelInputError
+from balancing_ros.models.registry import REGISTRY, model_spec
+from balancing_ros.models.spec import Values
 
-APR20_CASES = (1, 2, 3)
-PUMA560_CASES = (0,)
-# PUMA-560 has one case, 0; case_id 1 names the same case, so a configuration made for APR 20's
-# default case 1 stays valid when its model becomes puma560.
-PUMA560_CASE_ALIASES = {1: 0}
-CASE_RULE = "apr20: case_id 1, 2 or 3; puma560: case_id 0 (1 names the same case)"
+CASE_RULE = "; ".join(spec.case_rule for spec in REGISTRY.values())
+"""Which case_id each model takes."""
 
 DEFAULT_MAX_DESIGNS = 100_000
 DEFAULT_MAX_LOAD_VALUES = 20_000_000
@@ -31,21 +29,20 @@ DEFAULT_MAX_LOAD_VALUES = 20_000_000
 class ModelSettings:
     """Settings the model node's parameters give to the models.
 
-    apr20_grid: 0 for the paper's 4 workspace corners, n >= 2 for an n x n grid.
-    puma560_step_deg: grid step of both joint angles in degrees.
-    *_params: overrides of the fixed parameters (field name -> value, SI units).
-    max_designs: largest batch accepted; max_load_values: largest number of per-point load
-    values (designs x points x components) returned in one reply.
+    values: model name -> setting name -> value (the registry's settings, fixed parameters as
+    ``params.<field>``; missing ones take their defaults), e.g.
+    ``{model: {"step_deg": 1.0}}``. max_designs: largest batch
+    accepted; max_load_values: largest number of per-point load values (designs x points x
+    components) returned in one reply.
     """
 
-    apr20_grid: int = 0
-    apr20_constraints: str = "deflection"
-    puma560_step_deg: float = 20.0
-    puma560_variant: str = "exact"
-    apr20_params: Mapping[str, float] = field(default_factory=dict)
-    puma560_params: Mapping[str, float] = field(default_factory=dict)
+    values: Mapping[str, Values] = field(default_factory=dict)
     max_designs: int = DEFAULT_MAX_DESIGNS
     max_load_values: int = DEFAULT_MAX_LOAD_VALUES
+
+    def of(self, model_name: str) -> dict[str, object]:
+        """Every setting of a model: its defaults with these values applied."""
+        return {**model_spec(model_name).defaults(), **self.values.get(model_name, {})}
 
 
 @dataclass
@@ -84,63 +81,76 @@ class DescriptionReply:
     settings: str = ""
 
 
-def params_type(model_name: str) -> type:
-    """The frozen dataclass of a model's fixed parameters."""
-    if model_name == "apr20":
-        from balancing_ros.models.apr20 import APR20Params
+def settings_from_flat(flat: Mapping[str, object], **limits: int) -> ModelSettings:
+    """ModelSettings from flat parameter names (``<model>.<setting>``, ``<model>.params.<f>``).
 
-        return APR20Params
-    if model_name == "puma560":
-        from balancing_ros.models.puma560 import PUMA560Params
-
-        return PUMA560Params
-    raise ModelInputError(f"unknown model {model_name!r}; known models: {', '.join(MODELS)}")
-
-
-def canonical_case(model_name: str, case_id: int) -> int:
-    """The case a request's case_id names (see CASE_RULE); raises ModelInputError otherwise."""
-    if model_name not in MODELS:
-        raise ModelInputError(f"unknown model {model_name!r}; known models: {', '.join(MODELS)}")
-    case_id = int(case_id)
-    if model_name == "puma560":
-        case_id = PUMA560_CASE_ALIASES.get(case_id, case_id)
-    cases = APR20_CASES if model_name == "apr20" else PUMA560_CASES
-    if case_id not in cases:
-        raise ModelInputError(f"{model_name} has no case_id {case_id} ({CASE_RULE})")
-    return case_id
+    Names of no registered model setting are ignored (a params file holds other parameters
+    too); a value of the wrong type raises ModelInputError naming the parameter.
+    """
+    values: dict[str, dict[str, object]] = {}
+    for name, spec in REGISTRY.items():
+        known = {s.name: s for s in spec.settings}
+        for key, value in flat.items():
+            if not key.startswith(f"{name}."):
+                continue
+            sub = key[len(name) + 1 :]
+            if sub in known:
+                values.setdefault(name, {})[sub] = known[sub].coerce(value, key)
+            elif sub.startswith("params.") and sub[7:] in {f.name for f in spec.fixed_fields()}:
+                if isinstance(value, bool) or not isinstance(value, int | float):
+                    raise ModelInputError(f"{key} must be a number, got {value!r}")
+                values.setdefault(name, {})[sub] = float(value)
+    return ModelSettings(values=values, **limits)
 
 
-def model_kwargs(settings: ModelSettings, model_name: str, case_id: int) -> dict[str, object]:
-    """Keyword arguments of ``get_model`` for a model, case and node settings."""
-    case_id = canonical_case(model_name, case_id)
-    if model_name == "apr20":
-        params = params_type("apr20")(**settings.apr20_params)
-        return {
-            "case": case_id,
-            "grid": settings.apr20_grid or None,
-            "constraints": settings.apr20_constraints,
-            "params": params,
-        }
-    if model_name == "puma560":
-        params = params_type("puma560")(**settings.puma560_params)
-        return {
-            "step_deg": settings.puma560_step_deg,
-            "variant": settings.puma560_variant,
-            "params": params,
-        }
-    raise ModelInputError(f"unknown model {model_name!r}; known models: {', '.join(MODELS)}")
+def model_values(
+    settings: ModelSettings, model_name: str, fed: str | None = None
+) -> dict[str, object]:
+    """A model's setting values, with the text last received on the topic its settings name
+    (if they name one) as the setting that topic fills."""
+    spec = model_spec(model_name)
+    values = settings.of(model_name)
+    if topic_of(settings, model_name):
+        assert spec.topic_setting is not None
+        values[spec.topic_setting[1]] = fed or ""
+    return values
 
 
-def build_model(settings: ModelSettings, model_name: str, case_id: int) -> BalancingModel:
+def topic_of(settings: ModelSettings, model_name: str) -> str:
+    """The topic a model's settings take an input from ("" for none)."""
+    spec = model_spec(model_name)
+    if spec.topic_setting is None:
+        return ""
+    return str(settings.of(model_name)[spec.topic_setting[0]] or "")
+
+
+def local_input(settings: ModelSettings, model_name: str) -> bool:
+    """Whether a model can be built from the settings alone (it takes no input from a topic)."""
+    return not topic_of(settings, model_name)
+
+
+def build_model(
+    settings: ModelSettings, model_name: str, case_id: int, fed: str | None = None
+) -> BalancingModel:
     """Build the model a request names, with the node's settings; raises ModelInputError.
 
     Settings under which the model cannot be built (a value too large to square, ...) or under
     which the centre of its bounds does not evaluate to finite numbers are refused.
     """
+    spec = model_spec(model_name)
+    values = model_values(settings, model_name, fed)
+    spec.check(settings.of(model_name))
+    if not spec.ready(values):
+        if topic_of(settings, model_name):
+            raise ModelInputError(
+                f"model {model_name!r} is waiting for its input on "
+                f"{topic_of(settings, model_name)}: nothing has arrived yet"
+            )
+        raise ModelInputError(f"model {model_name!r} is not configured: {missing(model_name)}")
     try:
-        model = get_model(model_name, **model_kwargs(settings, model_name, case_id))
-        probe = (np.asarray(model.lower_bounds) + np.asarray(model.upper_bounds)) / 2.0
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"):  # an overflow is reported as the error below
+            model = spec.model(case_id, values)
+            probe = (np.asarray(model.lower_bounds) + np.asarray(model.upper_bounds)) / 2.0
             evaluation = model.evaluate(probe[None, :])
     except ModelInputError:
         raise
@@ -156,11 +166,35 @@ def build_model(settings: ModelSettings, model_name: str, case_id: int) -> Balan
     return model
 
 
+def missing(model_name: str) -> str:
+    """What a model that is not ready still needs (its settings' names)."""
+    spec = model_spec(model_name)
+    if spec.topic_setting is not None:
+        topic, filled = spec.topic_setting
+        return (
+            f"set one of {model_name}.file, {model_name}.{filled}, or {model_name}.{topic} "
+            "(and publish on that topic)"
+        )
+    return "its settings are incomplete"
+
+
 def check_settings(settings: ModelSettings) -> None:
-    """Raise ModelInputError unless every model (every APR 20 case) builds with the settings."""
-    for name, cases in (("apr20", APR20_CASES), ("puma560", PUMA560_CASES)):
-        for case in cases:
-            build_model(settings, name, case)
+    """Raise ModelInputError unless every model builds with the settings (in every case) that
+    can: those that are ready and take no input from a topic (checked when it arrives)."""
+    for name, spec in REGISTRY.items():
+        spec.check(settings.of(name))
+        if not topic_of(settings, name) and spec.ready(settings.of(name)):
+            for case in spec.cases:
+                build_model(settings, name, case)
+
+
+def canonical_case(model_name: str, case_id: int) -> int:
+    """The case a request's case_id names (see CASE_RULE); raises ModelInputError otherwise."""
+    spec = model_spec(model_name)
+    try:
+        return spec.canonical_case(case_id)
+    except ModelInputError:
+        raise ModelInputError(f"{model_name} has no case_id {case_id} ({CASE_RULE})") from None
 
 
 def model_fingerprint(model: BalancingModel) -> dict[str, object]:
@@ -185,26 +219,36 @@ class ModelService:
     def __init__(self, settings: ModelSettings | None = None) -> None:
         self._settings = settings or ModelSettings()
         self._models: dict[tuple[str, int], BalancingModel] = {}
+        self._fed: dict[str, str] = {}
         self._hashes: dict[tuple[str, int], str] = {}
 
-    @property
-    def settings(self) -> ModelSettings:
-        return self._settings
-
     def configure(self, settings: ModelSettings) -> None:
-        """Replace the settings after checking that every model builds with them.
+        """Replace the settings after checking them (``check_settings``: a model still waiting
+        for an input, such as a robot description, is checked when a request names it).
 
-        Raises ModelInputError (and keeps the old settings) when one does not.
+        Raises ModelInputError (and keeps the old settings) when one does not build.
         """
         check_settings(settings)
+        old = {name: topic_of(self._settings, name) for name in REGISTRY}
         self._settings = settings
+        self._fed = {n: t for n, t in self._fed.items() if topic_of(settings, n) == old[n]}
         self._models.clear()
         self._hashes.clear()
+
+    def topics(self) -> dict[str, str]:
+        """Model name -> the topic its settings take an input from, for those that name one."""
+        return {n: topic_of(self._settings, n) for n in REGISTRY if topic_of(self._settings, n)}
+
+    def feed(self, model_name: str, text: str) -> None:
+        """The text arrived on a model's topic: the model is rebuilt from it when next used."""
+        self._fed[model_name] = text
+        self._models = {k: m for k, m in self._models.items() if k[0] != model_name}
+        self._hashes = {k: h for k, h in self._hashes.items() if k[0] != model_name}
 
     def model(self, model_name: str, case_id: int) -> BalancingModel:
         key = (model_name, canonical_case(model_name, case_id))
         if key not in self._models:
-            model = build_model(self._settings, *key)
+            model = build_model(self._settings, *key, self._fed.get(model_name))
             self._models[key] = model
             self._hashes[key] = settings_hash(model_fingerprint(model))
         return self._models[key]

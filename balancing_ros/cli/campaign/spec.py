@@ -3,13 +3,16 @@
 A file has ``sweeps`` and/or ``runs``::
 
     sweeps:
-      - models: {apr20: {cases: [1, 2]}, puma560: {weights: [[0.25, 0.25, 0.25, 0.25]]}}
+      - models: {MODEL: {cases: [1, 2]}, OTHER: {weights: [[0.25, 0.25, 0.25, 0.25]]}}
         algorithms: [tlbo, {name: hybrid, options: {ideal: table1}}]
         seeds: {first: 0, count: 30}        # or a list: [0, 1, 2]
         budget: {max_evaluations: 2000}     # population_size, generations, max_evaluations
-        parameters: {puma560.step_deg: 1.0} # optimiser node parameters set before each run
+        parameters: {OTHER.step_deg: 1.0}   # optimiser node parameters set before each run
     runs:
-      - {model: apr20, case: 3, algorithm: nm, seed: 1, max_evaluations: 1000}
+      - {model: MODEL, case: 3, algorithm: nm, seed: 1, max_evaluations: 1000}
+
+(``config/campaign_example.yaml`` names real models.) A model takes ``cases`` (default its first)
+and ``weights`` (vectors, default equal weights; used by models with several objectives).
 
 Every run has an explicit seed >= 0, so a run re-sent to another node gives the same result.
 """
@@ -21,12 +24,14 @@ import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import yaml
 
-from balancing_ros.model_service import ModelSettings
 from balancing_ros.models import MODELS, ModelInputError
-from balancing_ros.runs import RunConfig, check_config
+from balancing_ros.models.registry import REGISTRY
+from balancing_ros.service.model_service import ModelSettings, settings_from_flat
+from balancing_ros.service.runs import RunConfig, check_config
 
 BUDGET_KEYS = ("population_size", "generations", "max_evaluations")
 DEFAULT_WEIGHTS = (0.25, 0.25, 0.25, 0.25)
@@ -43,6 +48,7 @@ class CampaignRun:
     index: int
     config: RunConfig
     parameters: Mapping[str, object] = field(default_factory=dict)
+    several_objectives: bool = False  # weights and criterion apply
 
     @property
     def label(self) -> str:
@@ -58,8 +64,8 @@ class CampaignRun:
             "algorithm": c.algorithm,
             "options": json.dumps(c.options, sort_keys=True) if c.options else "",
             "seed": str(c.seed),
-            "weights": " ".join(f"{w:g}" for w in c.weights) if c.model == "puma560" else "",
-            "criterion": c.criterion if c.model == "puma560" else "",
+            "weights": " ".join(f"{w:g}" for w in c.weights) if self.several_objectives else "",
+            "criterion": c.criterion if self.several_objectives else "",
             "budget": " ".join(f"{k}={v}" for k, v in budget.items()),
             "parameters": json.dumps(dict(self.parameters), sort_keys=True)
             if self.parameters
@@ -80,13 +86,13 @@ def run_key(columns: Mapping[str, str]) -> str:
     return "|".join(str(columns.get(name, "")) for name in KEY_COLUMNS)
 
 
-def _list(value: object, where: str) -> list:
+def _list(value: Any, where: str) -> list:
     if value is None:
         raise SpecError(f"{where}: missing")
     return list(value) if isinstance(value, list | tuple) else [value]
 
 
-def _seeds(value: object, where: str) -> list[int]:
+def _seeds(value: Any, where: str) -> list[int]:
     if isinstance(value, Mapping):
         unknown = set(value) - {"first", "count"}
         if unknown or "count" not in value:
@@ -104,8 +110,8 @@ def _seeds(value: object, where: str) -> list[int]:
     return seeds
 
 
-def _algorithms(value: object, where: str) -> list[tuple[str, dict]]:
-    result = []
+def _algorithms(value: Any, where: str) -> list[tuple[str, dict]]:
+    result: list[tuple[str, dict]] = []
     for item in _list(value, where):
         if isinstance(item, str):
             result.append((item, {}))
@@ -119,14 +125,14 @@ def _algorithms(value: object, where: str) -> list[tuple[str, dict]]:
     return result
 
 
-def _budget(value: object, where: str) -> dict[str, int]:
+def _budget(value: Any, where: str) -> dict[str, int]:
     value = value or {}
     if not isinstance(value, Mapping) or set(value) - set(BUDGET_KEYS):
         raise SpecError(f"{where}: budget takes {', '.join(BUDGET_KEYS)}")
     return {k: int(v) for k, v in value.items()}
 
 
-def _model_points(models: object, where: str) -> list[tuple[str, int, tuple[float, ...]]]:
+def _model_points(models: Any, where: str) -> list[tuple[str, int, tuple[float, ...]]]:
     """(model, case, weights) of a sweep's ``models`` mapping."""
     if not isinstance(models, Mapping) or not models:
         raise SpecError(f"{where}: models must map a model name to its cases or weights")
@@ -135,21 +141,15 @@ def _model_points(models: object, where: str) -> list[tuple[str, int, tuple[floa
         settings = settings or {}
         if name not in MODELS:
             raise SpecError(f"{where}: unknown model {name!r}; known: {', '.join(MODELS)}")
-        if name == "apr20":
-            if set(settings) - {"cases"}:
-                raise SpecError(f"{where}: apr20 takes cases")
-            points += [
-                (name, int(c), DEFAULT_WEIGHTS) for c in _list(settings.get("cases", [1]), where)
-            ]
-        else:
-            if set(settings) - {"weights"}:
-                raise SpecError(f"{where}: puma560 takes weights")
-            vectors = settings.get("weights", [list(DEFAULT_WEIGHTS)])
-            points += [(name, 0, tuple(float(w) for w in v)) for v in _list(vectors, where)]
+        if not isinstance(settings, Mapping) or set(settings) - {"cases", "weights"}:
+            raise SpecError(f"{where}: {name} takes cases and weights")
+        cases = _list(settings.get("cases", [REGISTRY[name].cases[0]]), where)
+        vectors = _list(settings.get("weights", [list(DEFAULT_WEIGHTS)]), where)
+        points += [(name, int(c), tuple(float(w) for w in v)) for c in cases for v in vectors]
     return points
 
 
-def _sweep(sweep: object, where: str) -> list[tuple[RunConfig, dict]]:
+def _sweep(sweep: Any, where: str) -> list[tuple[RunConfig, dict]]:
     allowed = {"models", "algorithms", "seeds", "budget", "parameters", "criterion"}
     if not isinstance(sweep, Mapping) or set(sweep) - allowed:
         raise SpecError(f"{where}: a sweep takes {', '.join(sorted(allowed))}")
@@ -178,7 +178,7 @@ def _run_budget(budget: Mapping[str, int]) -> dict[str, int]:
     return {"population_size": 0, "generations": 0, "max_evaluations": 0, **budget}
 
 
-def _row(row: object, where: str) -> tuple[RunConfig, dict]:
+def _row(row: Any, where: str) -> tuple[RunConfig, dict]:
     allowed = {"model", "case", "algorithm", "options", "seed", "weights", "criterion",
                "parameters", *BUDGET_KEYS}  # fmt: skip
     if not isinstance(row, Mapping) or set(row) - allowed or not {"model", "algorithm"} <= set(row):
@@ -191,7 +191,7 @@ def _row(row: object, where: str) -> tuple[RunConfig, dict]:
     (seed,) = _seeds([row.get("seed", 0)], where)
     config = RunConfig(
         model=model,
-        case_id=int(row.get("case", 1)) if model == "apr20" else 1,
+        case_id=int(row.get("case", 1)),
         algorithm=algorithm,
         seed=seed,
         weights=tuple(float(w) for w in row.get("weights", DEFAULT_WEIGHTS)),
@@ -202,11 +202,13 @@ def _row(row: object, where: str) -> tuple[RunConfig, dict]:
     return config, dict(row.get("parameters") or {})
 
 
-def expand(document: object) -> list[CampaignRun]:
+def expand(document: Any) -> list[CampaignRun]:
     """The runs of a parsed campaign file, numbered from 1; SpecError says what is wrong."""
     if not isinstance(document, Mapping) or set(document) - {"sweeps", "runs"}:
         raise SpecError("a campaign file is a mapping with 'sweeps' and/or 'runs'")
-    parts = [(f"sweeps[{i}]", _sweep, s) for i, s in enumerate(document.get("sweeps") or [])]
+    parts: list[tuple[str, Any, Any]] = [
+        (f"sweeps[{i}]", _sweep, s) for i, s in enumerate(document.get("sweeps") or [])
+    ]
     parts += [
         (f"runs[{i}]", lambda r, w: [_row(r, w)], r)
         for i, r in enumerate(document.get("runs") or [])
@@ -226,11 +228,17 @@ def expand(document: object) -> list[CampaignRun]:
     for index, (config, parameters, where) in enumerate(entries, start=1):
         run = CampaignRun(index, config, parameters)
         try:
-            check_config(config, ModelSettings())
+            try:
+                model = check_config(config, settings_from_flat(parameters))
+            except (ValueError, TypeError):
+                # parameters the node will refuse when the run is sent (a row with the reason);
+                # the run itself must be valid with the node's defaults
+                model = check_config(config, ModelSettings())
         except (ValueError, TypeError, ModelInputError) as exc:
             raise SpecError(
                 f"{where}: run {run.label} ({config.model}, {config.algorithm}): {exc}"
             ) from None
+        run = CampaignRun(index, config, parameters, model.n_objectives > 1)
         key = run.key()
         if key in seen:
             raise SpecError(

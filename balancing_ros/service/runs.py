@@ -6,20 +6,23 @@ through ``execute_run``, so a run through ROS and a run in a script do the same 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import secrets
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from balancing_ros.interruptible import InterruptibleModel, RunInterrupted
-from balancing_ros.model_service import ModelSettings, build_model, canonical_case
 from balancing_ros.models import BalancingModel, ModelInputError
+from balancing_ros.models.registry import REGISTRY
+from balancing_ros.models.spec import Setting
 from balancing_ros.optimizers import (
+    METHODS,
     GenerationInfo,
     OptimizeResult,
     ParetoFront,
@@ -29,13 +32,17 @@ from balancing_ros.optimizers import (
 )
 from balancing_ros.optimizers.memory import check_memory
 from balancing_ros.optimizers.minmax import CRITERIA, check_weights
+from balancing_ros.service.interruptible import InterruptibleModel, RunInterrupted
+from balancing_ros.service.model_service import ModelSettings, build_model, canonical_case
 
+# The values of RunResult's status (balancing_interfaces/msg/RunResult: STATUS_* constants).
 STATUS_SUCCEEDED = "succeeded"
 STATUS_CANCELLED = "cancelled"
 STATUS_FAILED = "failed"
 
 MAX_SEED = 2**63 - 1
-PUMA560_OBJECTIVES = 4
+DEFAULT_MODEL = next(iter(REGISTRY))
+_ALL_CASES = [c for spec in REGISTRY.values() for c in (*spec.cases, *spec.case_aliases)]
 OBJECTIVE_OPTION = "objective"
 #: Settings of a run (and arguments of minimize) that options must not repeat.
 RESERVED_OPTIONS = frozenset(
@@ -44,42 +51,98 @@ RESERVED_OPTIONS = frozenset(
 )  # fmt: skip
 
 
+def _parameter(
+    type_: str, description: str, low: float | None = None, high: float | None = None
+) -> dict[str, object]:
+    """A RunConfig field's metadata: the optimiser node declares it as a parameter."""
+    return {"parameter": (type_, description, low, high)}
+
+
 @dataclass(frozen=True)
 class RunConfig:
-    """What to optimise and how.
+    """What to optimise and how; each field but options is an optimiser node parameter.
 
-    case_id: see model_service.CASE_RULE (PUMA-560's case is reported as 0); generations 0
-    means "until max_evaluations"; max_evaluations 0 means no evaluation limit; seed < 0 draws
-    a fresh seed (the outcome reports it); weights and criterion apply to PUMA-560's min-max
-    fitness only; wall_time_limit in seconds, 0 for none (the run ends with the best design so
-    far).
+    case_id: see model_service.CASE_RULE (a model with one case reports it as that case);
+    generations 0 means "until max_evaluations"; max_evaluations 0 means no evaluation limit;
+    seed < 0 draws a fresh seed (the outcome reports it); weights and criterion apply to models
+    with several objectives only; wall_time_limit in seconds, 0 for none (the run ends with the
+    best design so far).
     options: further ``minimize`` options; ``objective`` (an index) minimises that objective
     alone with ``minimize_objective`` instead (the ideal vector's rows of Table 1).
     """
 
-    model: str = "apr20"
-    case_id: int = 1
-    algorithm: str = "tlbo"
-    population_size: int = 50
-    generations: int = 100
-    max_evaluations: int = 0
-    seed: int = 0
-    weights: tuple[float, ...] = (0.25, 0.25, 0.25, 0.25)
-    criterion: str = "weighted_sum"
+    model: str = field(
+        default=DEFAULT_MODEL,
+        metadata=_parameter("string", f"model to optimise: one of {', '.join(REGISTRY)}"),
+    )
+    case_id: int = field(
+        default=REGISTRY[DEFAULT_MODEL].cases[0],
+        metadata=_parameter(
+            "integer",
+            "; ".join(spec.case_rule for spec in REGISTRY.values()),
+            min(_ALL_CASES),
+            max(_ALL_CASES),
+        ),
+    )
+    algorithm: str = field(
+        default="tlbo", metadata=_parameter("string", f"optimiser: one of {', '.join(METHODS)}")
+    )
+    population_size: int = field(
+        default=50,
+        metadata=_parameter("integer", "designs per generation (0: the algorithm's default)", 0,
+                            10**6),
+    )  # fmt: skip
+    generations: int = field(
+        default=100,
+        metadata=_parameter("integer", "generations (0: until max_evaluations)", 0, 10**7),
+    )
+    max_evaluations: int = field(
+        default=0,
+        metadata=_parameter(
+            "integer", "evaluation budget (0: no limit beyond generations)", 0, 10**10
+        ),
+    )
+    seed: int = field(
+        default=0, metadata=_parameter("integer", "random seed; negative draws one (reported)")
+    )
+    weights: tuple[float, ...] = field(
+        default=(0.25, 0.25, 0.25, 0.25),
+        metadata=_parameter(
+            "double_array",
+            "min-max weights of a model's objectives, non-negative, summing to 1 (one per "
+            "objective; models with one objective ignore them)",
+        ),
+    )
+    criterion: str = field(
+        default="weighted_sum",
+        metadata=_parameter(
+            "string",
+            "fitness of several objectives: 'weighted_sum' (eq. 13 as printed, Table 1) or "
+            "'minmax' (eq. 12)",
+        ),
+    )
     options: dict[str, object] = field(default_factory=dict)
-    wall_time_limit: float = 0.0
+    wall_time_limit: float = field(
+        default=0.0,
+        metadata=_parameter(
+            "double",
+            "seconds a run may take; it then ends with its best design (0: no limit)",
+            0.0,
+            1e7,
+        ),
+    )
 
     @property
     def effective_case(self) -> int:
-        """The case the run uses: case_id, with PUMA-560's alias 1 reported as 0."""
+        """The case the run uses: the case case_id names (an alias reported as its case)."""
         try:
             return canonical_case(self.model, self.case_id)
         except ModelInputError:
             return self.case_id
 
-    def minimize_kwargs(self, model: BalancingModel) -> dict[str, object]:
+    def minimize_kwargs(self, model: BalancingModel) -> dict[str, Any]:
         """Keyword arguments of ``minimize`` (all but model, method and seed; no objective)."""
-        kwargs: dict[str, object] = {
+        kwargs: dict[str, Any] = {
             "generations": self.generations or None,
             "max_evaluations": self.max_evaluations or None,
             "population_size": self.population_size or None,
@@ -148,22 +211,8 @@ def front_fields(front: ParetoFront | None) -> dict[str, object]:
 
 def check_config(config: RunConfig, settings: ModelSettings) -> BalancingModel:
     """Build the run's model and validate the optimiser options; raise ValueError with a reason."""
-    if config.generations < 0 or config.max_evaluations < 0 or config.population_size < 0:
-        raise ValueError("generations, max_evaluations and population_size must not be negative")
-    if config.generations == 0 and config.max_evaluations == 0:
-        raise ValueError("give generations > 0 or max_evaluations > 0: a run needs a budget")
-    if config.seed > MAX_SEED:
-        raise ValueError(f"seed must be at most {MAX_SEED}")
-    if not (math.isfinite(config.wall_time_limit) and config.wall_time_limit >= 0):
-        raise ValueError(f"wall_time_limit must be >= 0 seconds, got {config.wall_time_limit}")
-    check_weights(config.weights, PUMA560_OBJECTIVES)
-    if config.criterion not in CRITERIA:
-        choices = ", ".join(CRITERIA)
-        raise ValueError(f"criterion must be one of {choices}, got {config.criterion!r}")
-    model = build_model(settings, config.model, config.case_id)
-    reserved = sorted(set(config.options) & RESERVED_OPTIONS)
-    if reserved:
-        raise ValueError(f"{', '.join(reserved)} cannot be given as options (they are settings)")
+    check_run(config)
+    model = build_model(settings, config.model, config.effective_case)
     run = validate_options(model, config.algorithm, **config.minimize_kwargs(model))
     check_memory(
         config.algorithm, run.population_size, model.n_variables, model.n_objectives, model.n_points
@@ -175,6 +224,30 @@ def check_config(config: RunConfig, settings: ModelSettings) -> BalancingModel:
         if not 0 <= index < model.n_objectives:
             raise ValueError(f"option objective must be 0..{model.n_objectives - 1}, got {index}")
     return model
+
+
+def check_run(config: RunConfig) -> None:
+    """Check what can be checked without the model: budget, seed, weights, criterion, case."""
+    canonical_case(config.model, config.case_id)
+    if config.algorithm not in METHODS:
+        known = ", ".join(METHODS)
+        raise ValueError(f"unknown method {config.algorithm!r}; known methods: {known}")
+    if config.generations < 0 or config.max_evaluations < 0 or config.population_size < 0:
+        raise ValueError("generations, max_evaluations and population_size must not be negative")
+    if config.generations == 0 and config.max_evaluations == 0:
+        raise ValueError("give generations > 0 or max_evaluations > 0: a run needs a budget")
+    if config.seed > MAX_SEED:
+        raise ValueError(f"seed must be at most {MAX_SEED}")
+    if not (math.isfinite(config.wall_time_limit) and config.wall_time_limit >= 0):
+        raise ValueError(f"wall_time_limit must be >= 0 seconds, got {config.wall_time_limit}")
+    # well-formed whatever the model; their number is the model's objectives' (validate_options)
+    check_weights(config.weights, len(config.weights))
+    if config.criterion not in CRITERIA:
+        choices = ", ".join(CRITERIA)
+        raise ValueError(f"criterion must be one of {choices}, got {config.criterion!r}")
+    reserved = sorted(set(config.options) & RESERVED_OPTIONS)
+    if reserved:
+        raise ValueError(f"{', '.join(reserved)} cannot be given as options (they are settings)")
 
 
 def new_run_id(config: RunConfig, seed: int) -> str:
@@ -229,7 +302,7 @@ def execute_run(
         objective_names=tuple(model.objective_names),
     )
     try:
-        objective = config.options.get(OBJECTIVE_OPTION)
+        objective: Any = config.options.get(OBJECTIVE_OPTION)  # an index (check_config)
         if objective is None:
             run = minimize
         else:
@@ -275,3 +348,20 @@ def _interrupted(
         nit=info.generation,
     )
     outcome.message += f" (the best design of generation {info.generation})"
+
+
+RUN_PARAMETERS: tuple[Setting, ...] = tuple(
+    Setting(f.name, f.metadata["parameter"][0], f.default, *f.metadata["parameter"][1:])
+    for f in dataclasses.fields(RunConfig)
+    if "parameter" in f.metadata
+)
+"""The optimiser node's run parameters: RunConfig's fields with their types and ranges."""
+
+
+def config_from_values(values: Mapping[str, object]) -> RunConfig:
+    """A RunConfig from parameter values by field name (missing ones: the defaults)."""
+    known = {s.name for s in RUN_PARAMETERS}
+    kwargs: dict[str, object] = {k: v for k, v in values.items() if k in known}
+    if "weights" in kwargs:
+        kwargs["weights"] = tuple(float(w) for w in kwargs["weights"])  # type: ignore[attr-defined]
+    return RunConfig(**kwargs)  # type: ignore[arg-type]
