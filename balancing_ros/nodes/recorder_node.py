@@ -20,13 +20,13 @@ Each message is stored with its publication time (the DDS source timestamp; a fe
 with its header stamp), so the bag keeps the optimiser's order across topics.
 
 Crash safety: every message is appended to ``<name>.journal`` (see balancing_ros.bag.journal)
-before its callback returns, and the standard bag ``<name>/`` is built from the journal when the
-bag is closed. After SIGKILL, every message whose callback had returned is kept: the loss is at
-most the messages still queued in DDS for the recorder. With ``journal_sync`` N > 0 the journal
-is also synced to disk every N messages, so a power cut loses at most N. ``balancing-recorder
---recover PATH`` (or the next start-up in the same folder) turns a killed recorder's journals into
-bags. A full disk costs one error per run: bags are retried every second and recording resumes
-by itself once space is free.
+as soon as it is taken from DDS, before the next one is taken, and the standard bag ``<name>/``
+is built from the journal when the bag is closed. After SIGKILL, every message taken is kept:
+the loss is at most the messages still queued in DDS for the recorder. With ``journal_sync``
+N > 0 the journal is also synced to disk every N messages, so a power cut loses at most N.
+``balancing-recorder --recover PATH`` (or the next start-up in the same folder) turns a killed
+recorder's journals into bags. A full disk costs one error per run: bags are retried every
+second and recording resumes by itself once space is free.
 """
 
 from __future__ import annotations
@@ -72,7 +72,9 @@ from balancing_ros.nodes.runner import StartupError, run_node
 
 NODE_NAME = "balancing_recorder"
 ARCHIVE_SERVICE = "get_reports"  # the optimiser's service next to its topics
-DRAIN = 500  # queued messages one callback takes at most
+DRAIN = 500  # queued messages one take takes at most
+BATCH_SECONDS = 0.1  # how long one callback goes on taking a flowing topic's messages
+POLL_SECONDS = 0.005  # the pause between two takes while messages flow
 INFINITE_NS = 2**63 - 1  # RMW_DURATION_INFINITE
 RETRY_SECONDS = 1.0  # between attempts to open a bag or build one after a write error
 FILL_SECONDS = 1.0  # during a run, fetch reports missing below the highest one this often
@@ -274,19 +276,35 @@ class RecorderNode(Node):
     # Message path ------------------------------------------------------------------------
 
     def _subscribe(self, topic: str, kind: TopicKind, qos: QoSProfile) -> None:
-        """Subscribe for raw CDR bytes; each callback also takes what else is queued (up to
-        DRAIN messages), which saves the executor's work per message."""
+        """Subscribe for raw CDR bytes; each callback also takes what else is queued.
+
+        While reports flow, one callback keeps taking them every POLL_SECONDS for up to
+        BATCH_SECONDS: an executor wake-up (about 0.5 ms of rclpy's work) then serves dozens of
+        messages instead of one, which keeps the recorder's share of the CPU small at the
+        optimiser's full rate. The callback returns as soon as a pause finds nothing new.
+        """
         subscription: list[Subscription] = []
 
-        def on_message(data: bytes, info: dict) -> None:
-            self._on_message(topic, kind, data, info)
+        def take_queued() -> int:
             sub = subscription[0]
-            for _ in range(DRAIN):
+            for count in range(DRAIN):
                 with sub.handle:
                     taken = sub.handle.take_message(sub.msg_type, True)
                 if taken is None:
-                    return
+                    return count
                 self._on_message(topic, kind, *taken)
+            return DRAIN
+
+        def on_message(data: bytes, info: dict) -> None:
+            self._on_message(topic, kind, data, info)
+            take_queued()
+            if kind is not GENERATION:
+                return
+            ends = time.monotonic() + BATCH_SECONDS
+            while time.monotonic() < ends and self.context.ok():
+                time.sleep(POLL_SECONDS)
+                if take_queued() == 0:
+                    return
 
         subscription.append(
             self.create_subscription(kind.msg_type, topic, on_message, qos, raw=True)  # type: ignore[arg-type]
