@@ -7,7 +7,8 @@ microseconds, one GenerationReport each), side by side in one run:
    optimiser's wall time (its RunResult's) and its process's CPU time give the slowdown ratios,
    and every recorded bag is checked for completeness (reports received live, fetched from the
    optimiser's archive, missing); the publishing rate of the complete runs is the rate sustained
-   with zero loss;
+   with zero loss. A recorder that starts records the run before it from the optimiser's archive
+   first; the measured run starts once that bag is closed;
 2. the same with a slow subscriber (0.2 s per message) on ``~/generation`` too;
 3. a recorder SIGKILLed in the middle of a run: the journal's messages, and the time
    ``balancing-recorder --recover`` takes to make it a bag.
@@ -158,7 +159,7 @@ def main() -> int:
     recorder_args = ["--ros-args", "-p", f"output_dir:={bags}"]
     rows: dict[str, list] = {"none": [], "recorder": [], "recorder + slow": []}
     try:
-        trigger.run()  # warm-up: imports, first evaluations
+        previous = trigger.run().run_id  # warm-up: imports, first evaluations
         for _ in range(options.repeats):
             for arm in rows:
                 recorder = slow = None
@@ -173,14 +174,21 @@ def main() -> int:
                 wanted = (recorder is not None) + (slow is not None)
                 wait_for(lambda w=wanted: trigger.subscribers() >= w, 30, "the subscribers")
                 time.sleep(1.0)  # let discovery settle
+                if recorder is not None:
+                    # A new recorder first records the run before (its transient-local result
+                    # reaches it) from the optimiser's archive; that must not overlap the run.
+                    wait_for(lambda p=previous: bag_of(bags, p), 120, "the previous run's bag")
                 cpu = cpu_seconds(optimiser)
+                recorder_cpu = cpu_seconds(recorder) if recorder is not None else 0.0
                 result = trigger.run()
                 row = {
                     "wall": result.wall_time,
                     "cpu": cpu_seconds(optimiser) - cpu,
                     "published": result.reports_published,
                 }
+                previous = result.run_id
                 if recorder is not None:
+                    row["recorder_cpu"] = cpu_seconds(recorder) - recorder_cpu
                     wait_for(lambda r=result: bag_of(bags, r.run_id), 120, "the bag")
                     check = check_bag(bag_of(bags, result.run_id))
                     row.update(
@@ -259,21 +267,22 @@ def report(rows: dict[str, list], kill: dict, options: argparse.Namespace) -> li
         "figure on a loaded machine).",
         "",
         "| arm | wall time (median) | ratio | optimiser CPU (median) | ratio | reports/s | live "
-        "| fetched | missing |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| fetched | missing | recorder CPU per report |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for arm, runs in rows.items():
         wall, cpu = median(arm, "wall"), median(arm, "cpu")
         rate = statistics.median(r["published"] / r["wall"] for r in runs)
         head = f"| {arm} | {wall:.2f} s | {wall / base:.2f} | {cpu:.2f} s | {cpu / base_cpu:.2f} "
         if arm == "none":
-            lines.append(f"{head}| {rate:.0f} | | | |")
+            lines.append(f"{head}| {rate:.0f} | | | | |")
             continue
         live = [r["recorded"] - r["recovered"] for r in runs]
         lines.append(
             f"{head}| {rate:.0f} | "
             f"{min(live)}-{max(live)} | {min(r['recovered'] for r in runs)}-"
-            f"{max(r['recovered'] for r in runs)} | {max(r['missing'] for r in runs)} |"
+            f"{max(r['recovered'] for r in runs)} | {max(r['missing'] for r in runs)} | "
+            f"{statistics.median(r['recorder_cpu'] / r['published'] for r in runs) * 1e6:.0f} us |"
         )
     complete = [r for arm in rows if arm != "none" for r in rows[arm] if r["missing"] == 0]
     if complete:
