@@ -1,9 +1,9 @@
 """60-run campaigns through ROS on 1 and on 2 optimiser nodes, beside the in-process sweep.
 
 Two campaigns of 60 runs: *short* (APR 20, TLBO, cases 1-3 x seeds 0-19, the paper's 10,000
-evaluations: a few hundredths of a second per run) and *long* (PUMA-560 on a 5-degree grid,
-TLBO, 3 weight vectors of Table 1 x seeds 0-19, 10,000 evaluations, Table 1's ideal vector:
-about a second per run). Each runs through ``balancing-campaign --launch N`` (N optimiser
+evaluations: a few hundredths of a second per run) and *long* (PUMA-560 on the 1-degree grid,
+TLBO, 3 weight vectors of Table 1 x seeds 0-19, 100,000 evaluations, Table 1's ideal vector:
+about 2.5 s per run). Each runs through ``balancing-campaign --launch N`` (N optimiser
 nodes, the model node and the recorder on a private domain; every run recorded and its bag
 checked) for N = 1 and 2, and in a ``multiprocessing.Pool`` of 1 and 2 processes (as the
 benchmark sweeps do). Times exclude start-up: the campaign's from its first goal to its last
@@ -27,22 +27,23 @@ from through_ros import run_campaign
 from balancing_ros.models import get_model
 from balancing_ros.optimizers import minimize
 
-EVALUATIONS = 10_000
+EVALUATIONS = {"short": 10_000, "long": 100_000}  # per run
 CASES = (1, 2, 3)
 WEIGHTS = ((0.25, 0.25, 0.25, 0.25), (0.4, 0.3, 0.2, 0.1), (0.1, 0.2, 0.3, 0.4))
-STEP_DEG = 5.0
+STEP_DEG = 1.0
 
 
 def tasks(campaign: str, seeds: int) -> list[tuple]:
+    budget = EVALUATIONS[campaign]
     if campaign == "short":
-        return [("apr20", case, None, seed) for case in CASES for seed in range(seeds)]
-    return [("puma560", 0, w, seed) for w in WEIGHTS for seed in range(seeds)]
+        return [("apr20", case, None, seed, budget) for case in CASES for seed in range(seeds)]
+    return [("puma560", 0, w, seed, budget) for w in WEIGHTS for seed in range(seeds)]
 
 
 def document(campaign: str, seeds: int) -> dict:
     """The campaign file: the runs of ``tasks`` in the same order."""
     common = {"algorithms": ["tlbo"], "seeds": {"first": 0, "count": seeds},
-              "budget": {"max_evaluations": EVALUATIONS}}  # fmt: skip
+              "budget": {"max_evaluations": EVALUATIONS[campaign]}}  # fmt: skip
     if campaign == "short":
         return {"sweeps": [{"models": {"apr20": {"cases": list(CASES)}}, **common}]}
     long = {
@@ -54,12 +55,12 @@ def document(campaign: str, seeds: int) -> dict:
 
 
 def one_run(task: tuple) -> float:
-    model, case, weights, seed = task
+    model, case, weights, seed, budget = task
     if model == "apr20":
         m, extra = get_model("apr20", case=case), {}
     else:
         m, extra = get_model("puma560", step_deg=STEP_DEG), {"weights": weights, "ideal": "table1"}
-    return float(minimize(m, "tlbo", seed=seed, max_evaluations=EVALUATIONS, **extra).fun)
+    return float(minimize(m, "tlbo", seed=seed, max_evaluations=budget, **extra).fun)
 
 
 def in_process(todo: list[tuple], workers: int) -> tuple[list[float], float]:
@@ -133,6 +134,13 @@ def main() -> None:
             results = measure(campaign, args.seeds, args.repeats, Path(tmp))
             sections.append(table(campaign, results, 3 * args.seeds))
     loads = [", ".join(f"{v:.1f}" for v in load) for load in (load_before, os.getloadavg())]
+    sharing = (
+        "Nothing else ran on the machine before this."
+        if load_before[0] < 1.0
+        else "The cores were shared with other work while this ran, so the speed-ups are what a "
+        "loaded machine gave, not what 2 free cores give."
+    ) + " The pool's own speed-up, measured in the same minutes, shows how much of the second "
+    "core there was."
     body = "\n\n".join(sections)
     text = f"""## Campaigns through ROS (`bench/campaign.py`)
 
@@ -140,12 +148,9 @@ Written by `python bench/campaign.py --seeds {args.seeds} --repeats {args.repeat
 {" ".join(args.campaigns)}`: campaigns of {3 * args.seeds} runs through `balancing-campaign
 --launch N` (every run recorded, its bag checked) and in a `multiprocessing.Pool`, best time of
 {args.repeats} without start-up. *short*: APR 20, TLBO, cases 1-3, 10,000 evaluations (a few
-hundredths of a second per run); *long*: PUMA-560 on a 5-degree grid, TLBO, 3 weight vectors,
-10,000 evaluations (about a second per run). Load average of the machine (1, 5, 15 min):
-{loads[0]} before, {loads[1]} after, on {os.cpu_count()} cores. The cores were shared with
-other work while this ran, so the speed-ups are what a loaded machine gave, not what 2 free
-cores give; the pool's own speed-up, measured in the same minutes, shows how much of the
-second core there was.
+hundredths of a second per run); *long*: PUMA-560 on the 1-degree grid, TLBO, 3 weight vectors,
+100,000 evaluations (about 2.5 s per run). Load average of the machine (1, 5, 15 min):
+{loads[0]} before, {loads[1]} after, on {os.cpu_count()} cores. {sharing}
 
 {body}
 """
