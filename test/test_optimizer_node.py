@@ -135,7 +135,7 @@ def test_action_runs_the_goal_configuration_and_refuses_bad_goals_with_a_reason(
     from balancing_interfaces.action import Optimize
     from rclpy.action import ActionClient
 
-    server = processes.start("balancing-optimizer-node")
+    server = processes.start("balancing-optimizer-node", *ros_args("-p", "feedback_period:=0.0"))
     node = make_node("action_client")
     client = ActionClient(node, Optimize, "/balancing_optimizer/optimize")
     assert spin_until(node, lambda: client.server_is_ready(), EVENT_TIMEOUT), "no action server"
@@ -165,6 +165,33 @@ def test_action_runs_the_goal_configuration_and_refuses_bad_goals_with_a_reason(
     assert "unknown method 'no_such_method'" in refused.result().result.result.message
     assert server.poll() is None
     client.destroy()
+
+
+def test_action_feedback_is_at_most_one_per_period_and_ends_with_the_last_report(
+    processes, make_node
+):
+    from balancing_interfaces.action import Optimize
+    from rclpy.action import ActionClient
+
+    processes.start("balancing-optimizer-node", *ros_args("-p", "feedback_period:=0.2"))
+    node = make_node("throttled_action_client")
+    client = ActionClient(node, Optimize, "/balancing_optimizer/optimize")
+    assert spin_until(node, lambda: client.server_is_ready(), EVENT_TIMEOUT), "no action server"
+    feedback = []
+    goal = Optimize.Goal(
+        model="apr20", case_id=1, algorithm="tlbo", population_size=4, generations=3000, seed=3
+    )
+    future = client.send_goal_async(goal, feedback_callback=lambda f: feedback.append(f.feedback))
+    assert spin_until(node, future.done, EVENT_TIMEOUT)
+    result_future = future.result().get_result_async()
+    assert spin_until(node, result_future.done, 300.0)
+    result = result_future.result().result.result
+    assert result.status == "succeeded" and result.reports_published == 3001
+    generations = [f.report.generation for f in feedback]
+    assert generations == sorted(set(generations))
+    assert generations[-1] == 3000 and feedback[-1].report.best_fitness == result.best_fitness
+    # one per 0.2 s of the run, the first at once, and the last
+    assert len(generations) <= result.wall_time / 0.2 + 2
 
 
 def test_remote_evaluation_on_two_model_nodes_equals_local(processes, optimizer_client):

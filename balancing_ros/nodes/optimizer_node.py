@@ -15,6 +15,7 @@ import json
 import sys
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 from balancing_interfaces.action import Optimize
@@ -98,8 +99,39 @@ NODE_SETTINGS = (
     ),
     Setting("subscriber_timeout", "double", 10.0, "seconds to wait for min_subscribers", 0.0,
             3600.0),
+    Setting("feedback_period", "double", 0.1,
+            "least seconds between two feedback messages of an action goal (the run's last "
+            "report is always sent); 0: one per published report", 0.0, 3600.0),
 )  # fmt: skip
 """The optimiser node's own parameters besides RUN_PARAMETERS and the model settings."""
+
+
+class FeedbackThrottle:
+    """Sends an action goal's reports as feedback, at most one per ``period`` seconds.
+
+    A report that comes sooner is held back; ``flush`` sends the last one held (the run's last
+    report), so a client always sees where the run ended. Thousands of reports a second as
+    feedback cost the node and every client more CPU than the run itself.
+    """
+
+    def __init__(self, send: Callable[[GenerationReport], None], period: float) -> None:
+        self._send, self._period = send, period
+        self._next = 0.0
+        self._held: GenerationReport | None = None
+
+    def __call__(self, report: GenerationReport) -> None:
+        now = time.monotonic()
+        if now >= self._next:
+            self._held = None
+            self._next = now + self._period
+            self._send(report)
+        else:
+            self._held = report
+
+    def flush(self) -> None:
+        if self._held is not None:
+            report, self._held = self._held, None
+            self._send(report)
 
 
 def goal_options(text: str) -> dict[str, object]:
@@ -240,7 +272,7 @@ class OptimizerNode(Node):
 
     # Runs ----------------------------------------------------------------------------------
 
-    def _run(self, run: AcceptedRun, feedback: Any | None = None) -> RunResult:
+    def _run(self, run: AcceptedRun, feedback: FeedbackThrottle | None = None) -> RunResult:
         """Execute a reserved run, publishing reports; publish and return its RunResult.
 
         Whatever happens in the run, it ends with a result and frees the slot.
@@ -268,7 +300,7 @@ class OptimizerNode(Node):
     def _failed(run: AcceptedRun, message: str) -> RunOutcome:
         return RunOutcome(run.run_id, run.config, run.seed, STATUS_FAILED, message, None, 0.0)
 
-    def _execute(self, run: AcceptedRun, feedback: Any | None) -> RunOutcome:
+    def _execute(self, run: AcceptedRun, feedback: FeedbackThrottle | None) -> RunOutcome:
         self._wait_for_subscribers(run)
         config, remote = run.config, None
         last: list[GenerationReport] = []
@@ -310,6 +342,8 @@ class OptimizerNode(Node):
                 remote.close()
         if last:
             self._publish_report(last[0], feedback)
+        if feedback is not None and self.context.ok():
+            feedback.flush()
         return outcome
 
     def _wait_for_subscribers(self, run: AcceptedRun) -> None:
@@ -332,7 +366,7 @@ class OptimizerNode(Node):
             if self.context.ok():
                 raise
 
-    def _publish_report(self, report: GenerationReport, feedback: Any | None) -> None:
+    def _publish_report(self, report: GenerationReport, feedback: FeedbackThrottle | None) -> None:
         self._archive.add(report)
         self._publish(self._generation_pub, report)
         if feedback is not None and self.context.ok():
@@ -416,10 +450,11 @@ class OptimizerNode(Node):
         if goal_handle.is_cancel_requested:
             run.cancel.set()
 
-        def feedback(report: GenerationReport) -> None:
+        def send(report: GenerationReport) -> None:
             goal_handle.publish_feedback(Optimize.Feedback(report=report))
 
-        result = self._run(run, feedback)
+        period = float(self.get_parameter("feedback_period").value)
+        result = self._run(run, FeedbackThrottle(send, period))
         if result.status == RunResult.STATUS_SUCCEEDED:
             goal_handle.succeed()
         elif result.status == RunResult.STATUS_CANCELLED and goal_handle.is_cancel_requested:
