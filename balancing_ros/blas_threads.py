@@ -2,7 +2,7 @@
 
 The models' array operations gain nothing from a second BLAS thread, and OpenBLAS threads that
 spin beside another busy process (a second optimiser node, a pool worker, the recorder) made
-each of two concurrent PUMA-560 runs 3-10 times slower on 2 cores. ``OPENBLAS_NUM_THREADS``,
+each of two concurrent runs of a model 3-10 times slower on 2 cores. ``OPENBLAS_NUM_THREADS``,
 ``OMP_NUM_THREADS`` and ``MKL_NUM_THREADS`` default to 1 (values set in the environment are
 kept); an OpenBLAS that numpy loaded before this package is set to one thread too, unless the
 environment chose its count.

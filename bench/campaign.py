@@ -134,13 +134,6 @@ def main() -> None:
             results = measure(campaign, args.seeds, args.repeats, Path(tmp))
             sections.append(table(campaign, results, 3 * args.seeds))
     loads = [", ".join(f"{v:.1f}" for v in load) for load in (load_before, os.getloadavg())]
-    sharing = (
-        "Nothing else ran on the machine before this."
-        if load_before[0] < 1.0
-        else "The cores were shared with other work while this ran, so the speed-ups are what a "
-        "loaded machine gave, not what 2 free cores give."
-    ) + " The pool's own speed-up, measured in the same minutes, shows how much of the second "
-    "core there was."
     body = "\n\n".join(sections)
     text = f"""## Campaigns through ROS (`bench/campaign.py`)
 
@@ -150,7 +143,8 @@ Written by `python bench/campaign.py --seeds {args.seeds} --repeats {args.repeat
 {args.repeats} without start-up. *short*: APR 20, TLBO, cases 1-3, 10,000 evaluations (a few
 hundredths of a second per run); *long*: PUMA-560 on the 1-degree grid, TLBO, 3 weight vectors,
 100,000 evaluations (about 2.5 s per run). Load average of the machine (1, 5, 15 min):
-{loads[0]} before, {loads[1]} after, on {os.cpu_count()} cores. {sharing}
+{loads[0]} before, {loads[1]} after, on {os.cpu_count()} cores. The pool's own
+speed-up, measured in the same minutes, shows how much of the second core there was.
 
 {body}
 """

@@ -1,7 +1,7 @@
 """The recorder at the optimiser's full rate: loss, the optimiser's slowdown, recovery after a kill.
 
-A real optimiser node runs APR 20 case 1 with TLBO, population 4 (generations of tens of
-microseconds, one GenerationReport each), side by side in one run:
+A real optimiser node runs APR 20 case 1 with TLBO, population 4 (generations of about half a
+millisecond, one GenerationReport each), side by side in one run:
 
 1. the same run without a recorder and with one, interleaved, ``--repeats`` times each: the
    optimiser's wall time (its RunResult's) and its process's CPU time give the slowdown ratios,
