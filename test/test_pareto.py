@@ -10,6 +10,7 @@ from balancing_ros.models import get_model
 from balancing_ros.optimizers import minimize
 from balancing_ros.optimizers.archive import ParetoArchive
 from balancing_ros.optimizers.nsga2 import REFERENCE_POINTS, hypervolume
+from balancing_ros.optimizers.pareto import BoundarySnap
 from balancing_ros.optimizers.problem import Problem, Scalarisation
 
 
@@ -71,7 +72,7 @@ def test_pareto_front_is_every_nondominated_design_the_run_evaluated(puma560, mo
     np.testing.assert_array_equal(puma560.evaluate(front.x).objectives, front.objectives)
     reference = REFERENCE_POINTS["puma560"]
     assert front.hypervolume == pytest.approx(hypervolume(front.objectives, reference))
-    assert len(front.x) > 50  # more than one population
+    assert len(front.x) > 100  # more than one population
     again = minimize(puma560, "pareto", seed=4, max_evaluations=1500)
     assert np.array_equal(again.front.objectives, front.objectives)
 
@@ -81,6 +82,52 @@ def test_pareto_front_beats_the_nsga2_population_front_at_the_same_budget(puma56
     pareto = minimize(puma560, "pareto", seed=1, max_evaluations=3000)
     assert pareto.nfev == nsga2.nfev == 3000
     assert pareto.front.hypervolume > nsga2.front.hypervolume
+
+
+class _Box:
+    xl = np.array([0.0, -2.0, 5.0])
+    xu = np.array([1.0, 2.0, 5.0])  # a variable of zero range is left alone
+
+
+def test_boundary_snap_moves_only_variables_near_a_bound_with_the_given_probability() -> None:
+    rng = np.random.default_rng(0)
+    X = np.column_stack([rng.uniform(0, 1, 4000), rng.uniform(-2, 2, 4000), np.full(4000, 5.0)])
+    Y = BoundarySnap(0.1, 0.25)._do(_Box, X.copy(), random_state=np.random.default_rng(1))
+    moved = Y != X
+    near = np.column_stack([(X[:, 0] < 0.1) | (X[:, 0] > 0.9),
+                            (X[:, 1] < -1.6) | (X[:, 1] > 1.6), np.zeros(4000, bool)])  # fmt: skip
+    assert not (moved & ~near).any()
+    assert np.isin(Y[moved[:, 0], 0], [0.0, 1.0]).all()
+    assert np.isin(Y[moved[:, 1], 1], [-2.0, 2.0]).all()
+    lower = moved[:, 1] & (X[:, 1] < 0)
+    assert (Y[lower, 1] == -2.0).all() and (Y[moved[:, 1] & ~lower, 1] == 2.0).all()
+    assert moved[near].mean() == pytest.approx(0.25, abs=0.05)
+    again = BoundarySnap(0.1, 0.25)._do(_Box, X.copy(), random_state=np.random.default_rng(1))
+    assert np.array_equal(again, Y)
+    assert np.array_equal(BoundarySnap(0.1, 0.0)._do(_Box, X, random_state=rng), X)
+
+
+def test_pareto_front_reaches_the_bounds_the_repair_snaps_to(puma560) -> None:
+    def share_on_a_bound(**options: float) -> float:
+        x = minimize(puma560, "pareto", seed=2, max_evaluations=2000, **options).front.x
+        return ((x == puma560.lower_bounds) | (x == puma560.upper_bounds)).any(axis=1).mean()
+
+    assert share_on_a_bound() > 0.5
+    assert share_on_a_bound(snap_probability=0.0) < 0.05
+
+
+@pytest.mark.parametrize(
+    ("options", "match"),
+    [
+        ({"snap_distance": 0.6}, r"snap_distance must be in \[0.0, 0.5\]"),
+        ({"snap_distance": "near"}, "snap_distance must be a number"),
+        ({"snap_probability": -0.1}, r"snap_probability must be in \[0.0, 1.0\]"),
+        ({"snap_probability": True}, "snap_probability must be a number"),
+    ],
+)
+def test_pareto_refuses_bad_repair_options(puma560, options: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        minimize(puma560, "pareto", seed=0, max_evaluations=200, **options)
 
 
 def test_pareto_on_one_objective_is_nsga2_without_a_front() -> None:

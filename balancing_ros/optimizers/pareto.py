@@ -1,37 +1,90 @@
 """``pareto``: the whole Pareto front of a multi-objective model within a budget.
 
-NSGA-II (pymoo, as ``nsga2``: SBX, polynomial mutation, rank and crowding survival) with an
-archive: every design the run evaluates goes into a ``ParetoArchive``, and the result's
-``front`` is that archive, every non-dominated feasible design evaluated, with its hypervolume
-and per weight vector picks as for ``nsga2`` (options ``reference_point``, ``pick_weights``).
-The final population of 50 (the default) holds only a small part of it: on the second seed's
-arm at 10,000 evaluations the archive has about 2,700 designs. 50 designs per generation spread
-the archive better than 20, 30, 100 or 300 (measured on seeds 0-2, 20-degree grid), and a
-refinement phase of random steps around archive members lowered the hypervolume at the same
-budget. ``x``, ``fun`` are the best design under the run's fitness, as for every method. On a
-one-objective model it is ``nsga2`` on the fitness, without a front.
+NSGA-II (pymoo, as ``nsga2``: SBX, polynomial mutation, rank and crowding survival, population
+100 by default) with two additions:
+
+- an archive: every design the run evaluates goes into a ``ParetoArchive``, and the result's
+  ``front`` is that archive, every non-dominated feasible design evaluated, with its
+  hypervolume and per weight vector picks as for ``nsga2`` (options ``reference_point``,
+  ``pick_weights``). The final population holds only a small part of it (on the second seed's
+  arm at 10,000 evaluations the archive has about 3,000 designs);
+- a boundary repair (``BoundarySnap``): every variable of every new design (the initial
+  population and each generation's offspring) that lies within ``snap_distance`` of a bound,
+  in the unit cube, is set to that bound with probability ``snap_probability``. SBX and
+  polynomial mutation reach a bound only asymptotically, and on the second seed's arm the
+  non-dominated designs lie on faces of the design box: every non-dominated design of a 24^4
+  grid has a variable at a bound (a counterweight at its largest radius, or none).
+
+Measured with ``bench/puma560_front.py`` (10,000 evaluations, seeds 0-5, hypervolume as a
+fraction of the benchmark's limit front; worst seed / mean): without the repair, population 50
+(the previous default) 0.9954 / 0.9958 on the 20-degree grid and 0.9943 / 0.9954 on the
+1-degree grid, population 100 0.9938 / 0.9945 (20 degrees); with it, population 50 0.9980 /
+0.9982, population 100 0.9985 / 0.9989 (20 degrees) and 0.9983 / 0.9987 (1 degree). Distances
+0.1-0.25 and probabilities 0.15-0.35 all gave 0.996-0.9987 on the worst seed; always
+snapping (probability 1) within 0.1 gave 0.9940. What lowered the hypervolume at the same budget
+(population 50, no repair): random steps around archive members; a late phase breeding by
+interpolation or extrapolation between archive members that are neighbours in objective or
+design space, their first member drawn by sparsity (mean distance to the 4 nearest in
+normalised objective space) (0.9945 on the worst seed with 30% of the budget, lower with more);
+SBX and polynomial mutation from archive parents instead of the population (0.96-0.995);
+populations 20-300 without the repair; Latin-hypercube sampling and other SBX (5, 30) or
+mutation (10, 40) distribution indexes changed the worst seed by less than the seed spread.
+
+``x``, ``fun`` are the best design under the run's fitness, as for every method. On a
+one-objective model it is the same NSGA-II with the repair on the fitness, without a front.
 """
 
 from __future__ import annotations
 
-from pymoo.algorithms.moo.nsga2 import NSGA2
+from typing import Any
 
+import numpy as np
+from pymoo.algorithms.moo.nsga2 import NSGA2
+from pymoo.core.problem import Problem as PymooProblem
+from pymoo.core.repair import Repair
+
+from balancing_ros.models.base import BalancingModel
 from balancing_ros.optimizers import nsga2
 from balancing_ros.optimizers.archive import ParetoArchive
 from balancing_ros.optimizers.problem import Problem
 from balancing_ros.optimizers.progress import Progress
 from balancing_ros.optimizers.pymoo_support import PymooAdapter, run_pymoo
 from balancing_ros.optimizers.result import OptimizeResult, Status
-from balancing_ros.optimizers.settings import MethodSpec, RunSettings
+from balancing_ros.optimizers.settings import MethodSpec, RunSettings, as_float
+
+
+class BoundarySnap(Repair):  # type: ignore[misc]
+    """Sets each variable of designs X (n, n_variables) that lies within ``distance`` of a bound
+    (as a fraction of its range) to that bound with probability ``probability``."""
+
+    def __init__(self, distance: float, probability: float) -> None:
+        super().__init__()
+        self.distance = distance
+        self.probability = probability
+
+    def _do(
+        self,
+        problem: PymooProblem,
+        X: np.ndarray,
+        random_state: np.random.Generator,
+        **kwargs: object,
+    ) -> np.ndarray:
+        lower, upper = problem.xl, problem.xu
+        unit = (X - lower) / np.where(upper > lower, upper - lower, 1.0)
+        hit = random_state.random(X.shape) < self.probability
+        X = np.where(hit & (unit < self.distance), lower, X)
+        return np.where(hit & (unit > 1.0 - self.distance), upper, X)
 
 
 def run(problem: Problem, settings: RunSettings, progress: Progress) -> OptimizeResult:
-    """Run NSGA-II with the archive (see the module docstring)."""
+    """Run NSGA-II with the archive and the boundary repair (see the module docstring)."""
     multi = problem.n_objectives > 1
     if multi:
         problem.archive = ParetoArchive(problem.n_variables, problem.n_objectives)
+    options = settings.options
+    snap = BoundarySnap(options["snap_distance"], options["snap_probability"])
     run_pymoo(
-        NSGA2(pop_size=settings.population_size),
+        NSGA2(pop_size=settings.population_size, repair=snap),
         PymooAdapter(problem, multi_objective=multi),
         seed=settings.seed,
         generations=settings.generations,
@@ -41,15 +94,30 @@ def run(problem: Problem, settings: RunSettings, progress: Progress) -> Optimize
         return progress.result(Status.GENERATIONS)
     archive = problem.archive
     assert archive is not None  # set by this run
-    front = nsga2.front_of(problem, settings.options, archive.x, archive.objectives)
+    front = nsga2.front_of(problem, options, archive.x, archive.objectives)
     return progress.result(Status.GENERATIONS, front=front)
+
+
+def check_options(
+    options: dict[str, Any], model: BalancingModel, population_size: int
+) -> dict[str, Any]:
+    """Normalise the options (``nsga2``'s and the repair's) or raise ValueError."""
+    out = nsga2.check_options(options, model, population_size)
+    out["snap_distance"] = as_float("snap_distance", out["snap_distance"], 0.0, 0.5)
+    out["snap_probability"] = as_float("snap_probability", out["snap_probability"], 0.0, 1.0)
+    return out
 
 
 SPEC = MethodSpec(
     run=run,
-    options={"reference_point": None, "pick_weights": None},
+    options={
+        "reference_point": None,
+        "pick_weights": None,
+        "snap_distance": 0.15,
+        "snap_probability": 0.25,
+    },
     min_population=4,
-    default_population=lambda n_variables: 50,
-    default_generations=199,
-    check_options=nsga2.check_options,
+    default_population=lambda n_variables: 100,
+    default_generations=99,
+    check_options=check_options,
 )
