@@ -9,7 +9,8 @@ is a 3-dimensional set in 4 objectives, so a finite set only approaches it); the
 against the last round, a lower bound of the true limit, and the growth per round is printed.
 
 Methods at the same budget and seeds: ``nsga2`` (its final population of 100, the baseline)
-and ``pareto`` (NSGA-II with population 50 keeping every non-dominated design evaluated).
+and ``pareto`` (NSGA-II with population 100 and a repair snapping variables near a bound onto
+it, keeping every non-dominated design evaluated).
 Hypervolumes against ``REFERENCE_POINTS["puma560"]`` = (250, 50, 1000, 500) (the dominated
 fraction of that box). Writes the ``front`` section of docs/results.md unless ``--no-write``.
 

@@ -7,7 +7,7 @@ NSGA-II (pymoo, as ``nsga2``: SBX, polynomial mutation, rank and crowding surviv
   ``front`` is that archive, every non-dominated feasible design evaluated, with its
   hypervolume and per weight vector picks as for ``nsga2`` (options ``reference_point``,
   ``pick_weights``). The final population holds only a small part of it (on the second seed's
-  arm at 10,000 evaluations the archive has about 3,000 designs);
+  arm at 10,000 evaluations the archive has about 2,700 designs);
 - a boundary repair (``BoundarySnap``): every variable of every new design (the initial
   population and each generation's offspring) that lies within ``snap_distance`` of a bound,
   in the unit cube, is set to that bound with probability ``snap_probability``. SBX and
@@ -15,20 +15,30 @@ NSGA-II (pymoo, as ``nsga2``: SBX, polynomial mutation, rank and crowding surviv
   non-dominated designs lie on faces of the design box: every non-dominated design of a 24^4
   grid has a variable at a bound (a counterweight at its largest radius, or none).
 
-Measured with ``bench/puma560_front.py`` (10,000 evaluations, seeds 0-5, hypervolume as a
-fraction of the benchmark's limit front; worst seed / mean): without the repair, population 50
-(the previous default) 0.9954 / 0.9958 on the 20-degree grid and 0.9943 / 0.9954 on the
-1-degree grid, population 100 0.9938 / 0.9945 (20 degrees); with it, population 50 0.9980 /
-0.9982, population 100 0.9985 / 0.9989 (20 degrees) and 0.9983 / 0.9987 (1 degree). Distances
-0.1-0.25 and probabilities 0.15-0.35 all gave 0.996-0.9987 on the worst seed; always
-snapping (probability 1) within 0.1 gave 0.9940. What lowered the hypervolume at the same budget
-(population 50, no repair): random steps around archive members; a late phase breeding by
-interpolation or extrapolation between archive members that are neighbours in objective or
-design space, their first member drawn by sparsity (mean distance to the 4 nearest in
-normalised objective space) (0.9945 on the worst seed with 30% of the budget, lower with more);
-SBX and polynomial mutation from archive parents instead of the population (0.96-0.995);
-populations 20-300 without the repair; Latin-hypercube sampling and other SBX (5, 30) or
-mutation (10, 40) distribution indexes changed the worst seed by less than the seed spread.
+Measured against ``bench/puma560_front.py``'s limit front (10,000 evaluations, seeds 0-5,
+hypervolume / limit on the worst seed, mean):
+
+===============================================  ==============  ==============
+run                                              20-degree grid  1-degree grid
+===============================================  ==============  ==============
+population 50, no repair (the previous default)  0.9954, 0.9959  0.9943, 0.9955
+population 50, repair                            0.9980, 0.9982  0.9982, 0.9984
+population 100, repair (the default)             0.9985, 0.9989  0.9983, 0.9987
+===============================================  ==============  ==============
+
+(seeds 6-11, 20 degrees, the default: 0.9983, 0.9987). The repair at probability 0 draws the
+same random numbers and gives 0.9938, 0.9950 (population 50) and 0.9944, 0.9949 (100) at 20
+degrees: without it the seeds spread as much as the populations differ. With population 50 at
+20 degrees, distances 0.15-0.25 with probabilities 0.15-0.35 gave 0.9965-0.9980 on the worst
+seed; snapping always (probability 1) within 0.1 gave 0.9940 on seeds 0-2. What lowered the
+hypervolume at the same budget (population 50, no repair, seeds 0-2, 20 degrees): random steps
+around archive members; a last phase breeding by interpolation or extrapolation between archive
+members that are neighbours in objective or design space, the first drawn by sparsity (mean
+distance to its 4 nearest in normalised objectives): 0.9945 on the worst seed with 30% of the
+budget, less with more; SBX and mutation from archive parents instead of the population
+(0.96-0.995). With the repair (population 50, seeds 0-5), Latin-hypercube sampling and SBX
+(5, 30) or mutation (10, 40) indexes other than pymoo's (15, 20) changed the worst seed by less
+than the seeds spread.
 
 ``x``, ``fun`` are the best design under the run's fitness, as for every method. On a
 one-objective model it is the same NSGA-II with the repair on the fitness, without a front.
