@@ -15,8 +15,8 @@ NSGA-II (pymoo, as ``nsga2``: SBX, polynomial mutation, rank and crowding surviv
   non-dominated designs lie on faces of the design box: every non-dominated design of a 24^4
   grid has a variable at a bound (a counterweight at its largest radius, or none).
 
-Measured against ``bench/puma560_front.py``'s limit front (10,000 evaluations, seeds 0-5,
-hypervolume / limit on the worst seed, mean):
+Measured on that arm against the limit front of the front benchmark in ``bench/`` (10,000
+evaluations, seeds 0-5, hypervolume / limit on the worst seed, mean):
 
 ===============================================  ==============  ==============
 run                                              20-degree grid  1-degree grid
