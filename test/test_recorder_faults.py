@@ -56,7 +56,17 @@ def open_descriptors(proc: subprocess.Popen) -> int:
 
 
 def errors(proc: subprocess.Popen) -> list[str]:
-    return [line for line in log_of(proc).splitlines() if "[ERROR]" in line]
+    """The recorder's error lines about the test's runs.
+
+    The warm-up run of ``wait_for_recorder`` is left out: under load DDS can deliver its result
+    before its one report, and with ``close_timeout`` 0.3 s its bag may close without it (an
+    error of that run, rightly logged, that says nothing about the faults tested here).
+    """
+    return [
+        line
+        for line in log_of(proc).splitlines()
+        if "[ERROR]" in line and "run 'warm-up'" not in line
+    ]
 
 
 def test_a_full_disk_costs_one_error_per_run_no_descriptor_and_recording_resumes(
