@@ -128,6 +128,18 @@ def test_start_refuses_while_running_and_cancel_stops_the_run(processes, optimiz
     call(node, node.cancel, Trigger.Request())
 
 
+def run_goal(node, client, goal) -> tuple:
+    """Send an accepted goal and wait for its end: (its RunResult, the feedback received)."""
+    feedback = []
+    future = client.send_goal_async(goal, feedback_callback=lambda f: feedback.append(f.feedback))
+    assert spin_until(node, future.done, EVENT_TIMEOUT)
+    handle = future.result()
+    assert handle.accepted
+    result_future = handle.get_result_async()
+    assert spin_until(node, result_future.done, 300.0)
+    return result_future.result().result.result, feedback
+
+
 def test_action_runs_the_goal_configuration_and_refuses_bad_goals_with_a_reason(
     processes, make_node
 ):
@@ -140,17 +152,10 @@ def test_action_runs_the_goal_configuration_and_refuses_bad_goals_with_a_reason(
     client = ActionClient(node, Optimize, "/balancing_optimizer/optimize")
     assert spin_until(node, lambda: client.server_is_ready(), EVENT_TIMEOUT), "no action server"
 
-    feedback = []
     goal = Optimize.Goal(
         model="apr20", case_id=2, algorithm="tlbo", population_size=8, generations=5, seed=11
     )
-    future = client.send_goal_async(goal, feedback_callback=lambda f: feedback.append(f.feedback))
-    assert spin_until(node, future.done, EVENT_TIMEOUT)
-    handle = future.result()
-    assert handle.accepted
-    result_future = handle.get_result_async()
-    assert spin_until(node, result_future.done, 300.0)
-    result = result_future.result().result.result
+    result, feedback = run_goal(node, client, goal)
     assert result.status == "succeeded" and result.case_id == 2 and result.seed == 11
     assert [f.report.generation for f in feedback] == list(range(6))
     assert feedback[-1].report.best_fitness == result.best_fitness
@@ -177,15 +182,10 @@ def test_action_feedback_is_at_most_one_per_period_and_ends_with_the_last_report
     node = make_node("throttled_action_client")
     client = ActionClient(node, Optimize, "/balancing_optimizer/optimize")
     assert spin_until(node, lambda: client.server_is_ready(), EVENT_TIMEOUT), "no action server"
-    feedback = []
     goal = Optimize.Goal(
         model="apr20", case_id=1, algorithm="tlbo", population_size=4, generations=3000, seed=3
     )
-    future = client.send_goal_async(goal, feedback_callback=lambda f: feedback.append(f.feedback))
-    assert spin_until(node, future.done, EVENT_TIMEOUT)
-    result_future = future.result().get_result_async()
-    assert spin_until(node, result_future.done, 300.0)
-    result = result_future.result().result.result
+    result, feedback = run_goal(node, client, goal)
     assert result.status == "succeeded" and result.reports_published == 3001
     generations = [f.report.generation for f in feedback]
     assert generations == sorted(set(generations))

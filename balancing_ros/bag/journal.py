@@ -108,6 +108,10 @@ class JournalWriter:
             self._connections[key] = conn_id
         return self._connections[key]
 
+    def known_connection(self, topic: str, msgtype: str) -> int | None:
+        """The id of a topic's connection if it is journalled already."""
+        return self._connections.get((topic, msgtype))
+
     def note(self, facts: dict) -> None:
         """Journal facts for the bag's ``custom_data`` (string keys; values become strings)."""
         self._append(_record(NOTE, json.dumps(facts).encode()))

@@ -119,7 +119,6 @@ class RunBag:
             raise ValueError(f"storage must be one of {', '.join(STORAGES)}, not {storage!r}")
         self.run_id = run_id
         self.messages = 0
-        self._connections: dict[tuple[str, str], int] = {}
         for name in _free_names(folder, safe_name(run_id)):
             header = {
                 "run_id": run_id,
@@ -138,10 +137,9 @@ class RunBag:
 
     def write(self, topic: str, msgtype: str, qos: list[Qos], timestamp: int, data: bytes) -> None:
         """Append one message (CDR bytes as received; trimmed when the bag is built)."""
-        conn = self._connections.get((topic, msgtype))
-        if conn is None:
+        conn = self._journal.known_connection(topic, msgtype)
+        if conn is None:  # the QoS are converted once per topic, not per message
             conn = self._journal.connection(topic, msgtype, [qos_dict(q) for q in qos])
-            self._connections[topic, msgtype] = conn
         self._journal.write(conn, timestamp, data)
         self.messages += 1
 
