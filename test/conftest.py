@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -228,6 +229,30 @@ def call(node: object, client: object, request: object, timeout: float = EVENT_T
     if not future.done():
         pytest.fail(f"no reply from {client.srv_name} within {timeout} s")
     return future.result()
+
+
+def start_run(node: object, client: object, tries: int = 4, per_try: float = 30.0) -> str:
+    """Trigger an optimiser's ``~/start`` and return the run id it gives.
+
+    A reply can be lost while the service's reply path is still being discovered, so the
+    request is sent again (``per_try`` seconds per try); a retry that finds the run of our
+    own first request going takes that run.
+    """
+    from std_srvs.srv import Trigger
+
+    retried = False
+    for _ in range(tries):
+        future = client.call_async(Trigger.Request())
+        if spin_until(node, future.done, per_try):
+            reply = future.result()
+            going = re.match(r"a run is going \(([^)]+)\)", reply.message)
+            if retried and not reply.success and going:
+                return going[1]
+            assert reply.success, reply.message
+            return reply.message
+        client.remove_pending_request(future)
+        retried = True
+    pytest.fail(f"no reply from {client.srv_name} in {tries} tries of {per_try} s")
 
 
 def subscriptions_matched(node: object) -> bool:

@@ -10,9 +10,9 @@ from collections.abc import Iterator
 
 from conftest import (
     EVENT_TIMEOUT,
-    call,
     rclpy_context,
     spin_until,
+    start_run,
     subscriptions_matched,
     wait_for_service,
 )
@@ -94,13 +94,10 @@ def slow_subscriber(env: dict[str, str], sleep: float) -> Iterator[list]:
 
 def timed_run(node, start_client) -> tuple[float, object, list]:
     """Trigger ``~/start``; the seconds until the RunResult arrived, the result, the reports."""
-    from std_srvs.srv import Trigger
 
     node.reports.clear()
     began = time.monotonic()
-    reply = call(node, start_client, Trigger.Request())
-    assert reply.success, reply.message
-    run_id = reply.message
+    run_id = start_run(node, start_client)
     assert spin_until(node, lambda: any(r.run_id == run_id for r in node.results), 300.0)
     elapsed = time.monotonic() - began
     result = next(r for r in node.results if r.run_id == run_id)

@@ -6,7 +6,14 @@ import itertools
 
 import numpy as np
 import pytest
-from conftest import EVENT_TIMEOUT, call, spin_until, subscriptions_matched, wait_for_service
+from conftest import (
+    EVENT_TIMEOUT,
+    call,
+    spin_until,
+    start_run,
+    subscriptions_matched,
+    wait_for_service,
+)
 
 SMALL_RUN = ["-p", "population_size:=10", "-p", "generations:=8", "-p", "seed:=7"]
 
@@ -53,13 +60,10 @@ def run_complete(node, run_id: str) -> bool:
 
 
 def run_once(node, server, timeout: float = 300.0):
-    from std_srvs.srv import Trigger
 
     wait_for_service(node.start, server)
     assert spin_until(node, lambda: subscriptions_matched(node), EVENT_TIMEOUT)
-    reply = call(node, node.start, Trigger.Request())
-    assert reply.success, reply.message
-    run_id = reply.message
+    run_id = start_run(node, node.start)
     assert spin_until(node, lambda: run_complete(node, run_id), timeout)
     result = next(r for r in node.results if r.run_id == run_id)
     reports = [r for r in node.reports if r.run_id == run_id]

@@ -13,7 +13,15 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import EVENT_TIMEOUT, call, entry_point, log_of, spin_until, wait_for_service
+from conftest import (
+    EVENT_TIMEOUT,
+    call,
+    entry_point,
+    log_of,
+    spin_until,
+    start_run,
+    wait_for_service,
+)
 from test_recorder import bag_done, independently, journal_count, wait_until
 
 FULL_RATE = ["-p", "model:=apr20", "-p", "case_id:=1", "-p", "algorithm:=tlbo"]
@@ -73,12 +81,9 @@ class Starter:
         self.start_client = self.node.create_client(Trigger, "/balancing_optimizer/start")
 
     def start(self, server: subprocess.Popen) -> str:
-        from std_srvs.srv import Trigger
 
         wait_for_service(self.start_client, server)
-        reply = call(self.node, self.start_client, Trigger.Request())
-        assert reply.success, reply.message
-        return reply.message
+        return start_run(self.node, self.start_client)
 
     def wait(self, run_id: str, timeout: float = 300.0) -> object:
         assert spin_until(self.node, lambda: run_id in self.results, timeout), "no result"

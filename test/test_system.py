@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import re
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import entry_point, spin_until, wait_for_service
+from conftest import entry_point, spin_until, start_run, wait_for_service
 from test_optimizer_node import optimizer_client_node, ros_args, run_complete
 
 RUN = (
@@ -18,29 +17,9 @@ RUN = (
 )
 
 
-def run_and_wait(node, start_client, timeout: float = 300.0, tries: int = 4):
-    """Start a run and wait for its result and last report; the run id.
-
-    A reply can be lost while the service's reply path is still being discovered: the request
-    is sent again (30 s per try); a retry that finds our own first request's run going takes it.
-    """
-    from std_srvs.srv import Trigger
-
-    reply, retried = None, False
-    for _ in range(tries):
-        future = start_client.call_async(Trigger.Request())
-        if spin_until(node, future.done, 30.0):
-            reply = future.result()
-            break
-        start_client.remove_pending_request(future)
-        retried = True
-    assert reply is not None, f"no reply from {start_client.srv_name} in {tries} tries of 30 s"
-    going = re.match(r"a run is going \(([^)]+)\)", reply.message)
-    if retried and not reply.success and going:
-        run_id = going[1]
-    else:
-        assert reply.success, reply.message
-        run_id = reply.message
+def run_and_wait(node, start_client, timeout: float = 300.0) -> str:
+    """Start a run and wait for its result and last report; the run id."""
+    run_id = start_run(node, start_client)
     assert spin_until(node, lambda: run_complete(node, run_id), timeout)
     return run_id
 

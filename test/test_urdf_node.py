@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import call, entry_point, spin_until, wait_for_service
+from conftest import call, entry_point, spin_until, start_run, wait_for_service
 from test_model_node import (
     evaluate,
     get_parameter,
@@ -205,7 +205,6 @@ def test_an_optimiser_runs_the_topic_fed_model_on_the_model_node(
     /robot_description; evaluator local is refused with the reason."""
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
-    from std_srvs.srv import Trigger
     from test_optimizer_node import optimizer_client_node
 
     params = yaml_without_file(tmp_path)
@@ -239,11 +238,9 @@ def test_an_optimiser_runs_the_topic_fed_model_on_the_model_node(
         ]
     )
     assert all(r.successful for r in call(client, client.set_params, small).results)
-    started = call(client, client.start, Trigger.Request())
-    assert started.success, started.message
-    assert spin_until(client, lambda: any(r.run_id == started.message for r in client.results),
-                      120.0)  # fmt: skip
-    result = next(r for r in client.results if r.run_id == started.message)
+    run_id = start_run(client, client.start)
+    assert spin_until(client, lambda: any(r.run_id == run_id for r in client.results), 120.0)
+    result = next(r for r in client.results if r.run_id == run_id)
     assert result.status == "succeeded", result.message
     assert result.model == "urdf" and result.evaluations == 8 + 2 * 8 * 3
     expected = model.evaluate(np.array(result.best_parameters)).objectives[0]

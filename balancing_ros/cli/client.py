@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import queue
+import re
 import threading
 import time
 from collections.abc import Callable
@@ -29,6 +30,7 @@ from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS, watching
 LIVELINESS_WATCH = 2.0  # seconds without a liveliness assertion before a publisher counts as lost
 GONE_AFTER = 2.0  # seconds the optimiser must stay lost or off the graph before it counts as gone
 GRAPH_CHECK_EVERY = 0.25  # seconds between looks at the graph while waiting
+RUN_GOING = re.compile(r"a run is going \(([^)]+)\)")  # ~/start's refusal (nodes/accepted_run.py)
 
 
 class OptimizerGone(RuntimeError):
@@ -173,10 +175,28 @@ class OptimizerClient:
         reply = self._call(self._get, GetParameters.Request(names=[name]))
         return parameter_value_to_python(reply.values[0])
 
-    def start(self) -> tuple[bool, str]:
-        """Trigger ``~/start``: (True, run_id) or (False, reason)."""
-        reply = self._call(self._start, Trigger.Request())
-        return reply.success, reply.message
+    def start(self, tries: int = 3) -> tuple[bool, str]:
+        """Trigger ``~/start``: (True, run_id) or (False, reason).
+
+        DDS can lose a reply while the service's reply path is still being discovered, so a
+        request without a reply within ``call_timeout`` is sent again, up to ``tries`` times.
+        A retry refused because a run is going takes that run as the one the first request
+        started. TimeoutError when no try got a reply.
+        """
+        for attempt in range(tries):
+            event = threading.Event()
+            future = self._start.call_async(Trigger.Request())
+            future.add_done_callback(lambda _, done=event: done.set())
+            if event.wait(self.call_timeout):
+                reply = future.result()
+                going = RUN_GOING.match(reply.message)
+                if attempt > 0 and not reply.success and going:
+                    return True, going[1]
+                return reply.success, reply.message
+            self._start.remove_pending_request(future)
+        raise TimeoutError(
+            f"no reply from {self._start.srv_name} in {tries} tries of {self.call_timeout} s"
+        )
 
     def cancel(self) -> tuple[bool, str]:
         reply = self._call(self._cancel, Trigger.Request())
