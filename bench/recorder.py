@@ -9,7 +9,7 @@ millisecond, one GenerationReport each), side by side in one run:
    optimiser's archive, missing); the publishing rate of the complete runs is the rate sustained
    with zero loss. A recorder that starts records the run before it from the optimiser's archive
    first; the measured run starts once that bag is closed;
-2. the same with a slow subscriber (0.2 s per message) on ``~/generation`` too;
+2. the same with a slow subscriber (0.2 s per message) on ``~/generation`` in both arms;
 3. a recorder SIGKILLed in the middle of a run: the journal's messages, and the time
    ``balancing-recorder --recover`` takes to make it a bag.
 
@@ -37,6 +37,8 @@ from support.ros_env import free_domain, isolated_env, start_script, stop
 from balancing_ros.bag import check_bag
 
 SLOW_SECONDS = 0.2
+# The arms, each with the arm its ratios compare it with: the same run without a recorder.
+AGAINST = {"none": "none", "recorder": "none", "slow": "none", "recorder + slow": "slow"}
 SLOW_SUBSCRIBER = """
 import sys, time, rclpy
 from balancing_interfaces.msg import GenerationReport
@@ -92,8 +94,10 @@ class Trigger:
             self.arrived.notify_all()
 
     def subscribers(self) -> int:
-        """Subscriptions on ~/generation, as the optimiser sees them (ours: none)."""
-        return self.node.count_subscribers("/balancing_optimizer/generation")
+        """Subscriptions to the reports (~/generation and ~/generation_batch; ours: none)."""
+        from balancing_ros.nodes.qos import GENERATION_TOPIC, generation_subscribers
+
+        return generation_subscribers(self.node, GENERATION_TOPIC)
 
     def run(self, timeout: float = 600.0) -> object:
         deadline = time.monotonic() + 30
@@ -157,17 +161,17 @@ def main() -> int:
     optimiser = start_script("balancing-optimizer-node", params, env, work / "optimizer.log")
     trigger = Trigger(env)
     recorder_args = ["--ros-args", "-p", f"output_dir:={bags}"]
-    rows: dict[str, list] = {"none": [], "recorder": [], "recorder + slow": []}
+    rows: dict[str, list] = {arm: [] for arm in AGAINST}
     try:
         previous = trigger.run().run_id  # warm-up: imports, first evaluations
         for _ in range(options.repeats):
             for arm in rows:
                 recorder = slow = None
-                if arm != "none":
+                if "recorder" in arm:
                     recorder = start_script(
                         "balancing-recorder", recorder_args, env, work / "rec.log"
                     )
-                if arm == "recorder + slow":
+                if "slow" in arm:
                     slow = subprocess.Popen(
                         [sys.executable, "-c", SLOW_SUBSCRIBER, str(SLOW_SECONDS)], env=env
                     )
@@ -257,24 +261,29 @@ def report(rows: dict[str, list], kill: dict, options: argparse.Namespace) -> li
     def median(arm: str, key: str) -> float:
         return statistics.median(r[key] for r in rows[arm])
 
-    base, base_cpu = median("none", "wall"), median("none", "cpu")
     lines = [
         "## Recorder at the optimiser's full rate (`bench/recorder.py`)",
         "",
         f"APR 20 case 1, TLBO, population 4, {options.generations} generations (one report "
         f"each), {options.repeats} runs per arm, interleaved; wall time is the optimiser's own "
         "(RunResult), CPU time that of the optimiser process during the run (the steadier "
-        "figure on a loaded machine).",
+        "figure on a loaded machine). Each ratio compares an arm with the same run without "
+        f"the recorder (the arm named in `against`); the slow subscriber takes {SLOW_SECONDS} s "
+        "per message on ~/generation.",
         "",
-        "| arm | wall time (median) | ratio | optimiser CPU (median) | ratio | reports/s | live "
-        "| fetched | missing | recorder CPU per report |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| arm | against | wall time (median) | ratio | optimiser CPU (median) | ratio "
+        "| reports/s | live | fetched | missing | recorder CPU per report |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for arm, runs in rows.items():
         wall, cpu = median(arm, "wall"), median(arm, "cpu")
+        base, base_cpu = median(AGAINST[arm], "wall"), median(AGAINST[arm], "cpu")
         rate = statistics.median(r["published"] / r["wall"] for r in runs)
-        head = f"| {arm} | {wall:.2f} s | {wall / base:.2f} | {cpu:.2f} s | {cpu / base_cpu:.2f} "
-        if arm == "none":
+        head = (
+            f"| {arm} | {AGAINST[arm]} | {wall:.2f} s | {wall / base:.2f} | {cpu:.2f} s "
+            f"| {cpu / base_cpu:.2f} "
+        )
+        if "recorder" not in arm:
             lines.append(f"{head}| {rate:.0f} | | | | |")
             continue
         live = [r["recorded"] - r["recovered"] for r in runs]
@@ -284,7 +293,7 @@ def report(rows: dict[str, list], kill: dict, options: argparse.Namespace) -> li
             f"{max(r['recovered'] for r in runs)} | {max(r['missing'] for r in runs)} | "
             f"{statistics.median(r['recorder_cpu'] / r['published'] for r in runs) * 1e6:.0f} us |"
         )
-    complete = [r for arm in rows if arm != "none" for r in rows[arm] if r["missing"] == 0]
+    complete = [r for arm in rows if "recorder" in arm for r in rows[arm] if r["missing"] == 0]
     if complete:
         best = max(r["published"] / r["wall"] for r in complete)
         lines += ["", f"Largest rate sustained with zero loss in the bag: {best:.0f} reports/s."]

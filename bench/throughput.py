@@ -174,11 +174,12 @@ RUN_PARAMETERS = {
 
 def wait_for_recorder(node: object, timeout: float) -> None:
     """Wait until the optimiser's topics have a second subscriber (the recorder) besides node."""
-    from balancing_ros.nodes.qos import GENERATION_TOPIC, RESULT_TOPIC
+    from balancing_ros.nodes.qos import GENERATION_TOPIC, RESULT_TOPIC, generation_subscribers
 
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        if all(node.count_subscribers(t) >= 2 for t in (GENERATION_TOPIC, RESULT_TOPIC)):
+        reports = generation_subscribers(node, GENERATION_TOPIC)
+        if reports >= 2 and node.count_subscribers(RESULT_TOPIC) >= 2:
             time.sleep(SETTLE)  # let the optimiser's publishers match it
             return
         time.sleep(0.05)

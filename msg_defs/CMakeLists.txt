@@ -10,6 +10,7 @@ find_package(action_msgs REQUIRED)
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/GenerationReport.msg"
   "msg/RunResult.msg"
+  "msg/GenerationBatch.msg"
   "srv/EvaluateDesigns.srv"
   "srv/DescribeModel.srv"
   "srv/GetReports.srv"

@@ -588,3 +588,73 @@ def test_completeness_counts_missing_and_duplicate_reports(tmp_path: Path) -> No
     open_run = check_bag(write_bag(tmp_path, run_messages("open", 3, with_result=False)))
     assert open_run.reports_missing is None and not open_run.complete
     assert "no result in the bag" in open_run.describe()
+
+
+class BatchingStandIn:
+    """Publishes as the optimiser does for a recorder: reports in GenerationBatch messages."""
+
+    def __init__(self, node: object) -> None:
+        from balancing_interfaces.msg import GenerationBatch, GenerationReport, RunResult
+
+        from balancing_ros.nodes.qos import BATCH_QOS, GENERATION_QOS, RESULT_QOS, batch_topic
+
+        self.generation = node.create_publisher(GenerationReport, GENERATION_TOPIC, GENERATION_QOS)
+        self.batches = node.create_publisher(
+            GenerationBatch, batch_topic(GENERATION_TOPIC), BATCH_QOS
+        )
+        self.results = node.create_publisher(RunResult, RESULT_TOPIC, RESULT_QOS)
+
+    def batch(self, run_id: str, reports: list, stamps: list[int] | None = None) -> None:
+        from balancing_interfaces.msg import GenerationBatch
+        from rclpy.serialization import serialize_message
+
+        data = [serialize_message(r) for r in reports]
+        self.batches.publish(
+            GenerationBatch(
+                run_id=run_id,
+                stamps=stamps if stamps is not None else [10**18 + r.generation for r in reports],
+                sizes=[len(d) for d in data],
+                data=b"".join(data),
+            )
+        )
+
+    def run(self, run_id: str, n: int, split: int) -> list:
+        """A run of n reports in two batches, then its result; the (topic, message) pairs."""
+        sent = run_messages(run_id, n)
+        reports = [msg for _, msg in sent[:-1]]
+        self.batch(run_id, reports[:split])
+        self.batch(run_id, reports[split:])
+        time.sleep(0.05)
+        self.results.publish(sent[-1][1])
+        return sent
+
+
+def test_batched_reports_are_stored_as_the_generation_topic_and_bad_batches_dropped(
+    recorder, make_node
+) -> None:
+    from balancing_ros.bag import read_bag
+
+    proc, folder = recorder()
+    optimiser = BatchingStandIn(make_node("optimiser_stand_in"))
+    # A publisher that also sends batches needs no direct subscription on ~/generation.
+    wait_until(
+        lambda: (
+            optimiser.batches.get_subscription_count()
+            and optimiser.results.get_subscription_count()
+            and not optimiser.generation.get_subscription_count()
+        ),
+        EVENT_TIMEOUT,
+        proc,
+    )
+    optimiser.run("warm-up", 1, 1)
+    wait_until(lambda: bag_done(folder / "warm-up"), EVENT_TIMEOUT, proc)
+    shutil.rmtree(folder / "warm-up")
+    optimiser.batch("bad", [generation("bad", 1)], stamps=[1, 2])  # a stamp too many
+    sent = optimiser.run("run-c", 5, 3)
+    wait_until(lambda: bag_done(folder / "run-c"), EVENT_TIMEOUT, proc)
+    assert_bag_holds(folder / "run-c", sent)
+    stamps = [m.timestamp for m in read_bag(folder / "run-c") if m.topic == GENERATION_TOPIC]
+    assert stamps == [10**18 + g for g in range(1, 6)]  # each report's stamp from its batch
+    assert sorted(p.name for p in folder.iterdir()) == ["run-c"]
+    assert "a malformed batch on /balancing_optimizer/generation_batch was dropped" in log_of(proc)
+    assert optimiser.generation.get_subscription_count() == 0

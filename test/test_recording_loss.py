@@ -90,7 +90,9 @@ class Starter:
         return self.results[run_id]
 
     def generation_subscribers(self) -> int:
-        return self.node.count_subscribers("/balancing_optimizer/generation")
+        from balancing_ros.nodes.qos import GENERATION_TOPIC, generation_subscribers
+
+        return generation_subscribers(self.node, GENERATION_TOPIC)
 
 
 def bag_of(folder: Path, run_id: str, proc: subprocess.Popen, timeout: float = 120.0) -> Path:
@@ -153,6 +155,37 @@ def test_a_20000_generation_run_at_full_rate_is_whole_in_its_bag_beside_a_slow_s
     assert reports[-1].best_fitness == result.best_fitness
     assert slow.poll() is None and rec.poll() is None
     assert "[ERROR]" not in log_of(rec)
+
+
+def test_the_recorder_takes_a_full_rate_run_in_batches_with_no_sample_per_report(
+    processes, recorder, make_node
+) -> None:
+    from balancing_ros.bag import check_bag
+    from balancing_ros.nodes.qos import GENERATION_TOPIC, batch_topic
+
+    rec, folder = recorder()
+    server = processes.start(
+        "balancing-optimizer-node", *optimiser_args(5000, "-p", "min_subscribers:=1")
+    )
+    starter = Starter(make_node)
+    node = starter.node
+    # the recorder is on ~/generation_batch only (a direct subscription lasts while it cannot
+    # tell yet that the publisher of ~/generation also batches)
+    assert spin_until(
+        node,
+        lambda: (
+            node.count_subscribers(batch_topic(GENERATION_TOPIC)) == 1
+            and node.count_subscribers(GENERATION_TOPIC) == 0
+        ),
+        EVENT_TIMEOUT,
+    )
+    run_id = starter.start(server)
+    result = starter.wait(run_id)
+    assert result.reports_published == 5001
+    bag = bag_of(folder, run_id, rec)
+    assert_whole(bag, result)
+    assert check_bag(bag).reports_recovered == 0  # every report came live, in batches
+    assert node.count_subscribers(GENERATION_TOPIC) == 0
 
 
 def test_sigkill_mid_run_then_recover_gives_a_prefix_and_a_restarted_recorder_the_whole_run(

@@ -57,12 +57,14 @@ def system(processes, make_node, tmp_path):
 def wait_for_recorder(node, recorder, timeout: float = 120.0) -> bool:
     """Wait until the recorder (and this node) subscribe to both optimiser topics."""
 
+    from balancing_ros.nodes.qos import GENERATION_TOPIC, RESULT_TOPIC, generation_subscribers
+
     def ready() -> bool:
         if recorder.poll() is not None:
             pytest.fail(f"recorder exited with {recorder.returncode}")
-        return all(
-            node.count_subscribers(f"/balancing_optimizer/{t}") >= 2
-            for t in ("generation", "result")
+        return (
+            generation_subscribers(node, GENERATION_TOPIC) >= 2
+            and node.count_subscribers(RESULT_TOPIC) >= 2
         )
 
     return spin_until(node, ready, timeout)

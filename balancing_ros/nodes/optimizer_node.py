@@ -2,8 +2,10 @@
 
 Services ``~/start`` and ``~/cancel`` (std_srvs/Trigger) run with the node's parameters; the
 action ``~/optimize`` (balancing_interfaces/action/Optimize) runs with the goal's configuration.
-Topics: ``~/generation`` (GenerationReport, every ``publish_every`` generations and the last) and
-``~/result`` (RunResult, transient-local: a late subscriber still gets the last result).
+Topics: ``~/generation`` (GenerationReport, every ``publish_every`` generations and the last),
+``~/generation_batch`` (the same reports, many per GenerationBatch, for recorders: see
+``report_batches``) and ``~/result`` (RunResult, transient-local: a late subscriber still gets
+the last result).
 One run at a time; it runs on a worker thread while a multi-threaded executor keeps the services
 responsive. A run's configuration is fixed when it is accepted (``accepted_run``); every goal is
 accepted, and one that cannot run is aborted with the reason in its result.
@@ -45,6 +47,7 @@ from balancing_ros.nodes.parameters import (
 from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS
 from balancing_ros.nodes.remote_model import RemoteModel
 from balancing_ros.nodes.report_archive import ReportArchive
+from balancing_ros.nodes.report_batches import ReportBatches
 from balancing_ros.nodes.runner import StartupError, run_node
 from balancing_ros.optimizers import GenerationInfo
 from balancing_ros.service.model_service import ModelSettings, check_settings, local_input
@@ -166,6 +169,7 @@ class OptimizerNode(Node):
         )
         self._result_pub = self.create_publisher(RunResult, "~/result", RESULT_QOS)
         self._archive = ReportArchive(self)
+        self._batches = ReportBatches(self)
         self.create_service(Trigger, "~/start", self._on_start, callback_group=services)
         self.create_service(Trigger, "~/cancel", self._on_cancel, callback_group=services)
         self._action = ActionServer(
@@ -288,6 +292,7 @@ class OptimizerNode(Node):
         except Exception as exc:  # a result goes out whatever the outcome holds
             result = self._result_message(self._failed(run, f"cannot report: {exc}"), run)
         result.reports_published = self._archive.finish(run.run_id)
+        self._guarded(self._batches.flush)
         self._publish(self._result_pub, result)
         self.get_logger().info(
             f"run {outcome.run_id} {outcome.status}: best {result.best_fitness:.6g} after "
@@ -350,25 +355,37 @@ class OptimizerNode(Node):
         """Hold a run until its topics have min_subscribers matched subscriptions (or timeout)."""
         wanted = run.min_subscribers
         deadline = time.monotonic() + run.subscriber_timeout
-        publishers = (self._generation_pub, self._result_pub)
-        while any(p.get_subscription_count() < wanted for p in publishers):
+        results = self._result_pub.get_subscription_count
+        while min(self._generation_subscribers(), results()) < wanted:
             if time.monotonic() > deadline:
                 self.get_logger().warning(f"starting with fewer than {wanted} subscribers")
-                return
+                break
             if run.cancel.wait(0.02):
-                return
+                break
+        self._batches.look()  # batch from the run's first report if a recorder is there now
+
+    def _generation_subscribers(self) -> int:
+        """Subscriptions to the reports: on ``~/generation`` and on ``~/generation_batch``."""
+        return self._generation_pub.get_subscription_count() + self._batches.subscribers()
 
     def _publish(self, publisher: Any, msg: Any) -> None:
         """Publish unless the node is shutting down (a run cancelled by SIGINT ends quietly)."""
+        self._guarded(lambda: publisher.publish(msg))
+
+    def _guarded(self, send: Callable[[], object]) -> None:
+        """Call ``send``; its failure counts only while the node is not shutting down."""
         try:
-            publisher.publish(msg)
+            send()
         except Exception:
             if self.context.ok():
                 raise
 
     def _publish_report(self, report: GenerationReport, feedback: FeedbackThrottle | None) -> None:
         self._archive.add(report)
-        self._publish(self._generation_pub, report)
+        if self._batches.wanted():  # serialized once, for ~/generation and the next batch
+            self._guarded(lambda: self._generation_pub.publish(self._batches.serialize(report)))
+        else:
+            self._publish(self._generation_pub, report)
         if feedback is not None and self.context.ok():
             feedback(report)
 

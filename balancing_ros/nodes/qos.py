@@ -1,18 +1,21 @@
 """QoS profiles, topic names and message types of the nodes: every node and client takes them here.
 
 ``~/generation`` carries one GenerationReport per generation (reliable, keep-last 50, volatile);
-``~/result`` carries one RunResult per run (reliable, transient-local, depth 1, so a late
-subscriber still gets the last result). Both publishers assert their liveliness automatically
-within LIVELINESS_LEASE, so a subscriber that asks for it (``watching``) learns within seconds
-that the optimiser died, even when it was killed without a word to DDS.
+``~/generation_batch`` the same reports serialized, many per GenerationBatch, for recorders
+(reliable, keep-last 100, volatile); ``~/result`` carries one RunResult per run (reliable,
+transient-local, depth 1, so a late subscriber still gets the last result). The publishers
+assert their liveliness automatically within LIVELINESS_LEASE, so a subscriber that asks for it
+(``watching``) learns within seconds that the optimiser died, even when it was killed without a
+word to DDS.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from balancing_interfaces.msg import GenerationReport, RunResult
+from balancing_interfaces.msg import GenerationBatch, GenerationReport, RunResult
 from rclpy.duration import Duration
+from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -30,6 +33,14 @@ LIVELINESS_LEASE = 1.0  # seconds: the publishers' offered liveliness lease
 GENERATION_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=50,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+    liveliness=LivelinessPolicy.AUTOMATIC,
+    liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE),
+)
+BATCH_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
     liveliness=LivelinessPolicy.AUTOMATIC,
@@ -76,6 +87,21 @@ class TopicKind:
 GENERATION = TopicKind("generation", GenerationReport, GENERATION_TYPE, GENERATION_QOS)
 RESULT = TopicKind("result", RunResult, RESULT_TYPE, RESULT_QOS)
 KINDS = (GENERATION, RESULT)
+BATCH_SUFFIX = "_batch"  # ~/generation_batch: the batched form of ~/generation
+BATCH_MSG_TYPE = GenerationBatch
+
+
+def batch_topic(generation_topic: str) -> str:
+    """The topic of the batched reports beside a generation topic."""
+    return generation_topic.rstrip("/") + BATCH_SUFFIX
+
+
+def generation_subscribers(node: Node, generation_topic: str) -> int:
+    """Subscriptions that receive a generation topic's reports: direct ones and batched ones."""
+    return node.count_subscribers(generation_topic) + node.count_subscribers(
+        batch_topic(generation_topic)
+    )
+
 
 # Requests queued while one is evaluated, replies kept per client: the default service depth
 # (10) drops requests when many clients send at once, and a service's replies reach all its

@@ -1,10 +1,15 @@
 """Recorder node: one rosbag2 bag per optimisation run, complete, and safe against being killed.
 
-Subscribes to the optimiser's ``generation`` and ``result`` topics (parameter ``topics``) with a
-deep queue (``queue_depth``) and opens a bag at the first message of each new run id, named after
-the run id made safe for a file name (``-1``, ``-2``... when taken; never overwriting) inside
-``output_dir``. The message path only scans a report's run id and generation (balancing_ros.bag.
-cdr) and appends it to the journal, taking whatever else is queued in the same callback.
+Records the optimiser's ``generation`` and ``result`` topics (parameter ``topics``) and opens a
+bag at the first message of each new run id, named after the run id made safe for a file name
+(``-1``, ``-2``... when taken; never overwriting) inside ``output_dir``. The reports come from
+``<generation topic>_batch`` (GenerationBatch: many serialized reports per DDS sample, see
+balancing_ros.nodes.report_batches), which costs the optimiser far less than one sample per
+report; the generation topic itself is subscribed to, with a deep queue (``queue_depth``), only
+while one of its publishers (``balancing-replay``, another program) does not publish batches.
+Either way they are stored as messages of the generation topic. The message path only scans a
+report's run id and generation (balancing_ros.bag.cdr) and appends it to the journal, taking
+whatever else is queued in the same callback.
 
 Completeness: a run's RunResult says how many reports it published. While a run goes on, the
 reports missing below the highest one received (the beginning of a run the recorder joined late,
@@ -16,8 +21,8 @@ when it holds the result and every report, after that fetch, at SIGINT/SIGTERM, 
 its count and written into the bag's ``custom_data`` (``missing_reports``,
 ``reports_published``, ``reports_recorded``, ``reports_recovered``).
 
-Each message is stored with its publication time (the DDS source timestamp; a fetched report
-with its header stamp), so the bag keeps the optimiser's order across topics.
+Each message is stored with its publication time (the DDS source timestamp; a batched or
+fetched report with its header stamp), so the bag keeps the optimiser's order across topics.
 
 Crash safety: every message is appended to ``<name>.journal`` (see balancing_ros.bag.journal)
 as soon as it is taken from DDS, before the next one is taken, and the standard bag ``<name>/``
@@ -32,6 +37,7 @@ second and recording resumes by itself once space is free.
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import tempfile
 import time
@@ -61,11 +67,13 @@ from balancing_ros.bag.recover import recover_command
 from balancing_ros.bag.writer import MISSING_KEY, STORAGES, custom_data
 from balancing_ros.nodes.parameters import float_range, integer_range, read_only
 from balancing_ros.nodes.qos import (
+    BATCH_MSG_TYPE,
     GENERATION,
     GENERATION_TOPIC,
     RESULT,
     RESULT_TOPIC,
     TopicKind,
+    batch_topic,
     kind_of_topic,
 )
 from balancing_ros.nodes.runner import StartupError, run_node
@@ -79,6 +87,8 @@ INFINITE_NS = 2**63 - 1  # RMW_DURATION_INFINITE
 RETRY_SECONDS = 1.0  # between attempts to open a bag or build one after a write error
 FILL_SECONDS = 1.0  # during a run, fetch reports missing below the highest one this often
 CLOSED_MEMORY = 30.0  # seconds a closed run's late messages (DDS repairs) are dropped
+BATCH_DEPTH = 1000  # batches queued while the recorder is busy (about 64 MB at most)
+DIRECT_GRACE = 2.0  # seconds a direct subscription outlives the last publisher that needed it
 
 
 def bag_qos(profile: QoSProfile, resolved: bool = False) -> Qos:
@@ -259,15 +269,38 @@ class RecorderNode(Node):
         self._archive_clients: dict[str, Client] = {}
         self._closed: dict[str, float] = {}  # recently closed runs and when
         self._late_counts: dict[str, int] = {}
-        self._records_generations = any(kind is GENERATION for _, kind in kinds)
+        self._generation_topic_names = [
+            self.resolve_topic_name(t) for t, kind in kinds if kind is GENERATION
+        ]
+        self._records_generations = bool(self._generation_topic_names)
+        self._direct: dict[str, Subscription] = {}  # generation topics subscribed to directly
+        self._direct_unneeded: dict[str, float] = {}  # since when no publisher needed one
+        self._direct_qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE
+        )
+        batch_qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=BATCH_DEPTH,
+            reliability=ReliabilityPolicy.RELIABLE,
+        )
         for topic, kind in kinds:
+            name = self.resolve_topic_name(topic)
+            if kind is GENERATION:
+                self.create_subscription(
+                    BATCH_MSG_TYPE,
+                    batch_topic(name),
+                    functools.partial(self._on_batch, name),
+                    batch_qos,
+                )
+                continue
             sub_qos = QoSProfile(
                 history=HistoryPolicy.KEEP_LAST,
                 depth=depth,
                 reliability=ReliabilityPolicy.RELIABLE,
                 durability=kind.qos.durability,  # transient-local results reach a late recorder
             )
-            self._subscribe(self.resolve_topic_name(topic), kind, sub_qos)
+            self._subscribe(name, kind, sub_qos)
+        self._follow_publishers()
         self.create_timer(0.2, self._on_timer)
         self._info(
             f"recording {', '.join(t for t, _ in kinds)} into {self._folder} ({self._storage})"
@@ -275,7 +308,59 @@ class RecorderNode(Node):
 
     # Message path ------------------------------------------------------------------------
 
-    def _subscribe(self, topic: str, kind: TopicKind, qos: QoSProfile) -> None:
+    def _on_batch(self, topic: str, batch: Any) -> None:
+        """Record each report of a GenerationBatch as a message of the generation topic."""
+        data = memoryview(batch.data)
+        if len(batch.sizes) != len(batch.stamps) or sum(batch.sizes) != len(data):
+            self._error(f"a malformed batch on {batch_topic(topic)} was dropped")
+            return
+        offset = 0
+        for size, stamp in zip(batch.sizes, batch.stamps, strict=True):
+            report = data[offset : offset + size].tobytes()
+            offset += size
+            try:
+                self._record(topic, GENERATION, report, int(stamp))
+            except Exception as exc:  # a malformed report must not stop the recorder
+                self._error(f"cannot record a report of a batch on {batch_topic(topic)}: {exc}")
+
+    def _follow_publishers(self) -> None:
+        """Subscribe to a generation topic directly while a publisher of it sends no batches."""
+        now = time.monotonic()
+        for topic in self._generation_topic_names:
+            direct = self._direct.get(topic)
+            if self._unbatched_publisher(topic):
+                self._direct_unneeded.pop(topic, None)
+                if direct is None:
+                    self._direct[topic] = self._subscribe(topic, GENERATION, self._direct_qos)
+            elif direct is not None:
+                since = self._direct_unneeded.setdefault(topic, now)
+                if now - since >= DIRECT_GRACE:
+                    self._take_queued(topic, GENERATION, direct)
+                    self.destroy_subscription(direct)
+                    del self._direct[topic], self._direct_unneeded[topic]
+
+    def _unbatched_publisher(self, topic: str) -> bool:
+        """A node publishes the topic but not its batches."""
+        batching = {
+            (info.node_namespace, info.node_name)
+            for info in self.get_publishers_info_by_topic(batch_topic(topic))
+        }
+        return any(
+            (info.node_namespace, info.node_name) not in batching
+            for info in self.get_publishers_info_by_topic(topic)
+        )
+
+    def _take_queued(self, topic: str, kind: TopicKind, sub: Subscription) -> int:
+        """Record up to DRAIN messages queued for a raw subscription; how many there were."""
+        for count in range(DRAIN):
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, True)
+            if taken is None:
+                return count
+            self._on_message(topic, kind, *taken)
+        return DRAIN
+
+    def _subscribe(self, topic: str, kind: TopicKind, qos: QoSProfile) -> Subscription:
         """Subscribe for raw CDR bytes; each callback also takes what else is queued.
 
         While reports flow, one callback keeps taking them every POLL_SECONDS for up to
@@ -286,14 +371,7 @@ class RecorderNode(Node):
         subscription: list[Subscription] = []
 
         def take_queued() -> int:
-            sub = subscription[0]
-            for count in range(DRAIN):
-                with sub.handle:
-                    taken = sub.handle.take_message(sub.msg_type, True)
-                if taken is None:
-                    return count
-                self._on_message(topic, kind, *taken)
-            return DRAIN
+            return self._take_queued(topic, kind, subscription[0])
 
         def on_message(data: bytes, info: dict) -> None:
             self._on_message(topic, kind, data, info)
@@ -309,6 +387,7 @@ class RecorderNode(Node):
         subscription.append(
             self.create_subscription(kind.msg_type, topic, on_message, qos, raw=True)  # type: ignore[arg-type]
         )
+        return subscription[0]
 
     def _on_message(self, topic: str, kind: TopicKind, data: bytes, info: dict) -> None:
         stamp = info.get("source_timestamp") or self.get_clock().now().nanoseconds
@@ -423,6 +502,10 @@ class RecorderNode(Node):
     # Completing runs ---------------------------------------------------------------------
 
     def _on_timer(self) -> None:
+        try:
+            self._follow_publishers()
+        except Exception as exc:  # the graph can change under the look; look again next tick
+            self._warn(f"cannot follow the generation topics' publishers: {exc}")
         now = time.monotonic()
         for run_id, run in list(self._runs.items()):
             try:
@@ -490,8 +573,7 @@ class RecorderNode(Node):
         return f"{topic.rsplit('/', 1)[0]}/{ARCHIVE_SERVICE}" if topic else None
 
     def _generation_topics(self) -> list[str]:
-        subs = self.subscriptions
-        return [s.topic_name for s in subs if kind_of_topic(s.topic_name) is GENERATION]
+        return self._generation_topic_names
 
     def _on_reports(self, run_id: str, future: Any, why: str) -> None:
         run = self._runs.get(run_id)
