@@ -95,8 +95,9 @@ NODE_SETTINGS = (
         "min_subscribers",
         "integer",
         0,
-        "before a run starts, wait until ~/generation and ~/result each have this many matched "
-        "subscriptions (e.g. a recorder), up to subscriber_timeout seconds",
+        "before a run starts, wait until the reports (~/generation and ~/generation_batch "
+        "together) and ~/result each have this many matched subscriptions (e.g. a recorder), "
+        "up to subscriber_timeout seconds",
         0,
         1000,
     ),
