@@ -43,6 +43,7 @@ class ReportBatches:
         self._subscribed = False
         self._looked_at = float("-inf")
         self.published = 0  # batches sent
+        self._context = node.context
         node.create_timer(BATCH_SECONDS, self._on_timer)
 
     def subscribers(self) -> int:
@@ -88,7 +89,11 @@ class ReportBatches:
     def _on_timer(self) -> None:
         with self._lock:
             if self._chunks and time.monotonic() - self._oldest >= BATCH_SECONDS:
-                self._send()
+                try:
+                    self._send()
+                except Exception:
+                    if self._context.ok():  # at shutdown the kept reports go unsent
+                        raise
 
     def _send(self) -> None:
         msg = GenerationBatch(run_id=self._run_id)
