@@ -30,30 +30,22 @@ GENERATION_TOPIC = "/balancing_optimizer/generation"
 RESULT_TOPIC = "/balancing_optimizer/result"
 LIVELINESS_LEASE = 1.0  # seconds: the publishers' offered liveliness lease
 
-GENERATION_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=50,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-    liveliness=LivelinessPolicy.AUTOMATIC,
-    liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE),
-)
-BATCH_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=100,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-    liveliness=LivelinessPolicy.AUTOMATIC,
-    liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE),
-)
-RESULT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    liveliness=LivelinessPolicy.AUTOMATIC,
-    liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE),
-)
+
+def offered(depth: int, durability: DurabilityPolicy) -> QoSProfile:
+    """A publisher profile of the optimiser: reliable, keep-last ``depth``, live automatically."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=durability,
+        liveliness=LivelinessPolicy.AUTOMATIC,
+        liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE),
+    )
+
+
+GENERATION_QOS = offered(50, DurabilityPolicy.VOLATILE)
+BATCH_QOS = offered(100, DurabilityPolicy.VOLATILE)
+RESULT_QOS = offered(1, DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def watching(profile: QoSProfile, lease: float) -> QoSProfile:
