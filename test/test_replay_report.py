@@ -91,11 +91,13 @@ def replay(processes, bag: Path, *args: str) -> subprocess.Popen:
 def test_replay_delivers_the_same_messages_in_order(storage, processes, make_node, tmp_path):
     from conftest import log_of
 
-    # More reports than the subscriber's keep-last depth (50): replay must not flood it.
+    # More reports than the subscriber's keep-last depth (50): replay must not flood it. A
+    # keep-last reader drops what it has not taken in time whatever the publisher does, so the
+    # pace is one that a subscriber starved of CPU for a second still keeps up with.
     sent = run_messages("replayed", 120)
     bag = write_bag(tmp_path, sent, storage, spacing=1.0)  # 121 s recorded
     listener = Listener(make_node("listener"), "replayed")
-    proc = replay(processes, bag, "--rate", "0", "--wait", "60")
+    proc = replay(processes, bag, "--rate", "0", "--max-rate", "40", "--wait", "60")
     listener.wait(len(sent), proc)
     assert proc.wait(60) == 0, log_of(proc)
     took = float(re.search(r"replayed 121 of 121 messages .* in ([0-9.]+) s", log_of(proc))[1])
