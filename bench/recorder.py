@@ -164,8 +164,10 @@ def main() -> int:
     rows: dict[str, list] = {arm: [] for arm in AGAINST}
     try:
         previous = trigger.run().run_id  # warm-up: imports, first evaluations
-        for _ in range(options.repeats):
-            for arm in rows:
+        for repeat in range(options.repeats):
+            # forwards, then backwards (ABBA): a machine that drifts slower or faster during
+            # the bench shifts both arms of a ratio alike
+            for arm in list(rows) if repeat % 2 == 0 else list(rows)[::-1]:
                 recorder = slow = None
                 if "recorder" in arm:
                     recorder = start_script(
@@ -269,19 +271,27 @@ def report(rows: dict[str, list], kill: dict, options: argparse.Namespace) -> li
         "(RunResult), CPU time that of the optimiser process during the run (the steadier "
         "figure on a loaded machine). Each ratio compares an arm with the same run without "
         f"the recorder (the arm named in `against`); the slow subscriber takes {SLOW_SECONDS} s "
-        "per message on ~/generation.",
+        "per message on ~/generation. The arms run forwards in one repeat and backwards in the "
+        "next; *ratio* is of the medians, *paired CPU ratio* the median of each repeat's ratio.",
         "",
         "| arm | against | wall time (median) | ratio | optimiser CPU (median) | ratio "
-        "| reports/s | live | fetched | missing | recorder CPU per report |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| paired CPU ratio | reports/s | live | fetched | missing | recorder CPU per report |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+
+    def paired(arm: str, key: str) -> float:
+        """The median over the repeats of an arm's figure over its baseline's in that repeat."""
+        return statistics.median(
+            r[key] / b[key] for r, b in zip(rows[arm], rows[AGAINST[arm]], strict=True)
+        )
+
     for arm, runs in rows.items():
         wall, cpu = median(arm, "wall"), median(arm, "cpu")
         base, base_cpu = median(AGAINST[arm], "wall"), median(AGAINST[arm], "cpu")
         rate = statistics.median(r["published"] / r["wall"] for r in runs)
         head = (
             f"| {arm} | {AGAINST[arm]} | {wall:.2f} s | {wall / base:.2f} | {cpu:.2f} s "
-            f"| {cpu / base_cpu:.2f} "
+            f"| {cpu / base_cpu:.2f} | {paired(arm, 'cpu'):.2f} "
         )
         if "recorder" not in arm:
             lines.append(f"{head}| {rate:.0f} | | | | |")
