@@ -54,35 +54,36 @@ def test_batches_hold_each_runs_reports_as_serialized_with_their_stamps(make_nod
     run_a = [report("a", g) for g in range(3)]
     data = [batches.serialize(r) for r in run_a]
     assert decoded(data) == run_a  # (CDR padding bytes differ between serializations)
-    assert batches.published == 0  # younger than BATCH_SECONDS: kept
+    assert batches.published == 1  # the first at once, the next two within BATCH_SECONDS: kept
     batches.serialize(report("b", 0))  # another run: run a's batch goes out first
     batches.flush()
-    assert spin_until(node, lambda: len(received) == 2, EVENT_TIMEOUT)
-    first, second = received
-    assert first.run_id == "a" and split(first) == data
-    assert list(first.stamps) == [(1000 + g) * 10**9 + 7 for g in range(3)]
-    assert second.run_id == "b" and decoded(split(second)) == [report("b", 0)]
+    assert spin_until(node, lambda: len(received) == 3, EVENT_TIMEOUT)
+    first, second, third = received
+    assert [first.run_id, second.run_id] == ["a", "a"] and split(first) + split(second) == data
+    assert [*first.stamps, *second.stamps] == [(1000 + g) * 10**9 + 7 for g in range(3)]
+    assert third.run_id == "b" and decoded(split(third)) == [report("b", 0)]
     batches.flush()  # nothing kept: nothing sent
     spin_until(node, lambda: False, 0.3)
-    assert len(received) == 2
+    assert len(received) == 3
 
 
 def test_a_batch_goes_out_by_age_on_the_timer_and_by_size(make_node) -> None:
     from balancing_ros.nodes.report_batches import BATCH_BYTES, BATCH_SECONDS
 
     node, batches, received = batching_pair(make_node)
-    batches.serialize(report("c", 0))
+    batches.serialize(report("c", 0))  # sent at once
     began = time.monotonic()
-    assert spin_until(node, lambda: len(received) == 1, EVENT_TIMEOUT)  # the run pauses
+    batches.serialize(report("c", 1))  # kept: the run pauses, the timer sends it
+    assert spin_until(node, lambda: len(received) == 2, EVENT_TIMEOUT)
     assert time.monotonic() - began >= BATCH_SECONDS * 0.9
-    big = [report("c", g, names=400) for g in range(1, 40)]
+    big = [report("c", g, names=400) for g in range(2, 41)]
     size = len(batches.serialize(big[0]))
     for r in big[1:]:
         batches.serialize(r)
     batches.flush()
-    assert spin_until(node, lambda: sum(len(b.sizes) for b in received) == 40, EVENT_TIMEOUT)
+    assert spin_until(node, lambda: sum(len(b.sizes) for b in received) == 41, EVENT_TIMEOUT)
     assert all(len(bytes(b.data)) < BATCH_BYTES + size for b in received)
-    assert len(received) >= 1 + 39 * size // BATCH_BYTES
+    assert len(received) >= 2 + 39 * size // BATCH_BYTES
     assert [g for b in received for g in b.stamps] == sorted(g for b in received for g in b.stamps)
 
 

@@ -4,10 +4,12 @@ DDS costs the publishing process work for every sample it delivers to a reader i
 process; at the optimiser's full rate a recorder subscribed to ``~/generation`` made the run
 about 40% slower. A recorder subscribes to ``~/generation_batch`` instead. While a subscriber is
 matched there, each report is serialized once: the bytes are published on ``~/generation`` as
-they are and kept for the next GenerationBatch, which goes out when the oldest kept report is
-BATCH_SECONDS old (at the next report, or on the node's timer when the run pauses), when
-BATCH_BYTES are kept, when the run changes and before the run's result. With no batch subscriber
-nothing is kept and a report costs what it did.
+they are and kept for the next GenerationBatch. A batch goes out at most every BATCH_SECONDS: a
+report that comes at least that long after the last batch goes out at once (the first report of
+a run, every report of a slow run), the others when that time has passed (at a later report, or
+on the node's timer when the run pauses), when BATCH_BYTES are kept, when the run changes and
+before the run's result. With no batch subscriber nothing is kept and a report costs what it
+did.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from rclpy.serialization import serialize_message
 
 from balancing_ros.nodes.qos import BATCH_QOS, BATCH_SUFFIX
 
-BATCH_SECONDS = 0.05  # the oldest report of a batch waits at most about this long
+BATCH_SECONDS = 0.05  # batches go out at most this often; a report waits at most this long
 BATCH_BYTES = 64_000  # a batch is sent once its reports hold this many bytes
 LOOK_SECONDS = 0.1  # how often the subscriber count is looked at again
 
@@ -39,7 +41,7 @@ class ReportBatches:
         self._stamps: list[int] = []
         self._chunks: list[bytes] = []
         self._bytes = 0
-        self._oldest = 0.0  # monotonic time of the first kept report
+        self._sent_at = float("-inf")  # monotonic time of the last batch
         self._subscribed = False
         self._looked_at = float("-inf")
         self.published = 0  # batches sent
@@ -66,17 +68,13 @@ class ReportBatches:
         data = serialize_message(report)
         stamp = report.header.stamp.sec * 1_000_000_000 + report.header.stamp.nanosec
         with self._lock:
-            now = time.monotonic()
-            if self._chunks and (
-                report.run_id != self._run_id or now - self._oldest >= BATCH_SECONDS
-            ):
+            if self._chunks and report.run_id != self._run_id:
                 self._send()
-            if not self._chunks:
-                self._run_id, self._oldest = report.run_id, now
+            self._run_id = report.run_id
             self._stamps.append(stamp)
             self._chunks.append(data)
             self._bytes += len(data)
-            if self._bytes >= BATCH_BYTES:
+            if self._bytes >= BATCH_BYTES or time.monotonic() - self._sent_at >= BATCH_SECONDS:
                 self._send()
         return data
 
@@ -88,7 +86,7 @@ class ReportBatches:
 
     def _on_timer(self) -> None:
         with self._lock:
-            if self._chunks and time.monotonic() - self._oldest >= BATCH_SECONDS:
+            if self._chunks and time.monotonic() - self._sent_at >= BATCH_SECONDS:
                 try:
                     self._send()
                 except Exception:
@@ -101,5 +99,6 @@ class ReportBatches:
         msg.sizes = array.array("I", [len(chunk) for chunk in self._chunks])
         msg.data = array.array("B", b"".join(self._chunks))
         self._stamps, self._chunks, self._bytes = [], [], 0
+        self._sent_at = time.monotonic()
         self._publisher.publish(msg)
         self.published += 1
