@@ -187,14 +187,23 @@ def parameter_text(value: object) -> str:
     return str(value)
 
 
-def up_or_exited(proc, client, timeout: float = 60.0) -> bool:
-    """Wait until the process serves (True) or has exited (False)."""
+def up_or_exited(proc, params: ParameterClient, timeout: float = 60.0) -> bool:
+    """Wait until the process answers on its parameter service (True) or has exited (False).
+
+    Seeing the service is not enough: under load the graph can still show the service of the
+    node the test stopped before, which never answers; only an answer counts.
+    """
+    from rcl_interfaces.srv import ListParameters
+
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if proc.poll() is not None:
             return False
-        if client.wait_for_service(timeout_sec=0.2):
-            return True
+        if params.list.wait_for_service(timeout_sec=0.2):
+            future = params.list.call_async(ListParameters.Request())
+            if spin_until(params.node, future.done, 2.0):
+                return True
+            params.list.remove_pending_request(future)
     pytest.fail(f"neither up nor exited after {timeout} s:\n{log_of(proc)}")
 
 
@@ -220,7 +229,7 @@ def test_fuzzed_parameters_at_start_up_start_the_node_or_exit_2_with_a_reason(
             chosen = {name: data.draw(values_of(numeric[name])) for name in names}
         args = [a for n, v in chosen.items() for a in ("-p", f"{n}:={parameter_text(v)}")]
         proc = processes.start(entry_point, *ros_args(*args))
-        if up_or_exited(proc, params.list):
+        if up_or_exited(proc, params):
             assert processes.stop(proc) == 0, log_of(proc)
             spin_until(params.node, lambda: not params.list.service_is_ready(), 10.0)
         else:
