@@ -318,10 +318,7 @@ class RecorderNode(Node):
         for size, stamp in zip(batch.sizes, batch.stamps, strict=True):
             report = data[offset : offset + size].tobytes()
             offset += size
-            try:
-                self._record(topic, GENERATION, report, int(stamp))
-            except Exception as exc:  # a malformed report must not stop the recorder
-                self._error(f"cannot record a report of a batch on {batch_topic(topic)}: {exc}")
+            self._on_message(topic, GENERATION, report, {"source_timestamp": int(stamp)})
 
     def _follow_publishers(self) -> None:
         """Subscribe to a generation topic directly while a publisher of it sends no batches."""
@@ -335,7 +332,8 @@ class RecorderNode(Node):
             elif direct is not None:
                 since = self._direct_unneeded.setdefault(topic, now)
                 if now - since >= DIRECT_GRACE:
-                    self._take_queued(topic, GENERATION, direct)
+                    while self._take_queued(topic, GENERATION, direct) == DRAIN:
+                        pass  # everything queued is recorded before the subscription goes
                     self.destroy_subscription(direct)
                     del self._direct[topic], self._direct_unneeded[topic]
 
