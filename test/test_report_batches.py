@@ -16,6 +16,15 @@ def report(run_id: str, generation: int, names: int = 4) -> object:
     return msg
 
 
+def keep(batches: object, msg: object) -> bytes:
+    """Serialize a report as the optimiser does and keep it for a batch; returns its bytes."""
+    from rclpy.serialization import serialize_message
+
+    data = serialize_message(msg)
+    batches.keep(msg, data)
+    return data
+
+
 def split(batch: object) -> list[bytes]:
     data, out, offset = bytes(batch.data), [], 0
     for size in batch.sizes:
@@ -52,10 +61,10 @@ def test_batches_hold_each_runs_reports_as_serialized_with_their_stamps(make_nod
 
     node, batches, received = batching_pair(make_node)
     run_a = [report("a", g) for g in range(3)]
-    data = [batches.serialize(r) for r in run_a]
+    data = [keep(batches, r) for r in run_a]
     assert decoded(data) == run_a  # (CDR padding bytes differ between serializations)
     assert batches.published == 1  # the first at once, the next two within BATCH_SECONDS: kept
-    batches.serialize(report("b", 0))  # another run: run a's batch goes out first
+    keep(batches, report("b", 0))  # another run: run a's batch goes out first
     batches.flush()
     assert spin_until(node, lambda: len(received) == 3, EVENT_TIMEOUT)
     first, second, third = received
@@ -71,15 +80,15 @@ def test_a_batch_goes_out_by_age_on_the_timer_and_by_size(make_node) -> None:
     from balancing_ros.nodes.report_batches import BATCH_BYTES, BATCH_SECONDS
 
     node, batches, received = batching_pair(make_node)
-    batches.serialize(report("c", 0))  # sent at once
+    keep(batches, report("c", 0))  # sent at once
     began = time.monotonic()
-    batches.serialize(report("c", 1))  # kept: the run pauses, the timer sends it
+    keep(batches, report("c", 1))  # kept: the run pauses, the timer sends it
     assert spin_until(node, lambda: len(received) == 2, EVENT_TIMEOUT)
     assert time.monotonic() - began >= BATCH_SECONDS * 0.9
     big = [report("c", g, names=400) for g in range(2, 41)]
-    size = len(batches.serialize(big[0]))
+    size = len(keep(batches, big[0]))
     for r in big[1:]:
-        batches.serialize(r)
+        keep(batches, r)
     batches.flush()
     assert spin_until(node, lambda: sum(len(b.sizes) for b in received) == 41, EVENT_TIMEOUT)
     assert all(len(bytes(b.data)) < BATCH_BYTES + size for b in received)

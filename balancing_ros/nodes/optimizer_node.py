@@ -29,6 +29,7 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from std_srvs.srv import Trigger
 
 from balancing_ros.models import BalancingModel
@@ -382,11 +383,12 @@ class OptimizerNode(Node):
                 raise
 
     def _publish_report(self, report: GenerationReport, feedback: FeedbackThrottle | None) -> None:
-        self._archive.add(report)
-        if self._batches.wanted():  # serialized once, for ~/generation and the next batch
-            self._guarded(lambda: self._generation_pub.publish(self._batches.serialize(report)))
-        else:
-            self._publish(self._generation_pub, report)
+        """Serialize a report once: the same bytes go to the archive, a batch and ~/generation."""
+        data = serialize_message(report)
+        self._archive.add(report, data)
+        if self._batches.wanted():
+            self._guarded(lambda: self._batches.keep(report, data))
+        self._guarded(lambda: self._generation_pub.publish(data))
         if feedback is not None and self.context.ok():
             feedback(report)
 

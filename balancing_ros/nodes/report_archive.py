@@ -5,6 +5,8 @@ or restarted in the middle of a run never saw the earlier ones). The optimiser t
 every report it publishes, for ``report_archive_seconds`` after the run's end and at most
 ``report_archive_size`` reports in all (the oldest finished runs go first, then a running run's
 oldest reports), and answers ``balancing_interfaces/srv/GetReports`` with the ones a caller lacks.
+A report is kept as the CDR bytes that were published (about a third of the memory of the message
+object) and turned back into a message only when it is served.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from balancing_interfaces.msg import GenerationReport
 from balancing_interfaces.srv import GetReports
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 
 from balancing_ros.nodes.parameters import descriptor, float_range, integer_range
 
@@ -26,7 +29,7 @@ MAX_REPLY = 2000  # reports in one reply at most (about 1 MB)
 
 @dataclass
 class _Kept:
-    reports: list[GenerationReport] = field(default_factory=list)
+    reports: list[tuple[int, bytes]] = field(default_factory=list)  # (generation, CDR bytes)
     dropped: int = 0  # oldest reports let go to stay within the size limit
     finished_at: float | None = None  # monotonic time of the run's result
 
@@ -65,14 +68,14 @@ class ReportArchive:
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
 
-    def add(self, report: GenerationReport) -> None:
-        """Keep a report that is being published (the message object itself: no copy)."""
+    def add(self, report: GenerationReport, data: bytes) -> None:
+        """Keep a report that is being published, as ``data``: its serialized bytes."""
         with self._lock:
             kept = self._runs.get(report.run_id)
             if kept is None:
                 self._prune(time.monotonic())
                 kept = self._runs[report.run_id] = _Kept()
-            kept.reports.append(report)
+            kept.reports.append((report.generation, data))
             self._count += 1
             if self._count > self._size:
                 self._shrink()
@@ -124,10 +127,10 @@ class ReportArchive:
             dropped, finished = kept.dropped, kept.finished_at is not None
         have = set(request.have)
         below = request.below or float("inf")
-        missing = [r for r in reports if r.generation < below and r.generation not in have]
+        missing = [data for gen, data in reports if gen < below and gen not in have]
         limit = min(request.max_reports or MAX_REPLY, MAX_REPLY)
         response.success = True
-        response.reports = missing[:limit]
+        response.reports = [deserialize_message(data, GenerationReport) for data in missing[:limit]]
         response.published = dropped + len(reports)
         response.remaining = len(missing) - len(response.reports)
         response.finished = finished

@@ -3,13 +3,12 @@
 DDS costs the publishing process work for every sample it delivers to a reader in another
 process; at the optimiser's full rate a recorder subscribed to ``~/generation`` made the run
 about 40% slower. A recorder subscribes to ``~/generation_batch`` instead. While a subscriber is
-matched there, each report is serialized once: the bytes are published on ``~/generation`` as
-they are and kept for the next GenerationBatch. A batch goes out at most every BATCH_SECONDS: a
-report that comes at least that long after the last batch goes out at once (the first report of
-a run, every report of a slow run), the others when that time has passed (at a later report, or
-on the node's timer when the run pauses), when BATCH_BYTES are kept, when the run changes and
-before the run's result. With no batch subscriber nothing is kept and a report costs what it
-did.
+matched there, the bytes of each report, serialized once by the optimiser for ``~/generation``
+and its archive, are also kept for the next GenerationBatch. A batch goes out at most every
+BATCH_SECONDS: a report that comes at least that long after the last batch goes out at once
+(the first report of a run, every report of a slow run), the others when that time has passed
+(at a later report, or on the node's timer when the run pauses), when BATCH_BYTES are kept,
+when the run changes and before the run's result. With no batch subscriber nothing is kept.
 """
 
 from __future__ import annotations
@@ -20,7 +19,6 @@ import time
 
 from balancing_interfaces.msg import GenerationBatch, GenerationReport
 from rclpy.node import Node
-from rclpy.serialization import serialize_message
 
 from balancing_ros.nodes.qos import BATCH_QOS, BATCH_SUFFIX
 
@@ -63,9 +61,8 @@ class ReportBatches:
         self._looked_at = time.monotonic()
         self._subscribed = self.subscribers() > 0
 
-    def serialize(self, report: GenerationReport) -> bytes:
-        """A report's bytes, kept for the next batch; publish them on ``~/generation``."""
-        data = serialize_message(report)
+    def keep(self, report: GenerationReport, data: bytes) -> None:
+        """Keep a report's serialized bytes (as published on ``~/generation``) for a batch."""
         stamp = report.header.stamp.sec * 1_000_000_000 + report.header.stamp.nanosec
         with self._lock:
             if self._chunks and report.run_id != self._run_id:
@@ -76,7 +73,6 @@ class ReportBatches:
             self._bytes += len(data)
             if self._bytes >= BATCH_BYTES or time.monotonic() - self._sent_at >= BATCH_SECONDS:
                 self._send()
-        return data
 
     def flush(self) -> None:
         """Publish the kept reports now (before a run's result)."""
