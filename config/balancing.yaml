@@ -8,6 +8,7 @@ balancing_model:
     puma560:
       step_deg: 20.0          # joint-angle grid step (the paper's GA)
       variant: exact          # or koski1990 (literature reproduction)
+      engine: auto            # objective kernel: numba when installed, else numpy; or numpy, numba
     max_designs: 100000
     max_load_values: 20000000
 

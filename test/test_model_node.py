@@ -175,6 +175,7 @@ def get_parameter(node, name: str) -> object:
         ("apr20.grid", 1),
         ("apr20.constraints", "springs-only"),
         ("puma560.variant", "guess"),
+        ("puma560.engine", "fortran"),
         ("puma560.step_deg", 0.0),
         ("apr20.params.m5", -3.0),
         ("puma560.params.m1", -1.0),
@@ -204,6 +205,22 @@ def test_a_valid_parameter_update_changes_the_served_model(model_node) -> None:
     designs = random_designs(model, 3)
     reply = evaluate(model_node, "apr20", 1, designs)
     np.testing.assert_array_equal(reply.objectives, model.evaluate(designs).objectives.ravel())
+
+
+def test_the_puma560_engine_is_a_parameter_and_chooses_the_kernel(model_node) -> None:
+    assert get_parameter(model_node, "puma560.engine") == "auto"
+    assert get_model("puma560", engine="numpy").engine == "numpy"
+    designs = random_designs(get_model("puma560"), 5, seed=2)
+    try:
+        for engine in ("numpy", "numba"):
+            assert set_parameter(model_node, "puma560.engine", engine).successful
+            assert get_parameter(model_node, "puma560.engine") == engine
+            reply = evaluate(model_node, "puma560", 0, designs)
+            assert reply.success, reply.message
+            core = get_model("puma560", engine=engine).evaluate(designs).objectives.ravel()
+            np.testing.assert_allclose(reply.objectives, core, rtol=1e-12)
+    finally:
+        set_parameter(model_node, "puma560.engine", "auto")
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])

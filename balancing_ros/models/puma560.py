@@ -507,6 +507,7 @@ def _build(case: int, values: Values) -> PUMA560Model:
         step_deg=values["step_deg"],
         variant=values["variant"],
         params=SPEC.fixed_parameters(values),
+        engine=values["engine"],
     )
 
 
@@ -546,6 +547,12 @@ SPEC = ModelSpec(
             "exact",
             "PUMA-560 dynamics: 'exact' or 'koski1990' (literature reproduction)",
         ),
+        Setting(
+            "engine",
+            "string",
+            "auto",
+            "PUMA-560 objective kernel: 'auto' (numba when installed), 'numpy' or 'numba'",
+        ),
     ),
     params_type=PUMA560Params,
     # above every value in Table 1: N m, N m, N, N
@@ -554,4 +561,5 @@ SPEC = ModelSpec(
     default_ideal=_default_ideal,
     front_weights={"table1": puma560_table1.weight_vectors()},
 )
-"""The registry's entry: ``puma560.step_deg``, ``puma560.variant``, ``puma560.params.*``."""
+"""The registry's entry: ``puma560.step_deg``, ``puma560.variant``, ``puma560.engine``,
+``puma560.params.*``."""
