@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import os
+import re
 import signal
 import subprocess
 import time
@@ -163,8 +164,8 @@ def read_rows(folder: Path) -> list[dict[str, str]]:
 class Campaign:
     """balancing-campaign as a process; its output lines are read as they come."""
 
-    def __init__(self, *args: str, log: Path) -> None:
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
+    def __init__(self, *args: str, log: Path, env: dict[str, str] | None = None) -> None:
+        env = dict(env or os.environ, PYTHONUNBUFFERED="1")
         self.log = log
         self.proc = subprocess.Popen(
             [entry_point("balancing-campaign"), *args], env=env, stdout=subprocess.PIPE,
@@ -203,8 +204,8 @@ class Campaign:
 def campaigns(tmp_path: Path):
     started: list[Campaign] = []
 
-    def start(*args: str) -> Campaign:
-        campaign = Campaign(*args, log=tmp_path / f"campaign-{len(started)}.log")
+    def start(*args: str, env: dict[str, str] | None = None) -> Campaign:
+        campaign = Campaign(*args, log=tmp_path / f"campaign-{len(started)}.log", env=env)
         started.append(campaign)
         return campaign
 
@@ -386,7 +387,7 @@ def test_a_campaign_finds_nodes_started_elsewhere(processes, ros_env, tmp_path: 
     while not all("ready" in log_of(p) for p in nodes) and time.monotonic() < deadline:
         assert all(p.poll() is None for p in nodes), [log_of(p) for p in nodes]
         time.sleep(0.1)
-    spec = write_spec(tmp_path / "spec.yaml", runs=4, generations=20)
+    spec = write_spec(tmp_path / "spec.yaml", runs=4, generations=200)
     out = tmp_path / "found"
     proc = subprocess.run(
         [entry_point("balancing-campaign"), str(spec), "--bags", str(bags), "--output-dir",
@@ -394,10 +395,34 @@ def test_a_campaign_finds_nodes_started_elsewhere(processes, ros_env, tmp_path: 
         env=ros_env, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert "on 2 optimiser nodes: /lab_a_opt, /lab_b_opt" in proc.stdout
+    # both at the start, or one found a little later (discovery on a loaded machine) that joins
+    assert re.search(r"^4 runs in [0-9.]+ s on 2 nodes$", proc.stdout, re.MULTILINE), proc.stdout
     rows = read_rows(out)
     assert len(rows) == 4 and all(r["bag_check"] == BAG_COMPLETE for r in rows)
     assert all(Path(r["bag"]).parent == bags for r in rows)
+
+
+def test_a_node_started_during_a_campaign_joins_it(
+    campaigns, processes, ros_env, tmp_path: Path
+) -> None:
+    bags = tmp_path / "bags"
+    names = ["early_opt", "late_opt"]
+    topics = ",".join(f"/{n}/{t}" for n in names for t in ("generation", "result"))
+    processes.start("balancing-recorder", "--ros-args", "-p", f"output_dir:={bags}",
+                    "-p", "create_output_dir:=true", "-p", f"topics:=[{topics}]")  # fmt: skip
+    optimizer = ("balancing-optimizer-node", "--ros-args", "-p", "min_subscribers:=1", "-r")
+    processes.start(*optimizer, "__node:=early_opt")
+    spec = write_spec(tmp_path / "spec.yaml", runs=8, generations=1000)
+    out = tmp_path / "joined"
+    campaign = campaigns(str(spec), "--bags", str(bags), "--output-dir", str(out), env=ros_env)
+    campaign.wait_for_line(lambda line: "8 runs on 1 optimiser nodes: /early_opt" in line)
+    processes.start(*optimizer, "__node:=late_opt")
+    campaign.wait_for_line(lambda line: "/late_opt found: 2 optimiser nodes now" in line)
+    assert campaign.finish() == 0, campaign.output
+    rows = read_rows(out)
+    assert len(rows) == 8 and all(r["status"] == "succeeded" for r in rows)
+    assert all(r["bag_check"] == BAG_COMPLETE for r in rows)
+    assert {r["node"] for r in rows} == {"/early_opt", "/late_opt"}, campaign.output
 
 
 def test_goal_options_and_criterion_reach_the_run_and_bad_ones_are_refused(

@@ -352,7 +352,7 @@ def run_campaign(
         progress.close()
         done = len(todo) - len(left)
         print(
-            f"{done} runs in {time.monotonic() - start:.2f} s on {len(names)} nodes",
+            f"{done} runs in {time.monotonic() - start:.2f} s on {len(dispatcher.workers)} nodes",
             flush=True,
         )
     finally:

@@ -36,7 +36,8 @@ STATUS_FAILED = "failed"
 #: How long a node may be missing from the graph before it counts as gone (s).
 GRAPH_GRACE = 3.0
 MAX_REJECTIONS = 5
-#: Without names: after the first node is found, how long to wait for others to appear (s).
+#: Without names: how long the set of nodes found must stay the same before the campaign starts
+#: (s); a node found later joins the running campaign.
 DISCOVERY_SETTLE = 2.0
 
 
@@ -109,6 +110,8 @@ class Dispatcher:
         self._spinner = threading.Thread(target=self._spin, daemon=True)
         self._spinner.start()
         self._last_graph = 0.0
+        self._open = False  # connected without names: nodes that appear later join
+        self._joining: dict[str, Worker] = {}  # found late, their action server not ready yet
         self._wake = threading.Event()  # set by the executor when a goal or result arrives
         self._stopping = False
 
@@ -147,14 +150,15 @@ class Dispatcher:
         launch_failure: Callable[[], str] | None = None,
         stop: threading.Event | None = None,
     ) -> list[str]:
-        """Wait for the named nodes (or any, then all found within DISCOVERY_SETTLE); return them.
+        """Wait for the named nodes (or any, until none new is found for DISCOVERY_SETTLE s: then
+        nodes that appear later join the run); return them.
 
         Raises TimeoutError naming the nodes that did not appear, or saying why the launched
         nodes cannot come (``launch_failure()``, '' while they may).
         """
         deadline = time.monotonic() + timeout
         wanted = [n if n.startswith("/") else f"/{n}" for n in names] if names else None
-        settle: float | None = None
+        settle, seen = 0.0, []
         while True:
             found = self.optimizers_in_graph()
             if wanted is not None:
@@ -162,8 +166,10 @@ class Dispatcher:
                 if len(ready) == len(wanted) and self._add_all(wanted, deadline):
                     return wanted
             elif found:
-                settle = settle or time.monotonic() + DISCOVERY_SETTLE
+                if found != seen:
+                    settle, seen = time.monotonic() + DISCOVERY_SETTLE, found
                 if time.monotonic() >= settle and self._add_all(found, deadline):
+                    self._open = True
                     return found
             failure = launch_failure() if launch_failure else ""
             if stop is not None and stop.is_set():
@@ -186,6 +192,23 @@ class Dispatcher:
         for worker in self.workers:
             worker.publish_every = int(self._get(worker, "publish_every"))
         return True
+
+    def _join_new(self) -> None:
+        """Add the optimiser nodes that appeared in the graph since ``connect`` (without names)."""
+        known = {w.name for w in self.workers}
+        for name in self.optimizers_in_graph():
+            if name in known:
+                continue
+            worker = self._joining.setdefault(name, self._worker(name))
+            if not worker.action.server_is_ready():
+                continue
+            try:
+                worker.publish_every = int(self._get(worker, "publish_every"))
+            except TimeoutError:
+                continue  # asked again at the next look
+            del self._joining[name]
+            self.workers.append(worker)
+            self.note(f"{name} found: {len(self.workers)} optimiser nodes now")
 
     def _worker(self, name: str) -> Worker:
         return Worker(
@@ -388,6 +411,8 @@ class Dispatcher:
         if now - self._last_graph > 0.5:
             self._last_graph = now
             names = set(self.node.get_fully_qualified_node_names())
+            if self._open and not self._stopping:
+                self._join_new()
         gone = []
         for worker in self.workers:
             if worker.gone:
