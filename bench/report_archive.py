@@ -27,6 +27,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from results_md import write_section
 
 from balancing_ros.models import get_model
+from balancing_ros.nodes.conversions import float_array
 from balancing_ros.nodes.report_archive import MAX_REPLY
 
 DEFAULT_SIZE = 200_000  # report_archive_size's default
@@ -42,10 +43,10 @@ def typical_reports(count: int) -> list[GenerationReport]:
         msg.header.stamp.sec, msg.header.stamp.nanosec = 1_700_000_000 + g, g
         msg.algorithm, msg.seed, msg.generation, msg.evaluations = "tlbo", 1, g, 50 * (g + 1)
         msg.best_fitness, msg.mean_fitness, msg.best_violation = 100.0 / (1 + g), 150.0, 0.0
-        msg.best_parameters = [0.001 * (g + i) for i in range(len(names))]
-        msg.parameter_names = names
-        msg.best_objectives, msg.objective_names = [100.0 / (1 + g)], ["fav"]
-        msg.settings_hash = "f" * 64
+        msg.best_parameters = float_array([0.001 * (g + i) for i in range(len(names))])
+        msg.parameter_names = list(names)  # a list per report, as the optimiser makes them
+        msg.best_objectives, msg.objective_names = float_array([100.0 / (1 + g)]), ["fav"]
+        msg.settings_hash = "f" * 64  # one string for the run, as in the optimiser
         msg.settings = settings if g == 0 else ""
         reports.append(msg)
     return reports

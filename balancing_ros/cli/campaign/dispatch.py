@@ -158,7 +158,8 @@ class Dispatcher:
         """
         deadline = time.monotonic() + timeout
         wanted = [n if n.startswith("/") else f"/{n}" for n in names] if names else None
-        settle, seen = 0.0, []
+        settle = 0.0
+        seen: list[str] = []
         while True:
             found = self.optimizers_in_graph()
             if wanted is not None:
