@@ -105,7 +105,7 @@ def main() -> None:
             f"serve a reply of {MAX_REPLY}",
             f"{serve_objects * 1e3:.2f} ms",
             f"{serve_data * 1e3:.1f} ms",
-            f"{serve_data / serve_objects:.0f}",
+            f"+{(serve_data - serve_objects) / MAX_REPLY * 1e6:.0f} us/report",
         ),
     ]
     lines = [
