@@ -10,8 +10,8 @@ where two figures are compared; the machine may be noisy, so compare the ratios)
 3. a full APR 20 TLBO run (50 x 100) through ROS, ``~/start`` until ``~/result`` with the
    recorder on (``System`` + ``OptimizerClient``), against the same run in-process
    (``execute_run``); target: ROS within 2x in-process + 100 ms;
-4. a PUMA-560 1-degree population on two model nodes (split as the optimiser splits it,
-   ``RemoteModel``) against one; target: >= 1.6x.
+4. a PUMA-560 1-degree population of 10,000 designs on two model nodes (split as the optimiser
+   splits it, ``RemoteModel``) against one; target: >= 1.6x.
 
 Prints the results and writes them as the ``throughput`` section of docs/results.md.
 
@@ -41,6 +41,9 @@ from balancing_ros.models import get_model
 from balancing_ros.service.model_service import ModelSettings, build_model
 
 POPULATION = 1000
+# PUMA-560 designs split over two model nodes: enough work (about 0.2 s with the numba kernel)
+# that the split, not the per-request cost, decides the speed-up
+SPLIT_POPULATION = 10_000
 MODEL_CASES = (
     ("APR 20, 4 corners", "apr20", {"case": 1}),
     ("APR 20, 21 x 21 grid", "apr20", {"case": 1, "grid": 21}),
@@ -383,7 +386,7 @@ def two_nodes(env: dict[str, str], logs: Path, repeats: int, pin: bool) -> tuple
     if pin and hasattr(os, "sched_setaffinity"):
         for core, proc in enumerate(procs):
             os.sched_setaffinity(proc.pid, {core % os.cpu_count()})
-    designs = population(get_model("puma560", step_deg=1.0), POPULATION, seed=5)
+    designs = population(get_model("puma560", step_deg=1.0), SPLIT_POPULATION, seed=5)
     times: dict[str, list[float]] = {
         key: [] for key in ("cpu 1", "cpu 2", "local 1", "local 2", "ros 1", "ros 2")
     }
@@ -422,7 +425,7 @@ def two_nodes(env: dict[str, str], logs: Path, repeats: int, pin: bool) -> tuple
         return [
             label,
             f"{1e3 * seconds:.0f}",
-            f"{POPULATION / seconds:,.0f}",
+            f"{SPLIT_POPULATION / seconds:,.0f}",
             f"{median[base] / seconds:.2f}",
         ]
 
@@ -434,7 +437,7 @@ def two_nodes(env: dict[str, str], logs: Path, repeats: int, pin: bool) -> tuple
         row("two model nodes (halves, `RemoteModel`)", "ros 2", "ros 1"),
     ]
     lines = [
-        f"### PUMA-560 at 1 degree: {POPULATION} designs on one and on two model nodes",
+        f"### PUMA-560 at 1 degree: {SPLIT_POPULATION:,} designs on one and on two model nodes",
         "",
         *table(["evaluation", "median ms", "designs/s", "speed-up"], rows),
         "",
