@@ -388,7 +388,7 @@ class OptimizerNode(Node):
         self._archive.add(report, data)
         if self._batches.wanted():
             self._guarded(lambda: self._batches.keep(report, data))
-        self._guarded(lambda: self._generation_pub.publish(data))
+        self._publish(self._generation_pub, data)
         if feedback is not None and self.context.ok():
             feedback(report)
 

@@ -5,8 +5,8 @@ or restarted in the middle of a run never saw the earlier ones). The optimiser t
 every report it publishes, for ``report_archive_seconds`` after the run's end and at most
 ``report_archive_size`` reports in all (the oldest finished runs go first, then a running run's
 oldest reports), and answers ``balancing_interfaces/srv/GetReports`` with the ones a caller lacks.
-A report is kept as the CDR bytes that were published (about a third of the memory of the message
-object) and turned back into a message only when it is served.
+A report is kept as the CDR bytes that were published (about 0.7x the memory of the message
+object, bench/report_archive.py) and turned back into a message only when it is served.
 """
 
 from __future__ import annotations

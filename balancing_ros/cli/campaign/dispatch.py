@@ -111,6 +111,7 @@ class Dispatcher:
         self._spinner.start()
         self._last_graph = 0.0
         self._open = False  # connected without names: nodes that appear later join
+        self._looked_for_new = 0.0
         self._joining: dict[str, Worker] = {}  # found late, their action server not ready yet
         self._wake = threading.Event()  # set by the executor when a goal or result arrives
         self._stopping = False
@@ -279,6 +280,9 @@ class Dispatcher:
         first_node: dict[int, str] = {}
         while (queue or self._busy()) and not stop.is_set():
             now = time.monotonic()
+            if self._open and now - self._looked_for_new > 0.5:
+                self._looked_for_new = now
+                self._join_new()
             for worker in self._check_health(now):
                 attempt = worker.attempt
                 worker.attempt = None
@@ -412,8 +416,6 @@ class Dispatcher:
         if now - self._last_graph > 0.5:
             self._last_graph = now
             names = set(self.node.get_fully_qualified_node_names())
-            if self._open and not self._stopping:
-                self._join_new()
         gone = []
         for worker in self.workers:
             if worker.gone:
