@@ -2,6 +2,21 @@
 string STATUS_SUCCEEDED=succeeded
 string STATUS_CANCELLED=cancelled
 string STATUS_FAILED=failed
+# Why the run was refused or failed (0 when it succeeded or was cancelled); clients decide on
+# this, not on message. balancing_ros.service.refusals.ErrorCode holds the same values.
+uint8 ERROR_NONE=0
+# The goal or the node's run parameters are malformed or outside the accepted ranges.
+uint8 ERROR_INVALID_REQUEST=1
+# A run is going on this node: active_run_id names it.
+uint8 ERROR_BUSY=2
+# Above a size limit (the memory estimate of the method, a grid, a batch).
+uint8 ERROR_TOO_LARGE=3
+# The model cannot be built yet (not configured, waiting for its input) or no model node answers.
+uint8 ERROR_MODEL_UNAVAILABLE=4
+# A model node evaluates another model than the run's settings name (its fingerprint differs).
+uint8 ERROR_MODEL_MISMATCH=5
+# The run was accepted and then failed (an evaluation error, memory, a lost model node).
+uint8 ERROR_RUN_FAILED=6
 
 std_msgs/Header header
 string run_id
@@ -16,6 +31,10 @@ uint64 seed
 string status
 # Why the run ended: the optimiser's stop reason, "cancelled on request", or what failed.
 string message
+# One of the ERROR_* constants.
+uint8 error_code
+# With ERROR_BUSY: the run that holds the node (empty otherwise).
+string active_run_id
 # The best design found and its values. A run that failed before any result has NaN
 # best_fitness and best_violation and empty best_parameters and best_objectives.
 float64 best_fitness
