@@ -6,7 +6,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 BIN := $(VENV)/bin
 
-.PHONY: run test lint format bench bootstrap clean
+.PHONY: run test check lint format bench bootstrap clean
 
 ## run: bring the nodes up, optimise APR 20 case 1 with TLBO through ROS, record the bag, print the result
 run:
@@ -16,6 +16,10 @@ run:
 ## test: lint and type checks, then the whole test suite
 test: lint
 	@$(PY) -m pytest test
+
+## check: the fast tier: lint, type checks and every test that starts no process
+check: lint
+	@$(PY) -m pytest -q -m "not processes and not stress" --fast-tier test
 
 ## lint: ruff, and mypy (the numerical core and the service strict, the rest checked)
 lint:

@@ -20,6 +20,8 @@ from pathlib import Path
 import pytest
 from support.ros_env import isolated_env, reserve_domain
 
+pytest_plugins = ["support.tiers"]
+
 BIN = Path(sys.executable).parent
 # How long a test waits for an event (a process serving, a reply, a message) before failing:
 # generous, since the suite shares two cores with other work; a passing test never waits it out.
