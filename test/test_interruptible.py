@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import threading
 
 import numpy as np
@@ -9,7 +10,7 @@ import pytest
 
 from balancing_ros.models import get_model
 from balancing_ros.optimizers import METHODS, minimize
-from balancing_ros.optimizers.memory import check_memory, estimate_run_memory
+from balancing_ros.optimizers.memory import check_memory, estimate_run_memory, gib
 from balancing_ros.service.interruptible import InterruptibleModel, RunInterrupted
 from balancing_ros.service.model_service import ModelSettings
 from balancing_ros.service.runs import RunConfig, check_config, execute_run
@@ -120,5 +121,8 @@ def test_the_memory_estimate_grows_with_the_square_of_des_population() -> None:
     large = estimate_run_memory("de", 10_000, 12, 1, 4)
     assert large.parts["duplicate lookup"] == 100 * small.parts["duplicate lookup"]
     assert estimate_run_memory("tlbo", 10_000, 12, 1, 4).need < large.need / 100
-    with pytest.raises(ValueError, match=r"would need about 2\.24e\+04 GiB .*duplicate lookup"):
+    need = estimate_run_memory("de", 10**6, 12, 1, 4).need / 2**30
+    assert need > 2.2e4  # 10^6 x 2 10^6 x 12 booleans at least
+    pattern = f"would need about {re.escape(gib(need * 2**30))} .*duplicate lookup"
+    with pytest.raises(ValueError, match=pattern):
         check_memory("de", 10**6, 12, 1, 4)

@@ -8,6 +8,16 @@ from pymoo.util.nds.non_dominated_sorting import find_non_dominated
 _PAIRS_PER_CHUNK = 2_000_000  # (candidate, member) pairs compared at once
 
 
+def archive_memory(members: int, batch: int, n_variables: int, n_objectives: int) -> dict[str, int]:
+    """Bytes of an archive of up to ``members`` designs fed batches of ``batch``: the archive
+    and its merged copy, a batch's candidates, and one chunk of pairwise comparisons."""
+    row = (n_variables + n_objectives) * 8
+    return {
+        "archive": members * row * 3,
+        "archive merge": batch * row * 4 + _PAIRS_PER_CHUNK * n_objectives * 3,
+    }
+
+
 class ParetoArchive:
     """Non-dominated feasible designs: x (p, n_variables), objectives (p, k).
 

@@ -29,7 +29,13 @@ from balancing_ros.models.base import BalancingModel
 from balancing_ros.optimizers.problem import BudgetExhausted, Problem
 from balancing_ros.optimizers.progress import Progress
 from balancing_ros.optimizers.result import OptimizeResult, Status
-from balancing_ros.optimizers.settings import MethodSpec, RunSettings, as_choice, as_float
+from balancing_ros.optimizers.settings import (
+    MethodSpec,
+    RunSettings,
+    RunShape,
+    as_choice,
+    as_float,
+)
 
 STRATEGIES = (
     "best1bin", "best1exp", "rand1bin", "rand1exp", "rand2bin", "rand2exp", "best2bin",
@@ -186,6 +192,16 @@ def check_options(
     return out
 
 
+def memory(shape: RunShape) -> dict[str, int]:
+    """The duplicate lookup (a batch of p against a store of up to 2p designs: booleans per
+    variable, then per pair) and scipy's population, energies and trials."""
+    p, m = shape.population, shape.variables
+    return {
+        "duplicate lookup": p * 2 * p * (m + 2),
+        "scipy population and trials": p * (m + 2) * 8 * 8,
+    }
+
+
 SPEC = MethodSpec(
     run=run,
     options={
@@ -200,4 +216,5 @@ SPEC = MethodSpec(
     default_population=lambda n_variables: 15 * n_variables,
     default_generations=100,
     check_options=check_options,
+    memory=memory,
 )

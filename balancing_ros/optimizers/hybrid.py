@@ -61,6 +61,7 @@ from balancing_ros.optimizers.result import OptimizeResult, Status
 from balancing_ros.optimizers.settings import (
     MethodSpec,
     RunSettings,
+    RunShape,
     as_choice,
     as_float,
     as_int,
@@ -368,6 +369,20 @@ def check_options(
     return out
 
 
+def memory(shape: RunShape) -> dict[str, int]:
+    """TLBO's, plus a polish: its batches of m + 1 designs with their loads, the residuals'
+    Jacobian (points x load components + 1 residuals by m) with least squares' copies of it,
+    and the designs a polish remembers."""
+    m, o = shape.variables, shape.options
+    residuals = shape.points * max(1, shape.loads) + 1
+    steps = max(int(o.get("polish_iterations", 100)), int(o.get("lm_steps", 250)))
+    return {
+        **tlbo.memory(shape),
+        "polish loads and Jacobian": (m + 4) * residuals * 8 * 10,
+        "polish designs seen": steps * (m + 4) * (m * 8 + 256),
+    }
+
+
 SPEC = MethodSpec(
     run=run,
     options={
@@ -385,4 +400,5 @@ SPEC = MethodSpec(
     default_population=_default_population,
     default_generations=100,
     check_options=check_options,
+    memory=memory,
 )

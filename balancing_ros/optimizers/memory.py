@@ -1,15 +1,28 @@
 """What a run will need in memory, estimated before it starts, and what the machine has.
 
-The estimate is deliberately an upper bound of the large arrays only: the population and its
-copies, the evaluation work of one chunk of designs, and the arrays of a method that grow with
-the square of the population (DE's duplicate lookup, NSGA-II's domination matrix).
+The estimate is an upper bound of the large arrays: the population and its copies, the
+evaluation work of one chunk of designs (with its loads), and what each method allocates on top
+(``MethodSpec.memory``, declared in the method's module: pymoo's individuals and pairwise
+duplicate distances, DE's duplicate lookup, the Pareto archive and its front, a polish's
+Jacobian). A run above the memory available is refused (``RunTooLarge``) before it allocates
+anything; a test checks the estimate against what small runs of every method allocate.
 """
 
 from __future__ import annotations
 
 import resource
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from balancing_ros.optimizers.registry import REGISTRY
+from balancing_ros.optimizers.settings import RunShape
+from balancing_ros.service.refusals import ErrorCode, Refused
+
+if TYPE_CHECKING:
+    from balancing_ros.models.base import BalancingModel
+    from balancing_ros.optimizers.settings import RunSettings
 
 FLOAT = 8
 POPULATION_COPIES = 12
@@ -22,6 +35,14 @@ WORK_ARRAYS = 24
 """Float arrays of (chunk designs x points) a model's evaluation holds at once."""
 
 
+class RunTooLarge(Refused, ValueError):
+    """A run refused before it starts: its memory estimate exceeds what is available
+    (code ``TOO_LARGE``; a ValueError, as every refused run configuration)."""
+
+    def __init__(self, message: str) -> None:
+        super().__init__(ErrorCode.TOO_LARGE, message)
+
+
 @dataclass(frozen=True)
 class MemoryEstimate:
     """Bytes a run needs (``need``) and what it is made of (name -> bytes)."""
@@ -31,22 +52,43 @@ class MemoryEstimate:
 
 
 def estimate_run_memory(
-    method: str, population_size: int, n_variables: int, n_objectives: int, n_points: int
+    method: str,
+    population_size: int,
+    n_variables: int,
+    n_objectives: int,
+    n_points: int,
+    *,
+    n_loads: int = 1,
+    generations: int | None = None,
+    max_evaluations: int | None = None,
+    options: Mapping[str, Any] | None = None,
 ) -> MemoryEstimate:
-    """Upper bound of the memory a run of ``method`` needs, in bytes."""
-    p, m, k = int(population_size), int(n_variables), int(n_objectives)
-    per_design = (m + k + 2) * FLOAT
-    chunk_designs = min(p, max(MIN_CHUNK, CHUNK_POINT_EVALUATIONS // max(1, n_points)))
+    """Upper bound of the memory a run of ``method`` needs, in bytes.
+
+    n_loads: load components per point; generations and max_evaluations: the budget (neither:
+    the method's default generations); options: the method's options (None: its defaults).
+    """
+    spec = REGISTRY[method]
+    if generations is None and max_evaluations is None:
+        generations = spec.default_generations
+    shape = RunShape(
+        population=int(population_size),
+        variables=int(n_variables),
+        objectives=int(n_objectives),
+        points=max(1, int(n_points)),
+        loads=max(1, int(n_loads)),
+        generations=generations,
+        max_evaluations=max_evaluations,
+        options={**spec.options, **(options or {})},
+    )
+    p, m, k = shape.population, shape.variables, shape.objectives
+    chunk_designs = min(p, max(MIN_CHUNK, CHUNK_POINT_EVALUATIONS // shape.points))
     parts = {
-        "population": p * per_design * POPULATION_COPIES,
-        "evaluation": chunk_designs * max(1, n_points) * WORK_ARRAYS * FLOAT,
+        "population": p * (m + k + 2) * FLOAT * POPULATION_COPIES,
+        "evaluation": chunk_designs * shape.points * (WORK_ARRAYS + shape.loads) * FLOAT,
     }
-    if method == "de":
-        parts["duplicate lookup"] = p * 2 * p * m  # booleans: population x store x variables
-    if method == "nsga2":
-        parts["domination matrix"] = (2 * p) ** 2 * (2 * k + 1) * FLOAT
-    if method == "hybrid":
-        parts["polish loads"] = (m + 1) * max(1, n_points) * 6 * FLOAT * 4
+    if spec.memory is not None:
+        parts |= spec.memory(shape)
     return MemoryEstimate(sum(parts.values()), parts)
 
 
@@ -91,17 +133,54 @@ def gib(n_bytes: float) -> str:
 
 
 def check_memory(
-    method: str, population_size: int, n_variables: int, n_objectives: int, n_points: int
+    method: str,
+    population_size: int,
+    n_variables: int,
+    n_objectives: int,
+    n_points: int,
+    **budget: Any,
 ) -> MemoryEstimate:
-    """The estimate; ValueError (with the estimate) when it exceeds the memory available."""
-    estimate = estimate_run_memory(method, population_size, n_variables, n_objectives, n_points)
+    """The estimate (``estimate_run_memory``, with its keyword arguments ``budget``); raises
+    ``RunTooLarge`` with the estimate when it exceeds the memory available."""
+    estimate = estimate_run_memory(
+        method, population_size, n_variables, n_objectives, n_points, **budget
+    )
     available = available_memory()
     if available is not None and estimate.need > available:
         largest = max(estimate.parts, key=lambda part: estimate.parts[part])
-        raise ValueError(
+        raise RunTooLarge(
             f"the run would need about {gib(estimate.need)} of memory ({method}, population "
             f"{population_size}, {n_variables} variables, {n_points} points; {largest}: "
             f"{gib(estimate.parts[largest])}), more than the {gib(available)} available; "
             "use a smaller population_size"
         )
     return estimate
+
+
+def _arguments(
+    settings: RunSettings, model: BalancingModel
+) -> tuple[tuple[Any, ...], dict[str, Any]]:
+    return (
+        settings.method,
+        settings.population_size,
+        model.n_variables,
+        model.n_objectives,
+        model.n_points,
+    ), {
+        "n_loads": len(model.load_names),
+        "generations": settings.generations,
+        "max_evaluations": settings.max_evaluations,
+        "options": settings.options,
+    }
+
+
+def estimate_for(settings: RunSettings, model: BalancingModel) -> MemoryEstimate:
+    """``estimate_run_memory`` of validated run settings on a model."""
+    args, kwargs = _arguments(settings, model)
+    return estimate_run_memory(*args, **kwargs)
+
+
+def check_run_memory(settings: RunSettings, model: BalancingModel) -> MemoryEstimate:
+    """``check_memory`` of validated run settings on a model."""
+    args, kwargs = _arguments(settings, model)
+    return check_memory(*args, **kwargs)

@@ -33,9 +33,9 @@ from pymoo.operators.selection.tournament import TournamentSelection
 from balancing_ros.models.base import BalancingModel
 from balancing_ros.optimizers.problem import Problem
 from balancing_ros.optimizers.progress import Progress
-from balancing_ros.optimizers.pymoo_support import PymooAdapter, run_pymoo
+from balancing_ros.optimizers.pymoo_support import PymooAdapter, pymoo_memory, run_pymoo
 from balancing_ros.optimizers.result import OptimizeResult, Status
-from balancing_ros.optimizers.settings import MethodSpec, RunSettings, as_bool, as_float
+from balancing_ros.optimizers.settings import MethodSpec, RunSettings, RunShape, as_bool, as_float
 
 #: The paper's grid of crossover and mutation probabilities.
 SWEEP_PROBABILITIES = tuple(round(0.1 * i, 1) for i in range(1, 10))
@@ -107,6 +107,12 @@ def check_options(
     return out
 
 
+def memory(shape: RunShape) -> dict[str, int]:
+    """pymoo's individuals of one run at a time (no duplicate elimination) and the sweep's
+    table."""
+    return {**pymoo_memory(shape, False), "sweep table": len(SWEEP_PROBABILITIES) ** 2 * 3 * 8}
+
+
 SPEC = MethodSpec(
     run=run,
     options={"sweep": False, "crossover_probability": 0.9, "mutation_probability": 0.1},
@@ -114,4 +120,5 @@ SPEC = MethodSpec(
     default_population=lambda n_variables: 100,
     default_generations=50,
     check_options=check_options,
+    memory=memory,
 )

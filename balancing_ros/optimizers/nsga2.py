@@ -30,10 +30,10 @@ from balancing_ros.models.registry import REGISTRY, published_front_weights, ref
 from balancing_ros.optimizers import minmax
 from balancing_ros.optimizers.problem import Problem
 from balancing_ros.optimizers.progress import Progress
-from balancing_ros.optimizers.pymoo_support import PymooAdapter, run_pymoo
+from balancing_ros.optimizers.pymoo_support import PymooAdapter, pymoo_memory, run_pymoo
 from balancing_ros.optimizers.result import OptimizeResult, ParetoFront, Status
 from balancing_ros.optimizers.scalarisation import Scalarisation
-from balancing_ros.optimizers.settings import MethodSpec, RunSettings
+from balancing_ros.optimizers.settings import MethodSpec, RunSettings, RunShape
 
 REFERENCE_POINTS: dict[str, np.ndarray] = reference_points()
 """Model name -> the hypervolume reference point its registry entry declares."""
@@ -125,6 +125,32 @@ def front_of(
     )
 
 
+def pick_count(options: Mapping[str, Any]) -> int:
+    """Weight vectors a front reports picks for: the given ones, else at most the largest set a
+    model's registry entry declares (or the run's weights)."""
+    if options.get("pick_weights") is not None:
+        return len(np.atleast_2d(options["pick_weights"]))
+    declared = [len(w) for spec in REGISTRY.values() for w in spec.front_weights.values()]
+    return max([1, *declared])
+
+
+def front_memory(shape: RunShape, members: int) -> dict[str, int]:
+    """A front of up to ``members`` designs and its picks: the criterion of every member for
+    every pick weight vector, (members, weights, objectives) floats and its temporaries."""
+    k = shape.objectives
+    if k < 2:
+        return {}
+    return {
+        "front": members * (shape.variables + k) * 8 * 2,
+        "front picks": members * pick_count(shape.options) * k * 8 * 4,
+    }
+
+
+def memory(shape: RunShape) -> dict[str, int]:
+    """pymoo's individuals and pairwise distances (duplicate elimination), the final front."""
+    return {**pymoo_memory(shape, True), **front_memory(shape, shape.population)}
+
+
 def check_options(
     options: dict[str, Any], model: BalancingModel, population_size: int
 ) -> dict[str, Any]:
@@ -149,4 +175,5 @@ SPEC = MethodSpec(
     default_population=lambda n_variables: 100,
     default_generations=100,
     check_options=check_options,
+    memory=memory,
 )

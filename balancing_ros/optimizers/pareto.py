@@ -55,12 +55,12 @@ from pymoo.core.repair import Repair
 
 from balancing_ros.models.base import BalancingModel
 from balancing_ros.optimizers import nsga2
-from balancing_ros.optimizers.archive import ParetoArchive
+from balancing_ros.optimizers.archive import ParetoArchive, archive_memory
 from balancing_ros.optimizers.problem import Problem
 from balancing_ros.optimizers.progress import Progress
-from balancing_ros.optimizers.pymoo_support import PymooAdapter, run_pymoo
+from balancing_ros.optimizers.pymoo_support import PymooAdapter, pymoo_memory, run_pymoo
 from balancing_ros.optimizers.result import OptimizeResult, Status
-from balancing_ros.optimizers.settings import MethodSpec, RunSettings, as_float
+from balancing_ros.optimizers.settings import MethodSpec, RunSettings, RunShape, as_float
 
 
 class BoundarySnap(Repair):  # type: ignore[misc]
@@ -118,6 +118,17 @@ def check_options(
     return out
 
 
+def memory(shape: RunShape) -> dict[str, int]:
+    """NSGA-II's (individuals, pairwise distances) plus the archive and its front, which can
+    hold every design the run evaluates."""
+    parts = pymoo_memory(shape, True)
+    if shape.objectives > 1:
+        evaluated = shape.evaluations()
+        parts |= archive_memory(evaluated, shape.population, shape.variables, shape.objectives)
+        parts |= nsga2.front_memory(shape, evaluated)
+    return parts
+
+
 SPEC = MethodSpec(
     run=run,
     options={
@@ -130,4 +141,5 @@ SPEC = MethodSpec(
     default_population=lambda n_variables: 100,
     default_generations=99,
     check_options=check_options,
+    memory=memory,
 )

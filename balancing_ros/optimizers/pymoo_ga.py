@@ -13,9 +13,9 @@ from pymoo.algorithms.soo.nonconvex.ga import GA
 from balancing_ros.models.base import BalancingModel
 from balancing_ros.optimizers.problem import Problem
 from balancing_ros.optimizers.progress import Progress
-from balancing_ros.optimizers.pymoo_support import PymooAdapter, run_pymoo
+from balancing_ros.optimizers.pymoo_support import PymooAdapter, pymoo_memory, run_pymoo
 from balancing_ros.optimizers.result import OptimizeResult, Status
-from balancing_ros.optimizers.settings import MethodSpec, RunSettings, as_bool
+from balancing_ros.optimizers.settings import MethodSpec, RunSettings, RunShape, as_bool
 
 
 def run(problem: Problem, settings: RunSettings, progress: Progress) -> OptimizeResult:
@@ -43,6 +43,11 @@ def check_options(
     }
 
 
+def memory(shape: RunShape) -> dict[str, int]:
+    """pymoo's individuals, and its pairwise distances with ``eliminate_duplicates``."""
+    return pymoo_memory(shape, bool(shape.options.get("eliminate_duplicates", True)))
+
+
 SPEC = MethodSpec(
     run=run,
     options={"eliminate_duplicates": True},
@@ -50,4 +55,5 @@ SPEC = MethodSpec(
     default_population=lambda n_variables: 100,
     default_generations=100,
     check_options=check_options,
+    memory=memory,
 )

@@ -17,8 +17,26 @@ from pymoo.core.termination import NoTermination
 
 from balancing_ros.optimizers.problem import Problem
 from balancing_ros.optimizers.progress import Progress
+from balancing_ros.optimizers.settings import RunShape
 
 _BIG = 1e30
+DESIGN_BYTES = 8192
+"""Bytes per design of the population that pymoo's ``Individual`` objects hold at once (the
+population, its offspring and their merge, each an object with its own small arrays)."""
+PAIR_BYTES = 24
+"""Bytes per (offspring, population) pair of pymoo's duplicate elimination: its float64
+distance matrix, the int64 upper-triangle indices of a comparison with itself, two masks."""
+
+
+def pymoo_memory(shape: RunShape, duplicates: bool) -> dict[str, int]:
+    """What a pymoo algorithm of ``shape.population`` allocates: its individuals and, with
+    duplicate elimination (the initial sampling and every mating), the pairwise distances of
+    the offspring to themselves and to the population."""
+    p = shape.population
+    parts = {"pymoo individuals": p * DESIGN_BYTES}
+    if duplicates:
+        parts["duplicate elimination (pairwise distances)"] = p * p * PAIR_BYTES
+    return parts
 
 
 class PymooAdapter(PymooProblem):  # type: ignore[misc]

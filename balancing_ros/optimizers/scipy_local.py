@@ -27,7 +27,14 @@ from balancing_ros.optimizers.feasibility import deb_best
 from balancing_ros.optimizers.problem import BudgetExhausted, Problem
 from balancing_ros.optimizers.progress import Progress
 from balancing_ros.optimizers.result import OptimizeResult, Status
-from balancing_ros.optimizers.settings import MethodSpec, RunSettings, as_bool, as_float, as_int
+from balancing_ros.optimizers.settings import (
+    MethodSpec,
+    RunSettings,
+    RunShape,
+    as_bool,
+    as_float,
+    as_int,
+)
 
 _BIG = 1e30
 
@@ -138,6 +145,12 @@ def check_options(
     return out
 
 
+def memory(shape: RunShape) -> dict[str, int]:
+    """The random starts (p designs) and scipy's simplex or gradient batch (m + 1 designs)."""
+    p, m = shape.population, shape.variables
+    return {"starts": p * m * 8 * 2, "simplex or gradient": (m + 1) * (m + 2) * 8 * 8}
+
+
 _OPTIONS = {"penalty": 1e6, "tol": None, "maxiter": None}
 
 NELDER_MEAD = MethodSpec(
@@ -147,6 +160,7 @@ NELDER_MEAD = MethodSpec(
     default_population=lambda n_variables: 1,
     default_generations=10,
     check_options=check_options,
+    memory=memory,
 )
 
 CONJUGATE_GRADIENT = MethodSpec(
@@ -156,4 +170,5 @@ CONJUGATE_GRADIENT = MethodSpec(
     default_population=lambda n_variables: 1,
     default_generations=10,
     check_options=check_options,
+    memory=memory,
 )

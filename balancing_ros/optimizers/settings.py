@@ -33,13 +33,41 @@ class RunSettings:
 
 
 @dataclass(frozen=True)
+class RunShape:
+    """What a run's memory depends on: designs per generation, variables, objectives, grid
+    points and load components per point of the model, the budget (as ``RunSettings``) and
+    the method's options (defaults filled in)."""
+
+    population: int
+    variables: int
+    objectives: int
+    points: int
+    loads: int
+    generations: int | None
+    max_evaluations: int | None
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+    def evaluations(self, per_generation: int | None = None) -> int:
+        """Upper bound of the designs the run evaluates: max_evaluations, or the initial
+        population plus ``per_generation`` (default: the population) per generation."""
+        per = self.population if per_generation is None else per_generation
+        budgets = [] if self.max_evaluations is None else [self.max_evaluations]
+        if self.generations is not None:
+            budgets.append(self.population + self.generations * per)
+        return min(budgets) if budgets else self.population
+
+
+@dataclass(frozen=True)
 class MethodSpec:
     """A registered optimiser.
 
     run(problem, settings, progress) -> OptimizeResult; options: the method's option names and
     defaults; check_options(options, model, population_size) returns them normalised or raises
     ValueError;
-    default_population(n_variables) and default_generations apply when not given.
+    default_population(n_variables) and default_generations apply when not given;
+    memory(shape) -> {part: bytes}: what the method allocates beyond the population arrays
+    and the model's evaluation work that every run has (``memory.estimate_run_memory``);
+    every registered method declares it (a test checks it is an upper bound).
     """
 
     run: Callable[[Problem, RunSettings, Progress], OptimizeResult]
@@ -48,6 +76,7 @@ class MethodSpec:
     default_population: Callable[[int], int]
     default_generations: int
     check_options: Callable[[dict[str, Any], BalancingModel, int], dict[str, Any]] | None = None
+    memory: Callable[[RunShape], dict[str, int]] | None = None
 
 
 def as_int(name: str, value: object, minimum: int) -> int:

@@ -46,6 +46,7 @@ from balancing_ros.optimizers.result import OptimizeResult, Status
 from balancing_ros.optimizers.settings import (
     MethodSpec,
     RunSettings,
+    RunShape,
     as_bool,
     as_choice,
     as_int,
@@ -226,6 +227,12 @@ def check_options(
     return out
 
 
+def memory(shape: RunShape) -> dict[str, int]:
+    """The elite and the sorted copies of ``remove_duplicates`` (population-sized arrays)."""
+    p, m = shape.population, shape.variables
+    return {"elite and duplicate search": p * (m + 2) * 8 * 4}
+
+
 SPEC = MethodSpec(
     run=run,
     options={
@@ -240,4 +247,5 @@ SPEC = MethodSpec(
     default_population=lambda n_variables: 50,
     default_generations=100,
     check_options=check_options,
+    memory=memory,
 )

@@ -30,7 +30,7 @@ from balancing_ros.optimizers import (
     minimize_objective,
     validate_options,
 )
-from balancing_ros.optimizers.memory import check_memory
+from balancing_ros.optimizers.memory import check_run_memory
 from balancing_ros.optimizers.minmax import CRITERIA, check_weights
 from balancing_ros.service.interruptible import InterruptibleModel, RunInterrupted
 from balancing_ros.service.model_service import ModelSettings, build_model, canonical_case
@@ -214,9 +214,7 @@ def check_config(config: RunConfig, settings: ModelSettings) -> BalancingModel:
     check_run(config)
     model = build_model(settings, config.model, config.effective_case)
     run = validate_options(model, config.algorithm, **config.minimize_kwargs(model))
-    check_memory(
-        config.algorithm, run.population_size, model.n_variables, model.n_objectives, model.n_points
-    )
+    check_run_memory(run, model)
     if OBJECTIVE_OPTION in config.options:
         index = config.options[OBJECTIVE_OPTION]
         if isinstance(index, bool) or not isinstance(index, int):
