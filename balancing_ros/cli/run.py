@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import os
 import sys
 import tempfile
@@ -115,24 +116,83 @@ class Progress:
 
 
 def format_result(result: Any, bag: Path | None) -> str:
-    """The run result as the lines balancing-run prints."""
+    """The run result as the lines balancing-run prints.
+
+    Any RunResult (or an object with its fields) gives lines: a failed run without a result, a
+    missing field, names and values of different lengths, NaN, a front without its designs.
+    """
+    get = lambda name, default: _field(result, name, default)  # noqa: E731
+    status, message = str(get("status", "") or "unknown"), str(get("message", ""))
     lines = [
-        f"run        {result.run_id}",
-        f"status     {result.status}" + (f" ({result.message})" if result.message else ""),
-        f"model      {result.model} case {result.case_id}, {result.algorithm}, seed {result.seed}",
-        f"best       {result.best_fitness:.6g} (violation {result.best_violation:.3g})",
-        f"budget     {result.evaluations} evaluations, {result.generations} generations, "
-        f"{result.wall_time:.3f} s",
+        f"run        {get('run_id', '')}",
+        f"status     {status}" + (f" ({message})" if message else ""),
+        f"model      {get('model', '')} case {get('case_id', '')}, {get('algorithm', '')}, "
+        f"seed {get('seed', '')}",
+        f"best       {_number(get('best_fitness', math.nan), '.6g')} "
+        f"(violation {_number(get('best_violation', math.nan), '.3g')})",
+        f"budget     {get('evaluations', 0)} evaluations, {get('generations', 0)} generations, "
+        f"{_number(get('wall_time', math.nan), '.3f')} s",
     ]
-    if len(result.best_objectives) > 1:
-        pairs = zip(result.objective_names, result.best_objectives, strict=True)
-        lines.append("objectives " + ", ".join(f"{n} = {v:.6g}" for n, v in pairs))
-    lines.append("design")
-    for name, value in zip(result.parameter_names, result.best_parameters, strict=True):
-        lines.append(f"  {name:<8} {value: .6g}")
+    objectives = _pairs(get("objective_names", ()), get("best_objectives", ()), "objective")
+    if len(objectives) > 1:
+        lines.append("objectives " + ", ".join(f"{n} = {_number(v, '.6g')}" for n, v in objectives))
+    design = _pairs(get("parameter_names", ()), get("best_parameters", ()), "x")
+    lines.append("design" + ("" if design else "     none"))
+    lines += [f"  {name:<8} {_number(value, ' .6g')}" for name, value in design]
+    front = _front(result)
+    if front:
+        lines.append(front)
     if bag is not None:
         lines.append(f"bag        {bag}")
     return "\n".join(lines)
+
+
+def _field(result: Any, name: str, default: Any) -> Any:
+    try:
+        value = getattr(result, name)
+    except Exception:  # a malformed result prints what it has
+        return default
+    return default if value is None else value
+
+
+def _number(value: Any, spec: str) -> str:
+    try:
+        return format(float(value), spec)
+    except (TypeError, ValueError, OverflowError):
+        return repr(value)
+
+
+def _sequence(values: Any) -> list[Any]:
+    try:
+        return list(values)
+    except TypeError:
+        return []
+
+
+def _pairs(names: Any, values: Any, stem: str) -> list[tuple[str, Any]]:
+    """(name, value) per value; a value without a name is called ``stem`` and its index."""
+    names, values = _sequence(names), _sequence(values)
+    return [
+        (str(names[i]) if i < len(names) else f"{stem}{i + 1}", value)
+        for i, value in enumerate(values)
+    ]
+
+
+def _front(result: Any) -> str:
+    """The front line of a run with a front (designs, hypervolume), or ""."""
+    try:
+        size = int(_field(result, "front_size", 0))
+    except (TypeError, ValueError):
+        return ""
+    if size <= 0:
+        return ""
+    text = f"front      {size} designs, hypervolume "
+    text += _number(_field(result, "front_hypervolume", math.nan), ".6g")
+    parameters = len(_sequence(_field(result, "front_parameters", ())))
+    per_design = len(_sequence(_field(result, "parameter_names", ())))
+    if parameters != size * per_design:
+        text += f" ({parameters} parameter values, not {size} x {per_design})"
+    return text
 
 
 def find_bag(output_dir: Path, run_id: str, timeout: float, stop: Any | None = None) -> Path | None:
