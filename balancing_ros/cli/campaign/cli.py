@@ -234,11 +234,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         return 2
     try:
-        table.start(args.resume)
+        cut = table.start(args.resume)
         done_keys = table.finished_keys()
     except (OSError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    if cut:
+        print(
+            f"warning: {table.path}: dropped {len(cut)} row(s) cut in the middle "
+            f"({', '.join(cut)}): their runs are done again",
+            file=sys.stderr,
+        )
     todo = [run for run in runs if run.key() not in done_keys]
     if args.resume:
         print(

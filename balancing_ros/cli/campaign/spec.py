@@ -15,10 +15,13 @@ A file has ``sweeps`` and/or ``runs``::
 and ``weights`` (vectors, default equal weights; used by models with several objectives).
 
 Every run has an explicit seed >= 0, so a run re-sent to another node gives the same result.
+A campaign has at most ``MAX_RUNS`` runs: a larger file is refused with its number of runs,
+counted from the sizes of its lists before any run is made.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 from collections.abc import Mapping
@@ -31,14 +34,29 @@ import yaml
 from balancing_ros.models import MODELS, ModelInputError
 from balancing_ros.models.registry import REGISTRY
 from balancing_ros.service.model_service import ModelSettings, settings_from_flat
-from balancing_ros.service.runs import RunConfig, check_config
+from balancing_ros.service.refusals import ErrorCode, Refused
+from balancing_ros.service.runs import MAX_SEED, RunConfig, check_config
 
 BUDGET_KEYS = ("population_size", "generations", "max_evaluations")
 DEFAULT_WEIGHTS = (0.25, 0.25, 0.25, 0.25)
+MAX_RUNS = 100_000
+"""The largest campaign, in runs (a file is checked run by run before the first is sent)."""
 
 
 class SpecError(ValueError):
     """A campaign file that cannot be run; the message says where and why."""
+
+
+class CampaignTooLarge(Refused, SpecError):
+    """A campaign of more than ``MAX_RUNS`` runs (code TOO_LARGE)."""
+
+    def __init__(self, runs: int) -> None:
+        super().__init__(
+            ErrorCode.TOO_LARGE,
+            f"the campaign has {runs:,} runs, more than the largest campaign of {MAX_RUNS:,}; "
+            "split it into several files",
+        )
+        self.runs = runs
 
 
 @dataclass(frozen=True)
@@ -92,20 +110,28 @@ def _list(value: Any, where: str) -> list:
     return list(value) if isinstance(value, list | tuple) else [value]
 
 
-def _seeds(value: Any, where: str) -> list[int]:
+def _seed_count(value: Any, where: str) -> int:
+    """How many seeds ``value`` gives (a list, or {first, count}), without listing them."""
     if isinstance(value, Mapping):
         unknown = set(value) - {"first", "count"}
         if unknown or "count" not in value:
             raise SpecError(f"{where}: give a list of seeds or {{first: N, count: M}}")
+        return max(0, int(value["count"]))
+    return len(_list(value, where))
+
+
+def _seeds(value: Any, where: str) -> list[int]:
+    if isinstance(value, Mapping):
+        _seed_count(value, where)
         first = int(value.get("first", 0))
         seeds = list(range(first, first + int(value["count"])))
     else:
         seeds = _list(value, where)
     for seed in seeds:
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
             raise SpecError(
-                f"{where}: seeds must be integers >= 0 (a re-sent run must give the same "
-                f"result), got {seed!r}"
+                f"{where}: seeds must be integers >= 0 (at most {MAX_SEED}; a re-sent run must "
+                f"give the same result), got {seed!r}"
             )
     return seeds
 
@@ -202,10 +228,40 @@ def _row(row: Any, where: str) -> tuple[RunConfig, dict]:
     return config, dict(row.get("parameters") or {})
 
 
-def expand(document: Any) -> list[CampaignRun]:
-    """The runs of a parsed campaign file, numbered from 1; SpecError says what is wrong."""
+def count_runs(document: Any) -> int:
+    """The number of runs of a parsed campaign file, from the sizes of its lists (each sweep
+    the product of its models' cases x weights, algorithms and seeds), without making them."""
     if not isinstance(document, Mapping) or set(document) - {"sweeps", "runs"}:
         raise SpecError("a campaign file is a mapping with 'sweeps' and/or 'runs'")
+    total = len(_list(document.get("runs") or [], "runs"))
+    for i, sweep in enumerate(_list(document.get("sweeps") or [], "sweeps")):
+        where = f"sweeps[{i}]"
+        if not isinstance(sweep, Mapping):
+            raise SpecError(f"{where}: a sweep is a mapping")
+        try:
+            models = sweep.get("models")
+            if not isinstance(models, Mapping) or not models:
+                raise SpecError(f"{where}: models must map a model name to its cases or weights")
+            points = 0
+            for settings in models.values():
+                settings = settings if isinstance(settings, Mapping) else {}
+                cases = len(_list(settings.get("cases", [0]), where))
+                points += cases * len(_list(settings.get("weights", [0]), where))
+            algorithms = len(_list(sweep.get("algorithms"), where))
+            total += points * algorithms * _seed_count(sweep.get("seeds"), where)
+        except (TypeError, ValueError) as exc:
+            if isinstance(exc, SpecError):
+                raise
+            raise SpecError(f"{where}: {exc}") from None
+    return total
+
+
+def expand(document: Any) -> list[CampaignRun]:
+    """The runs of a parsed campaign file, numbered from 1; SpecError says what is wrong
+    (``CampaignTooLarge`` above ``MAX_RUNS`` runs, before any run is made)."""
+    runs_in_file = count_runs(document)
+    if runs_in_file > MAX_RUNS:
+        raise CampaignTooLarge(runs_in_file)
     parts: list[tuple[str, Any, Any]] = [
         (f"sweeps[{i}]", _sweep, s) for i, s in enumerate(document.get("sweeps") or [])
     ]
@@ -225,20 +281,18 @@ def expand(document: Any) -> list[CampaignRun]:
         raise SpecError("the campaign file lists no runs")
     runs: list[CampaignRun] = []
     seen: dict[str, int] = {}
+    checked: dict[str, bool] = {}  # a configuration but its seed -> several objectives
     for index, (config, parameters, where) in enumerate(entries, start=1):
         run = CampaignRun(index, config, parameters)
-        try:
+        unseeded = repr(dataclasses.replace(config, seed=0)) + repr(sorted(parameters.items()))
+        if unseeded not in checked:
             try:
-                model = check_config(config, settings_from_flat(parameters))
-            except (ValueError, TypeError):
-                # parameters the node will refuse when the run is sent (a row with the reason);
-                # the run itself must be valid with the node's defaults
-                model = check_config(config, ModelSettings())
-        except (ValueError, TypeError, ModelInputError) as exc:
-            raise SpecError(
-                f"{where}: run {run.label} ({config.model}, {config.algorithm}): {exc}"
-            ) from None
-        run = CampaignRun(index, config, parameters, model.n_objectives > 1)
+                checked[unseeded] = _check(config, parameters)
+            except (ValueError, TypeError, ModelInputError) as exc:
+                raise SpecError(
+                    f"{where}: run {run.label} ({config.model}, {config.algorithm}): {exc}"
+                ) from None
+        run = CampaignRun(index, config, parameters, checked[unseeded])
         key = run.key()
         if key in seen:
             raise SpecError(
@@ -247,6 +301,17 @@ def expand(document: Any) -> list[CampaignRun]:
         seen[key] = index
         runs.append(run)
     return runs
+
+
+def _check(config: RunConfig, parameters: Mapping[str, object]) -> bool:
+    """Check a run (``check_config``); whether its model has several objectives."""
+    try:
+        model = check_config(config, settings_from_flat(dict(parameters)))
+    except (ValueError, TypeError):
+        # parameters the node will refuse when the run is sent (a row with the reason);
+        # the run itself must be valid with the node's defaults
+        model = check_config(config, ModelSettings())
+    return model.n_objectives > 1
 
 
 def load(path: Path) -> list[CampaignRun]:

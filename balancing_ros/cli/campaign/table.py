@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -54,38 +55,76 @@ def row_of(finished: Finished) -> dict[str, object]:
 
 
 class CampaignTable:
-    """campaign.csv in an output folder: rows are appended and flushed one by one."""
+    """campaign.csv in an output folder: rows are appended and flushed one by one.
+
+    A row cut in the middle (the last line without its end, or with fewer or more fields than
+    the header: a campaign killed while writing it) is not a finished run: ``read`` leaves it
+    out, and ``start`` with resume drops it from the table, so its run is done again and its
+    new row appended.
+    """
 
     def __init__(self, path: Path) -> None:
         self.path = path
 
-    def read(self) -> list[dict[str, str]]:
-        """The rows written so far (none when the file does not exist)."""
-        if not self.path.exists():
-            return []
-        with self.path.open(newline="") as stream:
-            reader = csv.DictReader(stream)
+    def rows(self) -> tuple[list[dict[str, str]], list[dict[str, str]]]:
+        """(complete rows, rows cut in the middle) written so far; none without a file.
+
+        Raises ValueError naming the file when it is not a readable campaign table.
+        """
+        try:
+            text = self.path.read_bytes().decode("utf-8")
+        except FileNotFoundError:
+            return [], []
+        except OSError as exc:
+            raise ValueError(
+                f"{self.path}: cannot read the campaign table: {exc.strerror}"
+            ) from None
+        except UnicodeDecodeError as exc:
+            raise ValueError(
+                f"{self.path}: not a campaign table (not UTF-8 text: byte "
+                f"0x{exc.object[exc.start]:02x} at offset {exc.start}); move it away or give "
+                "another --output-dir"
+            ) from None
+        try:
+            reader = csv.DictReader(io.StringIO(text, newline=""))
             if reader.fieldnames is None:
-                return []
+                return [], []
             missing = set(COLUMNS) - set(reader.fieldnames)
             if missing:
                 raise ValueError(
                     f"{self.path}: not a campaign table (missing {', '.join(sorted(missing))})"
                 )
-            return list(reader)
+            rows = list(reader)
+        except csv.Error as exc:
+            raise ValueError(f"{self.path}: not a campaign table ({exc})") from None
+        ended = text.endswith(("\n", "\r"))  # else the last row was cut while written
+        cut = [
+            None in row or None in row.values() or (i == len(rows) - 1 and not ended)
+            for i, row in enumerate(rows)
+        ]
+        complete = [row for row, c in zip(rows, cut, strict=True) if not c]
+        return complete, [row for row, c in zip(rows, cut, strict=True) if c]
+
+    def read(self) -> list[dict[str, str]]:
+        """The complete rows written so far (none when the file does not exist)."""
+        return self.rows()[0]
 
     def finished_keys(self) -> set[str]:
         return {run_key(row) for row in self.read()}
 
-    def start(self, resume: bool) -> None:
+    def start(self, resume: bool) -> list[str]:
         """A new table (header only), or, with resume, keep the rows of the runs that ran (a row
-        without a run id, e.g. "no optimiser node left", is dropped and its run done again)."""
-        kept = [row for row in self.read() if row["run_id"]] if resume else []
+        without a run id, e.g. "no optimiser node left", is dropped and its run done again, as
+        is a row cut in the middle). Returns the labels (``run``) of the rows cut in the middle
+        that were dropped."""
+        complete, partial = self.rows() if resume else ([], [])
+        kept = [row for row in complete if row["run_id"]]
         self.path.parent.mkdir(parents=True, exist_ok=True)
         with self.path.open("w", newline="") as stream:
             writer = csv.DictWriter(stream, COLUMNS)
             writer.writeheader()
             writer.writerows(kept)
+        return [str(row.get("run") or "?") for row in partial]
 
     def append(self, row: Mapping[str, object]) -> None:
         with self.path.open("a", newline="") as stream:
