@@ -10,7 +10,10 @@ file). Values that cannot be plotted (not finite, or beyond +-1e300) are left ou
 figures and counted in the summary. Every bag that cannot be shown (unreadable, without the
 project's topics, or with messages that cannot be plotted) exits 2 with a one-line reason.
 The summary says whether the bag holds every report the run published ("incomplete: 299 of
-3001 reports missing"); with ``--strict`` an incomplete run exits 1.
+3001 reports missing"); with ``--strict`` an incomplete run exits 1. An MCAP file cut short is
+shown from the messages before the cut, with a warning that says how many were read; a folder
+without ``metadata.yaml`` exits 2 saying how to get it back (``balancing-recorder --recover``
+for a journal beside it, or the folder's ``.mcap`` file given instead).
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import hashlib
 import itertools
 import math
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +32,7 @@ from matplotlib.figure import Figure
 
 from balancing_ros.bag import BagError, Completeness, Run, read_runs, safe_name
 from balancing_ros.bag.completeness import completeness
+from balancing_ros.bag.reader import TruncatedBag
 from balancing_ros.bag.writer import custom_data
 
 PLOTTABLE = 1e300
@@ -218,13 +223,22 @@ def main(args: list[str] | None = None) -> int:
     )
     options = parser.parse_args(args)  # args: after the program name; None: sys.argv
     try:
-        runs, written = write_report(options.bag, options.output)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", TruncatedBag)
+            runs, written = write_report(options.bag, options.output)
     except (BagError, ReportError) as exc:
         print("error: " + " ".join(str(exc).split()), file=sys.stderr)
         return 2
     except OSError as exc:
         print(f"error: cannot write the figures: {exc}", file=sys.stderr)
         return 2
+    for warning in caught:
+        if issubclass(warning.category, TruncatedBag):
+            print("warning: " + " ".join(str(warning.message).split()), file=sys.stderr)
+        else:
+            warnings.showwarning(
+                warning.message, warning.category, warning.filename, warning.lineno
+            )
     metadata = custom_data(options.bag) if options.bag.is_dir() else {}
     checks = [completeness(run, options.bag, metadata) for run in runs]
     print("\n\n".join(summary(r, options.bag, c) for r, c in zip(runs, checks, strict=True)))
