@@ -138,7 +138,7 @@ def bad_bags(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path, 
     empty.mkdir()
     good = write_bag(tmp_path, run_messages("cut", 20))
     storage = good / "cut.mcap"
-    storage.write_bytes(storage.read_bytes()[: storage.stat().st_size // 2])
+    storage.write_bytes(storage.read_bytes()[:60])  # before the first message
     lite = write_bag(tmp_path, run_messages("cut-lite", 20), "sqlite3")
     db = lite / "cut-lite.db3"
     db.write_bytes(db.read_bytes()[:1000])
@@ -146,7 +146,7 @@ def bad_bags(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path, 
         "missing": (tmp_path / "nothing", "no such bag"),
         "text file": (text, "not a readable rosbag2 bag"),
         "empty folder": (empty, "not a readable rosbag2 bag"),
-        "truncated mcap": (good, "not a readable rosbag2 bag"),
+        "truncated mcap": (good, "cannot be read: cut.mcap is cut short"),
         "truncated sqlite3": (lite, "not a readable rosbag2 bag"),
         "foreign topics": (foreign_bag(tmp_path), "holds none of balancing_ros's topics"),
     }

@@ -107,7 +107,7 @@ def _ours(path: Path, found: dict[str, str], topics: Iterable[str] | None) -> di
 
 def _no_metadata(path: Path) -> str:
     """Why a folder is not a bag, and what to do about it."""
-    text = f"{path}: not a bag: {path / 'metadata.yaml'} is missing"
+    text = f"{path}: not a readable rosbag2 bag: {path / 'metadata.yaml'} is missing"
     journal = path.with_name(path.name + SUFFIX)
     if journal.is_file():
         return text + (
