@@ -96,3 +96,41 @@ def test_the_core_imports_no_ros(folder: str) -> None:
 def test_test_support_is_not_in_the_package() -> None:
     assert not (PACKAGE / "tools").exists()
     assert (PACKAGE.parent / "test" / "support" / "ros_env.py").exists()
+
+
+def private_imports(source: str) -> list[str]:
+    """``module name`` of each name with a leading underscore (not a dunder) that the source
+    imports from a module of the package (``from m import _x``, ``import m._x``, relative)."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.ImportFrom):
+            names = [("." * node.level + (node.module or ""), a.name) for a in node.names]
+        elif isinstance(node, ast.Import):
+            names = [tuple(a.name.rpartition(".")[::2]) for a in node.names]
+        else:
+            continue
+        found += [
+            f"{m} {n}"
+            for m, n in names
+            if m.startswith(("balancing_ros", ".")) and n.startswith("_") and not n.startswith("__")
+        ]
+    return found
+
+
+def test_no_module_imports_a_private_name_of_another() -> None:
+    found = [
+        f"{path.relative_to(PACKAGE.parent)}: {line}"
+        for path in modules().values()
+        for line in private_imports(path.read_text())
+    ]
+    assert not found, "\n".join(found)
+
+
+def test_the_private_name_check_sees_each_form() -> None:
+    source = "from balancing_ros.models.grid import Arc, _hidden\nfrom . import _d\n"
+    source += "import balancing_ros.models._e\nimport _thread\nfrom __future__ import annotations\n"
+    assert private_imports(source) == [
+        "balancing_ros.models.grid _hidden",
+        ". _d",
+        "balancing_ros.models _e",
+    ]

@@ -12,6 +12,7 @@ import pytest
 import yaml
 
 from balancing_ros.models import ModelInputError, get_model
+from balancing_ros.models.grid import GridTooLarge
 from balancing_ros.models.urdf import (
     Counterweight,
     UrdfInputError,
@@ -19,6 +20,7 @@ from balancing_ros.models.urdf import (
     settings_from_parameters,
 )
 from balancing_ros.optimizers import METHODS, minimize
+from balancing_ros.service.refusals import ErrorCode
 
 ROOT = Path(__file__).resolve().parent.parent
 PUMA_URDF = ROOT / "config" / "puma560_two_link.urdf"
@@ -318,8 +320,13 @@ def test_bad_input_is_refused_with_a_clear_error(changes, message):
 def test_a_grid_too_large_is_refused_before_any_regressor_is_built():
     joints = ["shoulder_lift_joint", "elbow_joint", "wrist_1_joint"]
     limits = {"lower_deg": [-180.0, -180.0, -180.0], "upper_deg": [0.0, 180.0, 180.0]}
-    with pytest.raises(UrdfInputError, match="too many"):
+    with pytest.raises(GridTooLarge, match=r"181 x 361 x 361 = 2.36e\+07 grid points") as error:
         ur5_model(balanced_joints=joints, step_deg=1.0, **limits)
+    assert error.value.code == ErrorCode.TOO_LARGE
+    assert isinstance(error.value, ModelInputError)
+    # within the grid limit, but too many points of the non-root joint for the regressors
+    with pytest.raises(GridTooLarge, match="2401 grid points of the non-root"):
+        ur5_model(step_deg=0.15)
 
 
 def test_urdf_without_inertials_is_refused():

@@ -51,16 +51,21 @@ from balancing_ros.models.base import (
     check_parameters,
     parameters_as_dict,
 )
+from balancing_ros.models.grid import (
+    ANGLE_TOL,
+    PROFILES,
+    Arc,
+    check_grid_size,
+    joint_grid,
+    profile_states,
+)
 from balancing_ros.models.spec import ModelSpec, Setting, Values
 
-PROFILES = ("trapezoidal", "trapezoidal_phases")
 ENGINES = ("auto", "numpy", "numba")
 VARIANTS = ("exact", "koski1990")
 WORLD_LOAD_NAMES = ("tau1", "tau2", "F1x", "F1y", "F2x", "F2y")
 _CHUNK_BYTES = 20e6  # per population chunk (1-degree grid: 31 designs, work arrays near cache size)
 _POINTS_PER_CHUNK = 50_000
-_ANGLE_TOL = 1e-9
-_MAX_GRID = 100_000
 
 
 @dataclass(frozen=True)
@@ -198,23 +203,6 @@ def load_magnitudes(loads: np.ndarray) -> np.ndarray:
     )
 
 
-def joint_grid(lower_deg: float, upper_deg: float, step_deg: float) -> np.ndarray:
-    """Angles lower, lower + step, ... in degrees, with upper always included (the last
-    interval is shorter when step does not divide the range)."""
-    if not (np.isfinite(step_deg) and step_deg > 0):
-        raise ModelInputError(f"step_deg must be a finite positive number, got {step_deg!r}")
-    span = upper_deg - lower_deg
-    if not span >= 0:
-        raise ModelInputError(f"joint range [{lower_deg}, {upper_deg}] is empty")
-    count = int(np.floor(span / step_deg + _ANGLE_TOL))
-    if count > _MAX_GRID:
-        raise ModelInputError(f"step_deg {step_deg} gives more than {_MAX_GRID} grid angles")
-    grid = lower_deg + step_deg * np.arange(count + 1)
-    if span - step_deg * count > _ANGLE_TOL * max(1.0, span):
-        grid = np.append(grid, upper_deg)
-    return grid
-
-
 def velocity_states(profile: str, params: PUMA560Params) -> np.ndarray:
     """Joint rate/acceleration states (dq1, dq2, ddq1, ddq2) of a profile, shape (s, 4).
 
@@ -224,9 +212,9 @@ def velocity_states(profile: str, params: PUMA560Params) -> np.ndarray:
     """
     _check_choice("profile", profile, PROFILES)
     p = params
-    levels = (-1.0, 1.0) if profile == "trapezoidal" else (-1.0, 0.0, 1.0)
-    grid = np.array(np.meshgrid(levels, levels, levels, levels, indexing="ij")).reshape(4, -1).T
-    return grid * np.array([p.dq1_max, p.dq2_max, p.ddq1_max, p.ddq2_max])
+    return profile_states(
+        profile, np.array([p.dq1_max, p.dq2_max]), np.array([p.ddq1_max, p.ddq2_max])
+    )
 
 
 def equivalent_states(states: np.ndarray, mirror: bool) -> np.ndarray:
@@ -257,43 +245,6 @@ def _load_kernel() -> Callable[..., Any] | None:
     except ImportError:
         return None
     return objectives
-
-
-class _Arc:
-    """The theta1 grid (rad, ascending, span < 2 pi) as unit vectors, for exact support values."""
-
-    def __init__(self, angles: np.ndarray) -> None:
-        self.n = len(angles)
-        self.cos, self.sin = np.cos(angles), np.sin(angles)
-        self.lower = np.mod(angles[0] + np.pi, 2 * np.pi) - np.pi
-        self.scale = (self.n - 2) / (angles[-2] - angles[0]) if self.n >= 3 else 0.0
-
-    def support(self, vx: np.ndarray, vy: np.ndarray) -> np.ndarray:
-        """Max over the grid angles a of vx cos a + vy sin a (same shape as vx).
-
-        Exact: the max of cos(a - alpha) is at the grid angle nearest to alpha = atan2(vy, vx),
-        which is the rounded index on the uniform part of the grid or one of the two ends (the
-        last interval may be shorter, and an alpha outside the arc is nearest to an end).
-        """
-        cos, sin = self.cos, self.sin
-        best = np.maximum(vx * cos[0] + vy * sin[0], vx * cos[-1] + vy * sin[-1])
-        if self.n < 3:
-            return best
-        index = np.arctan2(vy, vx)
-        index -= self.lower
-        np.add(index, 2 * np.pi, out=index, where=index < 0)
-        index *= self.scale
-        np.rint(index, out=index)
-        np.fmin(index, self.n - 1, out=index)  # a NaN direction picks the last angle, stays NaN
-        k = index.astype(np.intp)
-        nearest = vx * cos[k]
-        nearest += vy * sin[k]
-        return np.maximum(best, nearest, out=best)
-
-
-def grid_support(vx: np.ndarray, vy: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """Max over the grid ``angles`` (rad, ascending, span < 2 pi) of vx cos a + vy sin a, exact."""
-    return _Arc(angles).support(vx, vy)
 
 
 def _row_max(
@@ -364,15 +315,18 @@ class PUMA560Model(BalancingModel):
         if not p.theta1_max_deg - p.theta1_min_deg < 360.0:
             raise ModelInputError("the theta1 range must span less than 360 degrees")
         self.step_deg, self.profile, self.variant = step, profile, variant
+        check_grid_size(
+            (p.theta1_min_deg, p.theta2_min_deg), (p.theta1_max_deg, p.theta2_max_deg), step
+        )
         self.theta1_deg = joint_grid(p.theta1_min_deg, p.theta1_max_deg, step)
         self.theta2_deg = joint_grid(p.theta2_min_deg, p.theta2_max_deg, step)
         self.states = velocity_states(profile, p)
         self.mirror_symmetric = bool(
-            np.allclose(self.theta1_deg + self.theta1_deg[::-1], 180.0, atol=_ANGLE_TOL)
-            and np.allclose(self.theta2_deg + self.theta2_deg[::-1], 0.0, atol=_ANGLE_TOL)
+            np.allclose(self.theta1_deg + self.theta1_deg[::-1], 180.0, atol=ANGLE_TOL)
+            and np.allclose(self.theta2_deg + self.theta2_deg[::-1], 0.0, atol=ANGLE_TOL)
         )
         self.reduced_states = equivalent_states(self.states, self.mirror_symmetric)
-        self._arc = _Arc(np.radians(self.theta1_deg))
+        self._arc = Arc(np.radians(self.theta1_deg))
         gravity, inertial = self._theta2_bases()
         # one matrix (7, 6 r n2 + 4 n2): the inertial bases, then the gravity bases
         self._basis = np.concatenate([*inertial, *gravity], axis=1)

@@ -34,7 +34,6 @@ the second seed's profile generalised in ``models/puma560.py``.
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Mapping, Sequence
 
@@ -42,22 +41,29 @@ import numpy as np
 import pinocchio as pin
 
 from balancing_ros.models.base import BalancingModel, Evaluation
-from balancing_ros.models.puma560 import PROFILES, grid_support, joint_grid
+from balancing_ros.models.grid import (
+    PROFILES,
+    GridTooLarge,
+    check_grid_size,
+    grid_support,
+    joint_grid,
+    profile_states,
+)
 from balancing_ros.models.urdf_inputs import (
     Counterweight,
     UrdfInputError,
-    _pair,
-    _triple,
     number,
+    pair,
     positive_number,
     read_urdf,
     settings_from_parameters,
+    triple,
     urdf_joint_types,
     vector,
 )
 
 _CHUNK_BYTES = 4e6
-_MAX_REST_POINTS = 50_000  # about 20 s of regressor set-up
+_MAX_REST_POINTS = 2_000  # regressor set-up: one RNEA per term and point
 _MAX_BASIS_VALUES = 40_000_000
 _MIN_DIRECTION = 1e-9
 _FULL_TURN_TOL = 1e-9
@@ -74,16 +80,6 @@ def point_mass_parameters(origin: np.ndarray, direction: np.ndarray) -> np.ndarr
 
     at, ahead, behind = phi(origin), phi(origin + direction), phi(origin - direction)
     return np.stack([at, (ahead - behind) / 2, (ahead + behind) / 2 - at], axis=1)
-
-
-def profile_states(profile: str, max_speed: np.ndarray, max_acceleration: np.ndarray) -> np.ndarray:
-    """States (dq_1..dq_n, ddq_1..ddq_n) of a profile, (s, 2n), in the order of ``puma560``'s
-    ``velocity_states`` (product over dq_1, ..., ddq_n, last fastest)."""
-    if profile not in PROFILES:
-        raise UrdfInputError(f"unknown profile {profile!r}; choose one of {', '.join(PROFILES)}")
-    levels = (-1.0, 1.0) if profile == "trapezoidal" else (-1.0, 0.0, 1.0)
-    signs = np.array(list(itertools.product(levels, repeat=2 * len(max_speed))))
-    return signs * np.concatenate([max_speed, max_acceleration])
 
 
 def extreme_states(states: np.ndarray, max_acceleration: np.ndarray) -> np.ndarray:
@@ -173,7 +169,12 @@ class UrdfModel(BalancingModel):
         self.lower_deg, self.upper_deg = self._limits(model, lower_deg, upper_deg)
         self.max_speed = self._per_joint("max_speed", max_speed)
         self.max_acceleration = self._per_joint("max_acceleration", max_acceleration)
+        if profile not in PROFILES:
+            raise UrdfInputError(
+                f"unknown profile {profile!r}; choose one of {', '.join(PROFILES)}"
+            )
         self.profile = profile
+        check_grid_size(self.lower_deg, self.upper_deg, self.step_deg)
         self.states = profile_states(self.profile, self.max_speed, self.max_acceleration)
         self.reduced_states = extreme_states(self.states, self.max_acceleration)
         self.gravity = model.gravity.linear.copy()
@@ -263,10 +264,10 @@ class UrdfModel(BalancingModel):
             out.append(
                 Counterweight(
                     w.link,
-                    _triple(origin),
-                    _triple(direction / length),
-                    _pair(w.position_bounds),
-                    _pair(w.mass_bounds),
+                    triple(origin),
+                    triple(direction / length),
+                    pair(w.position_bounds),
+                    pair(w.mass_bounds),
                     name,
                 )
             )
@@ -434,18 +435,19 @@ class UrdfModel(BalancingModel):
             self._cw_params.append(point_mass_parameters(origin, direction))
         self._subtrees = [set(model.subtrees[j]) for j in self._joint_ids]
         rest_grids = [g for k, g in enumerate(self.grids_deg) if k != self._root]
+        n_rest, n_states = math.prod(len(g) for g in rest_grids), len(self.reduced_states)
+        d = 1 + 3 * len(self.counterweights)
+        if n_rest > _MAX_REST_POINTS or n_rest * n_states * self._n_out * d > _MAX_BASIS_VALUES:
+            raise GridTooLarge(
+                f"{n_rest} grid points of the non-root balanced joints x {n_states} states is too "
+                f"many (at most {_MAX_REST_POINTS} points and {_MAX_BASIS_VALUES:.3g} basis "
+                "values); use a larger step_deg, narrower limits or fewer balanced joints"
+            )
         self.rest_deg = (
             np.array(np.meshgrid(*rest_grids, indexing="ij")).reshape(len(rest_grids), -1).T
             if rest_grids
             else np.zeros((1, 0))
         )
-        n_rest, n_states = len(self.rest_deg), len(self.reduced_states)
-        d = 1 + 3 * len(self.counterweights)
-        if n_rest > _MAX_REST_POINTS or n_rest * n_states * self._n_out * d > _MAX_BASIS_VALUES:
-            raise UrdfInputError(
-                f"{n_rest} grid points of the non-root balanced joints x {n_states} states is too "
-                f"many; use a larger step_deg, narrower limits or fewer balanced joints"
-            )
         terms = [self._point_terms(rest) for rest in self.rest_deg]
         self._k0 = np.stack([t[0] for t in terms])  # (R, D, out)
         self._gc = np.stack([t[1] for t in terms])

@@ -67,10 +67,10 @@ def settings_from_parameters(params: Mapping[str, Any]) -> dict[str, Any]:
     rest["counterweights"] = [
         Counterweight(
             link=str(link),
-            origin=_triple(flat["origins"][3 * c : 3 * c + 3]),
-            direction=_triple(flat["directions"][3 * c : 3 * c + 3]),
-            position_bounds=_pair(flat["position_bounds"][2 * c : 2 * c + 2]),
-            mass_bounds=_pair(flat["mass_bounds"][2 * c : 2 * c + 2]),
+            origin=triple(flat["origins"][3 * c : 3 * c + 3]),
+            direction=triple(flat["directions"][3 * c : 3 * c + 3]),
+            position_bounds=pair(flat["position_bounds"][2 * c : 2 * c + 2]),
+            mass_bounds=pair(flat["mass_bounds"][2 * c : 2 * c + 2]),
             name=str(names[c]) if names else "",
         )
         for c, link in enumerate(links)
@@ -88,12 +88,14 @@ def settings_from_parameters(params: Mapping[str, Any]) -> dict[str, Any]:
     return rest
 
 
-def _triple(values: Any) -> tuple[float, float, float]:
+def triple(values: Any) -> tuple[float, float, float]:
+    """Three values as a tuple of floats."""
     a, b, c = values
     return (float(a), float(b), float(c))
 
 
-def _pair(values: Any) -> tuple[float, float]:
+def pair(values: Any) -> tuple[float, float]:
+    """Two values as a tuple of floats."""
     a, b = values
     return (float(a), float(b))
 
