@@ -308,7 +308,7 @@ PUMA_XML = PUMA_URDF.read_text()
         ({"payload_mass": "heavy"}, "payload_mass must be a number"),
         (
             {"file": None, "description": PUMA_XML.replace('link="link2"/>', 'link="link7"/>')},
-            "Pinocchio cannot build",
+            "link 'link7' is not a <link> of the URDF",
         ),
     ],
 )

@@ -49,16 +49,15 @@ from balancing_ros.models.grid import (
     joint_grid,
     profile_states,
 )
+from balancing_ros.models.urdf_check import DEFAULT_MAX_FILE_BYTES, check_urdf, read_urdf
 from balancing_ros.models.urdf_inputs import (
     Counterweight,
     UrdfInputError,
     number,
     pair,
     positive_number,
-    read_urdf,
     settings_from_parameters,
     triple,
-    urdf_joint_types,
     vector,
 )
 
@@ -111,7 +110,8 @@ class UrdfModel(BalancingModel):
     balanced joints; lower_deg, upper_deg: per balanced joint, default the URDF's limits;
     max_speed (rad/s), max_acceleration (rad/s^2): per balanced joint, default 0 (statics);
     profile: "trapezoidal" or "trapezoidal_phases"; reaction_forces: add max |joint force|
-    objectives; gravity: (3,) in the URDF's root frame, m/s^2.
+    objectives; gravity: (3,) in the URDF's root frame, m/s^2; max_file_bytes: the largest URDF
+    accepted (bytes). The URDF must pass ``urdf_check.check_urdf`` (a tree, physical inertials).
     Loads, when asked: (n, n_points, n_b or 2 n_b) = torques (N m, signed), then |force| (N),
     point-major in the order of ``points``.
     """
@@ -135,10 +135,11 @@ class UrdfModel(BalancingModel):
         profile: str = "trapezoidal",
         reaction_forces: bool = False,
         gravity: Sequence[float] = (0.0, 0.0, -9.81),
+        max_file_bytes: int = DEFAULT_MAX_FILE_BYTES,
     ) -> None:
-        xml = read_urdf(file, description)
+        xml = read_urdf(file, description, max_file_bytes)
+        joint_types = check_urdf(xml).joint_types  # Pinocchio is handed only a checked tree
         self.description = xml
-        joint_types = urdf_joint_types(xml)
         try:
             model = pin.buildModelFromXML(xml)
         except Exception as exc:  # the parser's failures are all bad input

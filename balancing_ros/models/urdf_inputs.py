@@ -1,4 +1,4 @@
-"""Inputs of the ``urdf`` model: the URDF text, counterweights, flat (ROS-style) parameters.
+"""Inputs of the ``urdf`` model: counterweights, numbers, flat (ROS-style) parameters.
 
 No ROS: ``settings_from_parameters`` takes the flat ``urdf.*`` names of a params file.
 """
@@ -6,10 +6,8 @@ No ROS: ``settings_from_parameters`` takes the flat ``urdf.*`` names of a params
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ElementTree
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -117,32 +115,6 @@ def vector(name: str, values: object, length: int) -> np.ndarray:
     if out.shape != (length,):
         raise UrdfInputError(f"{name} must be {length} numbers, got {len(out)}")
     return out
-
-
-def read_urdf(file: str | None, description: str | None) -> str:
-    """The URDF text from a file path or from the XML itself; exactly one must be given."""
-    if bool(file) == bool(description):
-        raise UrdfInputError("give exactly one of file (a URDF path) and description (URDF XML)")
-    if description:
-        return str(description)
-    path = Path(str(file))
-    try:
-        return path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UrdfInputError(f"URDF file {str(path)!r} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UrdfInputError(f"URDF file {str(path)!r} cannot be read: {exc}") from None
-
-
-def urdf_joint_types(xml: str) -> dict[str, str]:
-    """Joint name -> URDF joint type; raises UrdfInputError for malformed XML or no <robot>."""
-    try:
-        root = ElementTree.fromstring(xml)
-    except ElementTree.ParseError as exc:
-        raise UrdfInputError(f"the URDF is not well-formed XML: {exc}") from None
-    if root.tag != "robot":
-        raise UrdfInputError(f"the URDF's root element must be <robot>, got <{root.tag}>")
-    return {j.get("name", ""): j.get("type", "") for j in root.findall("joint") if j.get("name")}
 
 
 def number(name: str, value: object) -> float:

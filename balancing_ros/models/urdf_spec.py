@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from balancing_ros.models.base import BalancingModel
 from balancing_ros.models.spec import ModelSpec, Setting, Values
+from balancing_ros.models.urdf_check import DEFAULT_MAX_FILE_BYTES
 from balancing_ros.models.urdf_inputs import UrdfInputError, settings_from_parameters
 
 
@@ -16,9 +17,15 @@ def _ready(values: Values) -> bool:
 
 
 _SOURCES = ("file", "description", "description_topic")
+_MAX_FILE_BYTES_LIMIT = 1_000_000_000
 
 
 def _check(values: Values) -> None:
+    limit = values.get("max_file_bytes", DEFAULT_MAX_FILE_BYTES)
+    if not 1 <= limit <= _MAX_FILE_BYTES_LIMIT:
+        raise UrdfInputError(
+            f"urdf.max_file_bytes must lie in [1, {_MAX_FILE_BYTES_LIMIT}], got {limit}"
+        )
     given = [f"urdf.{key}" for key in _SOURCES if values.get(key)]
     if len(given) > 1:
         raise UrdfInputError(
@@ -68,6 +75,12 @@ SPEC = ModelSpec(
             "",
             "std_msgs/String topic (transient local) whose URDF fills description, e.g. "
             "/robot_description of robot_state_publisher; empty: none",
+        ),
+        Setting(
+            "max_file_bytes",
+            "integer",
+            DEFAULT_MAX_FILE_BYTES,
+            "largest URDF accepted (file, description or topic message), bytes",
         ),
         _strings("balanced_joints", "revolute joints to balance, in objective order"),
         _strings("held_joints", "other movable joints given a position (default 0)"),
