@@ -7,7 +7,7 @@ inertials (a negative or NaN mass, a NaN inertia) without a word.
 - ``read_urdf``: the text given, or a regular file, below a size limit; a file is opened
   without blocking (a FIFO or a device is refused), and at most limit + 1 bytes are read;
 - ``check_urdf``: well-formed XML without a DTD (so no entity can expand), a ``<robot>`` whose
-  links and joints form one tree (one root link, one parent per link, no loop, every joint's
+  links and joints form one tree (no loop, one parent per link, one root link, every joint's
   links present, names unique), and physical inertials: mass in (0, ``MAX_MASS``] kg, an
   inertia that is finite, positive definite and obeys the triangle inequality, a finite origin.
 """
@@ -157,8 +157,8 @@ def check_urdf(xml: str) -> UrdfTree:
     links = _unique_names(robot.findall("link"), "link")
     if not links:
         raise UrdfInputError("the URDF has no <link>")
-    parent_of: dict[str, str] = {}
     joint_types: dict[str, str] = {}
+    parents: dict[str, list[str]] = {link: [] for link in links}  # joints naming it the child
     children: dict[str, list[str]] = {link: [] for link in links}
     for name, joint in _unique_names(robot.findall("joint"), "joint").items():
         kind = joint.get("type", "")
@@ -167,36 +167,51 @@ def check_urdf(xml: str) -> UrdfTree:
                 f"joint {name!r} has type {kind!r}; URDF joints are {', '.join(JOINT_TYPES)}"
             )
         parent, child = (_joint_link(joint, name, end, links) for end in ("parent", "child"))
-        if child in parent_of:
-            raise UrdfInputError(
-                f"link {child!r} has two parents: joints {parent_of[child]!r} and {name!r} both "
-                "name it as their child (a URDF is a tree)"
-            )
         if parent == child:
             raise UrdfInputError(f"joint {name!r} joins link {child!r} to itself (a loop)")
-        parent_of[child] = name
         joint_types[name] = kind
+        parents[child].append(name)
         children[parent].append(child)
-    roots = [link for link in links if link not in parent_of]
-    if len(roots) != 1:
+    loop = _loop(children)
+    if loop:
+        raise UrdfInputError(f"the joints form a loop: {' -> '.join(loop)} (a URDF is a tree)")
+    for link, joints in parents.items():
+        if len(joints) > 1:
+            raise UrdfInputError(
+                f"link {link!r} has {len(joints)} parents: joints {', '.join(map(repr, joints))} "
+                "name it as their child (a URDF is a tree)"
+            )
+    roots = [link for link, joints in parents.items() if not joints]
+    if len(roots) != 1:  # no loop and one parent each: a forest, a tree with one root
         raise UrdfInputError(
-            f"the URDF must have one root link (a link no joint has as its child), got "
-            f"{len(roots)}" + (f": {', '.join(roots)}" if roots else " (the joints form a loop)")
-        )
-    reached, stack = {roots[0]}, [roots[0]]
-    while stack:
-        for child in children[stack.pop()]:
-            reached.add(child)
-            stack.append(child)
-    unreached = [link for link in links if link not in reached]
-    if unreached:
-        raise UrdfInputError(
-            f"the joints form a loop: links {', '.join(unreached)} are not reached from the "
-            f"root link {roots[0]!r}"
+            "the URDF must have one root link (a link no joint has as its child), got "
+            f"{len(roots)}: {', '.join(roots)}"
         )
     for name, link in links.items():
         _check_inertial(name, link)
     return UrdfTree(roots[0], joint_types)
+
+
+def _loop(children: dict[str, list[str]]) -> list[str]:
+    """The links of a loop (the first repeated at the end) in a parent -> children graph, or []."""
+    state = dict.fromkeys(children, 0)  # 0: not seen, 1: on the path, 2: done
+    for start in children:
+        if state[start]:
+            continue
+        path, branches = [start], [iter(children[start])]
+        state[start] = 1
+        while path:
+            child = next(branches[-1], None)
+            if child is None:
+                state[path.pop()] = 2
+                branches.pop()
+            elif state[child] == 1:
+                return [*path[path.index(child) :], child]
+            elif state[child] == 0:
+                state[child] = 1
+                path.append(child)
+                branches.append(iter(children[child]))
+    return []
 
 
 def _unique_names(elements: list[ElementTree.Element], kind: str) -> dict[str, ElementTree.Element]:
