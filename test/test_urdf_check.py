@@ -242,3 +242,22 @@ def test_the_size_limit_is_a_setting_of_the_model() -> None:
     with pytest.raises(UrdfInputError, match="above the limit of 1000"):
         UrdfModel(description=UR5, max_file_bytes=1000, **ur5_settings())  # type: ignore[arg-type]
     assert issubclass(UrdfInputError, ModelInputError)
+
+
+UR5_PARAMETERS: dict[str, object] = {
+    "balanced_joints": ["shoulder_lift_joint", "elbow_joint"],
+    "counterweight_names": ["ua", "fa"],
+    "counterweight_links": ["upper_arm_link", "forearm_link"],
+    "counterweight_origins": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    "counterweight_directions": [0.0, 0.0, -1.0, 0.0, 0.0, -1.0],
+    "counterweight_position_bounds": [0.0, 0.3, 0.0, 0.25],
+    "counterweight_mass_bounds": [0.0, 30.0, 0.0, 10.0],
+    "lower_deg": [-180.0, -180.0],
+    "upper_deg": [0.0, 180.0],
+    "step_deg": 15.0,
+    "payload_mass": 5.0,
+    "payload_frame": "tool0",
+}
+"""The UR5 problem as ``urdf.*`` parameters (without its source: file, description or topic)."""
+UR5_DESIGNS = [[0.1, 0.05, 12.0, 3.0], [0.2, 0.2, 25.0, 8.0], [0.0, 0.1, 0.0, 5.0]]
+"""Designs (ua, fa positions in m, then masses in kg) of the UR5 problem."""

@@ -187,8 +187,8 @@ def check_urdf(xml: str) -> UrdfTree:
             "the URDF must have one root link (a link no joint has as its child), got "
             f"{len(roots)}: {', '.join(roots)}"
         )
-    for name, link in links.items():
-        _check_inertial(name, link)
+    for name, element in links.items():
+        _check_inertial(name, element)
     return UrdfTree(roots[0], joint_types)
 
 

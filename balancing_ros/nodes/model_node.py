@@ -5,7 +5,8 @@ Services: ``~/evaluate`` (balancing_interfaces/srv/EvaluateDesigns) and ``~/desc
 model does not accept is refused with the reason, and the old value stays. A model whose input
 comes from a topic its settings name (such as a robot description on ``/robot_description``,
 transient local, from robot_state_publisher) is rebuilt on every message; a message it cannot
-use makes its requests fail with the reason while the other models keep serving.
+use is an error in the log, and the model keeps the last message it could use (with none, its
+requests fail with the reason) while the other models keep serving.
 """
 
 from __future__ import annotations
@@ -22,7 +23,6 @@ from rclpy.subscription import Subscription
 from std_msgs.msg import String
 
 from balancing_ros.models import ModelInputError
-from balancing_ros.models.registry import REGISTRY
 from balancing_ros.nodes.conversions import float_array, uint_array
 from balancing_ros.nodes.parameters import declare_model_parameters, model_settings
 from balancing_ros.nodes.qos import DESCRIPTION_QOS, SERVICE_QOS
@@ -86,13 +86,16 @@ class ModelNode(Node):
                 self.get_logger().info(f"{name}: waiting for its input on {topic}")
 
     def _on_fed(self, model_name: str, msg: String) -> None:
-        """New text on a model's topic: rebuild it (requests report a text it cannot use)."""
+        """New text on a model's topic: rebuild the model from it; a text it cannot use is an
+        error in the log, and the last good text stays in use."""
         topic = self._topics[model_name][0]
-        self._service.feed(model_name, str(msg.data))
         try:
-            self._service.model(model_name, REGISTRY[model_name].cases[0])
-        except Exception as exc:  # any text is input: its requests fail with the reason
-            self.get_logger().error(f"{model_name}: the text on {topic} cannot be used: {exc}")
+            self._service.feed(model_name, str(msg.data))
+        except Exception as exc:  # any text is input, never the node's end
+            self.get_logger().error(
+                f"{model_name}: the text on {topic} cannot be used, the last good one stays: "
+                f"{type(exc).__name__}: {exc}"
+            )
             return
         self.get_logger().info(f"{model_name}: built from the text on {topic}")
 

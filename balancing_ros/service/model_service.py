@@ -220,6 +220,7 @@ class ModelService:
         self._settings = settings or ModelSettings()
         self._models: dict[tuple[str, int], BalancingModel] = {}
         self._fed: dict[str, str] = {}
+        self._fed_good: set[str] = set()  # models built from the text in _fed
         self._hashes: dict[tuple[str, int], str] = {}
 
     def configure(self, settings: ModelSettings) -> None:
@@ -232,6 +233,7 @@ class ModelService:
         old = {name: topic_of(self._settings, name) for name in REGISTRY}
         self._settings = settings
         self._fed = {n: t for n, t in self._fed.items() if topic_of(settings, n) == old[n]}
+        self._fed_good &= set(self._fed)
         self._models.clear()
         self._hashes.clear()
 
@@ -240,8 +242,29 @@ class ModelService:
         return {n: topic_of(self._settings, n) for n in REGISTRY if topic_of(self._settings, n)}
 
     def feed(self, model_name: str, text: str) -> None:
-        """The text arrived on a model's topic: the model is rebuilt from it when next used."""
+        """The text arrived on a model's topic: the model is rebuilt from it, in every case.
+
+        Raises ModelInputError when it cannot be built from the text; then the last text it
+        was built from stays in use (with none, requests report this error).
+        """
+        try:
+            built = {
+                (model_name, case): build_model(self._settings, model_name, case, text)
+                for case in model_spec(model_name).cases
+            }
+        except ModelInputError:
+            if model_name not in self._fed_good:
+                self._fed[model_name] = text
+                self._forget(model_name)
+            raise
         self._fed[model_name] = text
+        self._fed_good.add(model_name)
+        self._forget(model_name)
+        for key, model in built.items():
+            self._models[key] = model
+            self._hashes[key] = settings_hash(model_fingerprint(model))
+
+    def _forget(self, model_name: str) -> None:
         self._models = {k: m for k, m in self._models.items() if k[0] != model_name}
         self._hashes = {k: h for k, h in self._hashes.items() if k[0] != model_name}
 
