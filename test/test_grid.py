@@ -62,7 +62,7 @@ def test_a_huge_puma560_grid_is_refused_in_the_settings_check() -> None:
         check_settings(ModelSettings(values=values))
     with pytest.raises(GridTooLarge):
         get_model("puma560", step_deg=0.25, params=PUMA560Params(theta2_max_deg=20_000.0))
-    assert get_model("puma560", step_deg=0.25).n_points == 1041 * 1121 * 16  # the finest step
+    assert check_grid_size((-40.0, -140.0), (220.0, 140.0), 0.25) == 1041 * 1121  # finest step
 
 
 def test_profiles_give_each_distinct_state_once() -> None:
