@@ -132,9 +132,9 @@ BAD_URDFS = [
         "link 'forearm_link': inertia ixx must be a finite number",
     ),
     (
-        "inertia not positive definite",
+        "inertia not positive semidefinite",
         forearm(inertia=inertia("0.05", "0.05", "0.004", ixy="0.06")),
-        "link 'forearm_link': the inertia is not positive definite",
+        "link 'forearm_link': the inertia is not positive semidefinite",
     ),
     (
         "triangle inequality",

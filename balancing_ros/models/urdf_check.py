@@ -8,8 +8,9 @@ inertials (a negative or NaN mass, a NaN inertia) without a word.
   without blocking (a FIFO or a device is refused), and at most limit + 1 bytes are read;
 - ``check_urdf``: well-formed XML without a DTD (so no entity can expand), a ``<robot>`` whose
   links and joints form one tree (no loop, one parent per link, one root link, every joint's
-  links present, names unique), and physical inertials: mass in (0, ``MAX_MASS``] kg, an
-  inertia that is finite, positive definite and obeys the triangle inequality, a finite origin.
+  links present, names unique), and physical inertials: mass in (0, ``MAX_MASS``] kg (or 0 with
+  a zero inertia: a massless link), an inertia that is finite, positive semidefinite (a point
+  mass has a zero one) and obeys the triangle inequality, a finite origin.
 """
 
 from __future__ import annotations
@@ -286,7 +287,7 @@ def _check_inertial(name: str, link: ElementTree.Element) -> None:
     tolerance = _INERTIA_RTOL * float(np.abs(moments).max()) + _INERTIA_ATOL
     if moments[0] < -tolerance:
         raise UrdfInputError(
-            f"link {name!r}: the inertia is not positive definite (principal moments "
+            f"link {name!r}: the inertia is not positive semidefinite (principal moments "
             f"{_moments(moments)} kg m^2)"
         )
     if moments[2] > moments[0] + moments[1] + tolerance:
