@@ -34,7 +34,6 @@ the second seed's profile generalised in ``models/puma560.py``.
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Mapping, Sequence
 
@@ -42,22 +41,28 @@ import numpy as np
 import pinocchio as pin
 
 from balancing_ros.models.base import BalancingModel, Evaluation
-from balancing_ros.models.puma560 import PROFILES, grid_support, joint_grid
+from balancing_ros.models.grid import (
+    PROFILES,
+    GridTooLarge,
+    check_grid_size,
+    grid_support,
+    joint_grid,
+    profile_states,
+)
+from balancing_ros.models.urdf_check import DEFAULT_MAX_FILE_BYTES, check_urdf, read_urdf
 from balancing_ros.models.urdf_inputs import (
     Counterweight,
     UrdfInputError,
-    _pair,
-    _triple,
     number,
+    pair,
     positive_number,
-    read_urdf,
     settings_from_parameters,
-    urdf_joint_types,
+    triple,
     vector,
 )
 
 _CHUNK_BYTES = 4e6
-_MAX_REST_POINTS = 50_000  # about 20 s of regressor set-up
+_MAX_REST_POINTS = 2_000  # regressor set-up: one RNEA per term and point
 _MAX_BASIS_VALUES = 40_000_000
 _MIN_DIRECTION = 1e-9
 _FULL_TURN_TOL = 1e-9
@@ -74,16 +79,6 @@ def point_mass_parameters(origin: np.ndarray, direction: np.ndarray) -> np.ndarr
 
     at, ahead, behind = phi(origin), phi(origin + direction), phi(origin - direction)
     return np.stack([at, (ahead - behind) / 2, (ahead + behind) / 2 - at], axis=1)
-
-
-def profile_states(profile: str, max_speed: np.ndarray, max_acceleration: np.ndarray) -> np.ndarray:
-    """States (dq_1..dq_n, ddq_1..ddq_n) of a profile, (s, 2n), in the order of ``puma560``'s
-    ``velocity_states`` (product over dq_1, ..., ddq_n, last fastest)."""
-    if profile not in PROFILES:
-        raise UrdfInputError(f"unknown profile {profile!r}; choose one of {', '.join(PROFILES)}")
-    levels = (-1.0, 1.0) if profile == "trapezoidal" else (-1.0, 0.0, 1.0)
-    signs = np.array(list(itertools.product(levels, repeat=2 * len(max_speed))))
-    return signs * np.concatenate([max_speed, max_acceleration])
 
 
 def extreme_states(states: np.ndarray, max_acceleration: np.ndarray) -> np.ndarray:
@@ -115,7 +110,8 @@ class UrdfModel(BalancingModel):
     balanced joints; lower_deg, upper_deg: per balanced joint, default the URDF's limits;
     max_speed (rad/s), max_acceleration (rad/s^2): per balanced joint, default 0 (statics);
     profile: "trapezoidal" or "trapezoidal_phases"; reaction_forces: add max |joint force|
-    objectives; gravity: (3,) in the URDF's root frame, m/s^2.
+    objectives; gravity: (3,) in the URDF's root frame, m/s^2; max_file_bytes: the largest URDF
+    accepted (bytes). The URDF must pass ``urdf_check.check_urdf`` (a tree, physical inertials).
     Loads, when asked: (n, n_points, n_b or 2 n_b) = torques (N m, signed), then |force| (N),
     point-major in the order of ``points``.
     """
@@ -139,10 +135,11 @@ class UrdfModel(BalancingModel):
         profile: str = "trapezoidal",
         reaction_forces: bool = False,
         gravity: Sequence[float] = (0.0, 0.0, -9.81),
+        max_file_bytes: int = DEFAULT_MAX_FILE_BYTES,
     ) -> None:
-        xml = read_urdf(file, description)
+        xml = read_urdf(file, description, max_file_bytes)
+        joint_types = check_urdf(xml).joint_types  # Pinocchio is handed only a checked tree
         self.description = xml
-        joint_types = urdf_joint_types(xml)
         try:
             model = pin.buildModelFromXML(xml)
         except Exception as exc:  # the parser's failures are all bad input
@@ -173,7 +170,12 @@ class UrdfModel(BalancingModel):
         self.lower_deg, self.upper_deg = self._limits(model, lower_deg, upper_deg)
         self.max_speed = self._per_joint("max_speed", max_speed)
         self.max_acceleration = self._per_joint("max_acceleration", max_acceleration)
+        if profile not in PROFILES:
+            raise UrdfInputError(
+                f"unknown profile {profile!r}; choose one of {', '.join(PROFILES)}"
+            )
         self.profile = profile
+        check_grid_size(self.lower_deg, self.upper_deg, self.step_deg)
         self.states = profile_states(self.profile, self.max_speed, self.max_acceleration)
         self.reduced_states = extreme_states(self.states, self.max_acceleration)
         self.gravity = model.gravity.linear.copy()
@@ -263,10 +265,10 @@ class UrdfModel(BalancingModel):
             out.append(
                 Counterweight(
                     w.link,
-                    _triple(origin),
-                    _triple(direction / length),
-                    _pair(w.position_bounds),
-                    _pair(w.mass_bounds),
+                    triple(origin),
+                    triple(direction / length),
+                    pair(w.position_bounds),
+                    pair(w.mass_bounds),
                     name,
                 )
             )
@@ -434,18 +436,19 @@ class UrdfModel(BalancingModel):
             self._cw_params.append(point_mass_parameters(origin, direction))
         self._subtrees = [set(model.subtrees[j]) for j in self._joint_ids]
         rest_grids = [g for k, g in enumerate(self.grids_deg) if k != self._root]
+        n_rest, n_states = math.prod(len(g) for g in rest_grids), len(self.reduced_states)
+        d = 1 + 3 * len(self.counterweights)
+        if n_rest > _MAX_REST_POINTS or n_rest * n_states * self._n_out * d > _MAX_BASIS_VALUES:
+            raise GridTooLarge(
+                f"{n_rest} grid points of the non-root balanced joints x {n_states} states is too "
+                f"many (at most {_MAX_REST_POINTS} points and {_MAX_BASIS_VALUES:.3g} basis "
+                "values); use a larger step_deg, narrower limits or fewer balanced joints"
+            )
         self.rest_deg = (
             np.array(np.meshgrid(*rest_grids, indexing="ij")).reshape(len(rest_grids), -1).T
             if rest_grids
             else np.zeros((1, 0))
         )
-        n_rest, n_states = len(self.rest_deg), len(self.reduced_states)
-        d = 1 + 3 * len(self.counterweights)
-        if n_rest > _MAX_REST_POINTS or n_rest * n_states * self._n_out * d > _MAX_BASIS_VALUES:
-            raise UrdfInputError(
-                f"{n_rest} grid points of the non-root balanced joints x {n_states} states is too "
-                f"many; use a larger step_deg, narrower limits or fewer balanced joints"
-            )
         terms = [self._point_terms(rest) for rest in self.rest_deg]
         self._k0 = np.stack([t[0] for t in terms])  # (R, D, out)
         self._gc = np.stack([t[1] for t in terms])
