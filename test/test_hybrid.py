@@ -29,6 +29,9 @@ class Counting(BalancingModel):
     def fixed_parameters(self) -> dict[str, float]:
         return self.inner.fixed_parameters()
 
+    def fingerprint(self) -> dict[str, object]:
+        return self.inner.fingerprint()
+
     def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
         self.count += len(designs)
         self.calls += 1

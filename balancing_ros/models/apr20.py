@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -544,6 +545,15 @@ class APR20Model(BalancingModel):
 
     def fixed_parameters(self) -> dict[str, float]:
         return parameters_as_dict(self.params)
+
+    def fingerprint(self) -> dict[str, Any]:
+        """Case, grid, constraint set and every fixed parameter (the case's d and m7 filled in)."""
+        return {
+            "case": self.case,
+            "grid": self.grid,
+            "constraints": self.constraints,
+            "fixed_parameters": parameters_as_dict(self.params),
+        }
 
     def forces(self, designs: object) -> tuple[np.ndarray, np.ndarray]:
         """(F, deflections), each (n, n_points, 2), for this model's points and parameters."""

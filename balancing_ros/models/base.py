@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -61,6 +62,15 @@ class BalancingModel(ABC):
     @abstractmethod
     def fixed_parameters(self) -> dict[str, float]:
         """The fixed (non-design) parameters as a flat name -> value mapping, SI units."""
+
+    @abstractmethod
+    def fingerprint(self) -> dict[str, Any]:
+        """Everything that decides this model's evaluations, as JSON values (no NaN).
+
+        Complete: two models whose evaluations of any design differ have different
+        fingerprints (``model_service.settings_hash`` hashes it). Large inputs, such as a
+        robot description, enter as their ``text_sha256``.
+        """
 
     @abstractmethod
     def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
@@ -136,6 +146,16 @@ def check_parameters(
     for name in positive:
         if getattr(params, name) <= 0:
             raise ModelInputError(f"{kind}.{name} must be > 0, got {getattr(params, name)}")
+
+
+def text_sha256(text: str) -> str:
+    """The SHA-256 of a text (UTF-8), 64 hex digits."""
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def floats(values: Any) -> list[float]:
+    """A sequence or array of numbers as a JSON list of floats."""
+    return [float(v) for v in np.asarray(values, dtype=np.float64).ravel()]
 
 
 def parameters_as_dict(params: Any) -> dict[str, float]:

@@ -392,6 +392,17 @@ class PUMA560Model(BalancingModel):
     def fixed_parameters(self) -> dict[str, float]:
         return parameters_as_dict(self.params)
 
+    def fingerprint(self) -> dict[str, Any]:
+        """Grid step and sizes, profile, variant, the kernel in use and every fixed parameter."""
+        return {
+            "step_deg": self.step_deg,
+            "grid": [len(self.theta1_deg), len(self.theta2_deg)],
+            "profile": self.profile,
+            "variant": self.variant,
+            "engine": self.engine,
+            "fixed_parameters": parameters_as_dict(self.params),
+        }
+
     def _theta2_bases(self) -> tuple[np.ndarray, np.ndarray]:
         """Bases of the theta1-free parts of the loads.
 

@@ -41,7 +41,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
-from balancing_ros.models.base import BalancingModel, Evaluation
+from balancing_ros.models.base import BalancingModel, Evaluation, floats, text_sha256
 from balancing_ros.models.puma560 import PROFILES, grid_support, joint_grid
 from balancing_ros.models.urdf_inputs import (
     Counterweight,
@@ -483,6 +483,36 @@ class UrdfModel(BalancingModel):
             out[f"{joint}.max_acceleration"] = float(self.max_acceleration[k])
         out |= {f"{joint}.held": value for joint, value in self.held.items()}
         return out
+
+    def fingerprint(self) -> dict[str, object]:
+        """The URDF text's SHA-256 and every setting as the model applies it: joints,
+        counterweights (direction normalised), payload, gravity, grid, profile, reaction forces."""
+        return {
+            "urdf_sha256": text_sha256(self.description),
+            "balanced_joints": list(self.balanced_joints),
+            "held": {joint: float(value) for joint, value in sorted(self.held.items())},
+            "counterweights": [
+                {
+                    "name": w.name,
+                    "link": w.link,
+                    "origin": floats(w.origin),
+                    "direction": floats(w.direction),
+                    "position_bounds": floats(w.position_bounds),
+                    "mass_bounds": floats(w.mass_bounds),
+                }
+                for w in self.counterweights
+            ],
+            "payload_mass": float(self.payload_mass),
+            "payload_frame": self.payload_frame if self.payload_mass else "",
+            "gravity": floats(self.gravity),
+            "step_deg": float(self.step_deg),
+            "lower_deg": floats(self.lower_deg),
+            "upper_deg": floats(self.upper_deg),
+            "max_speed": floats(self.max_speed),
+            "max_acceleration": floats(self.max_acceleration),
+            "profile": self.profile,
+            "reaction_forces": bool(self.reaction_forces),
+        }
 
     def design_quantities(self, designs: np.ndarray) -> np.ndarray:
         """(n, 1 + 3 C): 1, then m_c, m_c s_c, m_c s_c^2 per counterweight (kg, kg m, kg m^2)."""

@@ -3,18 +3,22 @@
 Everything a run uses is fixed when it is accepted: its options, evaluator, reporting and the
 model built with the node's model settings at that moment; later parameter changes do not
 touch it. ``settings`` describes all of it as JSON values, ``settings_hash`` identifies it, and
-``model_hash`` identifies the model settings alone (a remote model node must match it).
+``model_hash`` identifies the model alone (its complete fingerprint: a remote model node must
+report the same). ``settings["model_settings"]`` rebuilds the model
+(``service.model_identity.model_from_settings``).
 """
 
 from __future__ import annotations
 
 import json
 import threading
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 
 from balancing_ros.models import BalancingModel
-from balancing_ros.service.model_service import model_fingerprint, settings_hash
+from balancing_ros.service.model_identity import model_hash, model_record
+from balancing_ros.service.model_service import settings_hash
 from balancing_ros.service.runs import RunConfig
 
 
@@ -29,7 +33,11 @@ class Evaluator:
 
 @dataclass
 class AcceptedRun:
-    """A run with its whole configuration fixed; ``cancel`` stops it, ``goal_id`` owns it."""
+    """A run with its whole configuration fixed; ``cancel`` stops it, ``goal_id`` owns it.
+
+    model_values: the setting values the model was built from (``ModelSettings.of``), kept in
+    the settings so that they rebuild it; None: not recorded.
+    """
 
     run_id: str
     seed: int
@@ -41,6 +49,7 @@ class AcceptedRun:
     subscriber_timeout: float = 0.0
     goal_id: bytes | None = None
     cancel: threading.Event = field(default_factory=threading.Event)
+    model_values: Mapping[str, object] | None = None
 
     @cached_property
     def settings(self) -> dict[str, object]:
@@ -67,7 +76,7 @@ class AcceptedRun:
             "model_settings": (
                 {"model": c.model, "from": "the model nodes"}
                 if self.model is None
-                else model_fingerprint(self.model)
+                else model_record(self.model, c.effective_case, self.model_values)
             ),
         }
 
@@ -82,7 +91,7 @@ class AcceptedRun:
     @cached_property
     def model_hash(self) -> str | None:
         """Of the model's settings; None when the model nodes hold them (a topic's input)."""
-        return None if self.model is None else settings_hash(model_fingerprint(self.model))
+        return None if self.model is None else model_hash(self.model)
 
 
 class RunSlot:

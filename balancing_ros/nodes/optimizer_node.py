@@ -51,7 +51,13 @@ from balancing_ros.nodes.report_archive import ReportArchive
 from balancing_ros.nodes.report_batches import ReportBatches
 from balancing_ros.nodes.runner import StartupError, run_node
 from balancing_ros.optimizers import GenerationInfo
-from balancing_ros.service.model_service import ModelSettings, check_settings, local_input
+from balancing_ros.service.model_service import (
+    ModelSettings,
+    check_settings,
+    local_input,
+    model_fingerprint,
+)
+from balancing_ros.service.refusals import ErrorCode, Refused
 from balancing_ros.service.runs import (
     RUN_PARAMETERS,
     STATUS_FAILED,
@@ -261,7 +267,8 @@ class OptimizerNode(Node):
 
     def _accept(self, config: RunConfig, goal_id: bytes | None = None) -> AcceptedRun:
         """Fix a run's whole configuration now; raise ValueError when it cannot run."""
-        model = self._check(config, model_settings(self), self._evaluator_from({}))
+        settings = model_settings(self)
+        model = self._check(config, settings, self._evaluator_from({}))
         seed = resolve_seed(config.seed)
         values = self._node_values({})
         return AcceptedRun(
@@ -274,6 +281,7 @@ class OptimizerNode(Node):
             min_subscribers=int(values["min_subscribers"]),  # type: ignore[call-overload]
             subscriber_timeout=float(values["subscriber_timeout"]),  # type: ignore[arg-type]
             goal_id=goal_id,
+            model_values=None if model is None else settings.of(config.model),
         )
 
     # Runs ----------------------------------------------------------------------------------
@@ -285,6 +293,8 @@ class OptimizerNode(Node):
         """
         try:
             outcome = self._execute(run, feedback)
+        except Refused as exc:  # e.g. a model node with another model: its code
+            outcome = self._failed(run, f"{type(exc).__name__}: {exc}", exc.code)
         except Exception as exc:  # any failure ends the run, not the node
             outcome = self._failed(run, f"{type(exc).__name__}: {exc}")
         finally:
@@ -304,8 +314,12 @@ class OptimizerNode(Node):
         return result
 
     @staticmethod
-    def _failed(run: AcceptedRun, message: str) -> RunOutcome:
-        return RunOutcome(run.run_id, run.config, run.seed, STATUS_FAILED, message, None, 0.0)
+    def _failed(
+        run: AcceptedRun, message: str, code: ErrorCode = ErrorCode.RUN_FAILED
+    ) -> RunOutcome:
+        return RunOutcome(
+            run.run_id, run.config, run.seed, STATUS_FAILED, message, None, 0.0, error_code=code
+        )
 
     def _execute(self, run: AcceptedRun, feedback: FeedbackThrottle | None) -> RunOutcome:
         self._wait_for_subscribers(run)
@@ -322,6 +336,7 @@ class OptimizerNode(Node):
                     config.effective_case,
                     run.evaluator.timeout,
                     settings_hash=run.model_hash,
+                    fingerprint=None if run.model is None else model_fingerprint(run.model),
                 )
                 model = remote
             assert model is not None  # a local run's model was built when it was accepted

@@ -5,15 +5,19 @@ into contiguous chunks, one per live model node, sent concurrently and stitched 
 so the result is the same as local evaluation. A node that fails or does not answer within the
 timeout is dropped and its chunk re-sent to the others; with none left the run fails.
 
-Every model node must evaluate with the run's settings: with ``settings_hash`` given, a node
-whose ``~/describe`` reports other settings fails the run at its start, and a reply evaluated
-with other settings (the node's parameters changed during the run) fails it clearly.
+Every model node must evaluate the run's model: with ``settings_hash`` (the hash of the run's
+complete model fingerprint) given, a node whose ``~/describe`` reports another fails the run at
+its start with ``ErrorCode.MODEL_MISMATCH`` and what differs; without it the first node's
+description sets the hash. A reply evaluated with another model (the node's parameters or
+input changed during the run) fails the run: "changed during the run", MODEL_MISMATCH too.
 """
 
 from __future__ import annotations
 
+import json
 import threading
 import time
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -25,10 +29,23 @@ from rclpy.node import Node
 from balancing_ros.models.base import BalancingModel, Evaluation
 from balancing_ros.nodes.conversions import float_array, to_numpy
 from balancing_ros.nodes.qos import SERVICE_QOS
+from balancing_ros.service.refusals import ErrorCode, Refused
 
 
-class RemoteEvaluationError(RuntimeError):
-    """No model node could evaluate a batch."""
+class RemoteEvaluationError(Refused):
+    """The model nodes cannot evaluate the run's model; ``code`` says why."""
+
+    def __init__(self, message: str, code: ErrorCode = ErrorCode.RUN_FAILED) -> None:
+        super().__init__(code, message)
+
+
+def differences(expected: Mapping[str, object], described: Mapping[str, object]) -> str:
+    """The fingerprint entries that differ: '"key": node's value (expected value)' as text."""
+    keys = sorted(k for k in {*expected, *described} if expected.get(k) != described.get(k))
+    return "; ".join(
+        f"{json.dumps(k)}: {json.dumps(described.get(k))} ({json.dumps(expected.get(k))})"
+        for k in keys
+    )
 
 
 def _wait(future: Any, timeout: float) -> bool:
@@ -55,13 +72,18 @@ class RemoteModel(BalancingModel):
         case_id: int,
         timeout: float = 10.0,
         settings_hash: str | None = None,
+        fingerprint: Mapping[str, object] | None = None,
     ) -> None:
+        """settings_hash: the hash every node must report (None: the first node's);
+        fingerprint: the run's ``model_fingerprint``, to name what differs on a mismatch."""
         if not model_nodes:
             raise ValueError("remote evaluation needs at least one model node name")
         self.name = model_name
         self.case_id = case_id
         self.timeout = timeout
         self.settings_hash = settings_hash
+        self.expected = dict(fingerprint or {})
+        self._described: dict[str, object] = {}
         self._node = node
         group = ReentrantCallbackGroup()
         self._clients: dict[str, Client] = {}
@@ -102,20 +124,27 @@ class RemoteModel(BalancingModel):
                 continue
             reply = future.result()
             if not reply.success:
-                raise RemoteEvaluationError(f"{name} cannot describe {self.name}: {reply.message}")
+                raise RemoteEvaluationError(
+                    f"{name} cannot describe {self.name}: {reply.message}",
+                    ErrorCode.MODEL_UNAVAILABLE,
+                )
             self._check_description(name, reply)
             if described is None:
                 described, first = reply, name
                 self._adopt(reply)
             elif reply.settings_hash != described.settings_hash:
                 raise RemoteEvaluationError(
-                    f"model nodes disagree on the settings of {self.name}: {first} has "
-                    f"{described.settings}, {name} has {reply.settings}"
+                    f"model nodes disagree on the model {self.name}: {first} and {name} differ "
+                    f"in {differences(_parsed(described.settings), _parsed(reply.settings))}",
+                    ErrorCode.MODEL_MISMATCH,
                 )
         if described is None:
             raise RemoteEvaluationError(
-                f"no model node answered within {self.timeout} s ({'; '.join(reasons)})"
+                f"no model node answered within {self.timeout} s ({'; '.join(reasons)})",
+                ErrorCode.MODEL_UNAVAILABLE,
             )
+        if self.settings_hash is None:
+            self.settings_hash = described.settings_hash
 
     def _check_description(self, name: str, reply: DescribeModel.Response) -> None:
         m = len(reply.variable_names)
@@ -137,10 +166,14 @@ class RemoteModel(BalancingModel):
                 "upper bounds)"
             )
         if self.settings_hash is not None and reply.settings_hash != self.settings_hash:
+            described = _parsed(reply.settings)
+            what = differences(self.expected, described) if self.expected else reply.settings
             raise RemoteEvaluationError(
-                f"{name} evaluates {self.name} with settings other than the run's: the node has "
-                f"{reply.settings or 'unknown settings'}; set the same model parameters on both "
-                "nodes"
+                f"{name} evaluates {self.name} with settings other than the run's (model hash "
+                f"{reply.settings_hash or 'unknown'}, the run's {self.settings_hash}); the node "
+                f"has (the run's in brackets) {what or 'unknown settings'}; set the same model "
+                "parameters on both nodes",
+                ErrorCode.MODEL_MISMATCH,
             )
 
     def _adopt(self, reply: DescribeModel.Response) -> None:
@@ -154,6 +187,7 @@ class RemoteModel(BalancingModel):
         self._fixed = dict(
             zip(reply.fixed_parameter_names, reply.fixed_parameter_values, strict=True)
         )
+        self._described = _parsed(reply.settings)
 
     @property
     def n_points(self) -> int:
@@ -161,6 +195,10 @@ class RemoteModel(BalancingModel):
 
     def fixed_parameters(self) -> dict[str, float]:
         return dict(self._fixed)
+
+    def fingerprint(self) -> dict[str, object]:
+        """The fingerprint the model nodes described (their ``model_fingerprint``)."""
+        return {k: v for k, v in self._described.items() if k not in ("model", "n_points")}
 
     def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
         n = len(designs)
@@ -205,9 +243,10 @@ class RemoteModel(BalancingModel):
             raise RemoteEvaluationError(f"{name} refused the batch: {reply.message}")
         if self.settings_hash is not None and reply.settings_hash != self.settings_hash:
             raise RemoteEvaluationError(
-                f"the settings of {self.name} on {name} changed during the run (now "
+                f"the model {self.name} on {name} changed during the run (its hash now "
                 f"{reply.settings_hash or 'unknown'}, the run's {self.settings_hash}): the run "
-                "stops rather than mix evaluations of two models"
+                "stops rather than mix evaluations of two models",
+                ErrorCode.MODEL_MISMATCH,
             )
         shape = (n, self.n_points, len(self.load_names))
         if (
@@ -231,3 +270,12 @@ class RemoteModel(BalancingModel):
             return_loads=return_loads,
         )
         return self._clients[name].call_async(request)
+
+
+def _parsed(settings: str) -> dict[str, object]:
+    """A described model's settings JSON as a dict (empty when it is not a JSON object)."""
+    try:
+        parsed = json.loads(settings) if settings else {}
+    except ValueError:
+        return {}
+    return parsed if isinstance(parsed, dict) else {}

@@ -61,6 +61,9 @@ class InterruptibleModel(BalancingModel):
     def fixed_parameters(self) -> dict[str, float]:
         return self.inner.fixed_parameters()
 
+    def fingerprint(self) -> dict[str, object]:
+        return self.inner.fingerprint()
+
     def check(self) -> None:
         """Raise RunInterrupted when the run was cancelled or its time is up."""
         if self.cancel.is_set():

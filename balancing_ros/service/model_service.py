@@ -17,6 +17,7 @@ import numpy as np
 from balancing_ros.models import BalancingModel, ModelInputError
 from balancing_ros.models.registry import REGISTRY, model_spec
 from balancing_ros.models.spec import Values
+from balancing_ros.service.model_cache import MODEL_CACHE, ModelCache, cache_key
 
 CASE_RULE = "; ".join(spec.case_rule for spec in REGISTRY.values())
 """Which case_id each model takes."""
@@ -130,12 +131,17 @@ def local_input(settings: ModelSettings, model_name: str) -> bool:
 
 
 def build_model(
-    settings: ModelSettings, model_name: str, case_id: int, fed: str | None = None
+    settings: ModelSettings,
+    model_name: str,
+    case_id: int,
+    fed: str | None = None,
+    cache: ModelCache | None = MODEL_CACHE,
 ) -> BalancingModel:
     """Build the model a request names, with the node's settings; raises ModelInputError.
 
     Settings under which the model cannot be built (a value too large to square, ...) or under
-    which the centre of its bounds does not evaluate to finite numbers are refused.
+    which the centre of its bounds does not evaluate to finite numbers are refused. A model
+    built before from the same values is taken from ``cache`` (None: always build).
     """
     spec = model_spec(model_name)
     values = model_values(settings, model_name, fed)
@@ -147,9 +153,19 @@ def build_model(
                 f"{topic_of(settings, model_name)}: nothing has arrived yet"
             )
         raise ModelInputError(f"model {model_name!r} is not configured: {missing(model_name)}")
+    case = spec.canonical_case(case_id)
+    if cache is None:
+        return _checked_build(model_name, case, values)
+    key = cache_key(model_name, case, values)
+    return cache.get(key, lambda: _checked_build(model_name, case, values))
+
+
+def _checked_build(model_name: str, case: int, values: Values) -> BalancingModel:
+    """The model of these values, refused unless the centre of its bounds evaluates finite."""
+    spec = model_spec(model_name)
     try:
         with np.errstate(all="ignore"):  # an overflow is reported as the error below
-            model = spec.model(case_id, values)
+            model = spec.model(case, values)
             probe = (np.asarray(model.lower_bounds) + np.asarray(model.upper_bounds)) / 2.0
             evaluation = model.evaluate(probe[None, :])
     except ModelInputError:
@@ -198,13 +214,9 @@ def canonical_case(model_name: str, case_id: int) -> int:
 
 
 def model_fingerprint(model: BalancingModel) -> dict[str, object]:
-    """Everything that decides a built model's evaluations, as plain JSON values."""
-    described: dict[str, object] = {"model": model.name, "n_points": int(model.n_points)}
-    for attribute in ("case", "grid", "constraints", "step_deg", "profile", "variant"):
-        if hasattr(model, attribute):
-            described[attribute] = getattr(model, attribute)
-    described["fixed_parameters"] = {k: repr(float(v)) for k, v in model.fixed_parameters().items()}
-    return described
+    """Everything that decides a built model's evaluations, as plain JSON values: its name,
+    number of points and ``model.fingerprint()``."""
+    return {"model": model.name, "n_points": int(model.n_points), **model.fingerprint()}
 
 
 def settings_hash(settings: Mapping[str, object]) -> str:

@@ -34,6 +34,7 @@ from balancing_ros.optimizers.memory import check_memory
 from balancing_ros.optimizers.minmax import CRITERIA, check_weights
 from balancing_ros.service.interruptible import InterruptibleModel, RunInterrupted
 from balancing_ros.service.model_service import ModelSettings, build_model, canonical_case
+from balancing_ros.service.refusals import ErrorCode, Refused
 
 # The values of RunResult's status (balancing_interfaces/msg/RunResult: STATUS_* constants).
 STATUS_SUCCEEDED = "succeeded"
@@ -65,8 +66,8 @@ class RunConfig:
     case_id: see model_service.CASE_RULE (a model with one case reports it as that case);
     generations 0 means "until max_evaluations"; max_evaluations 0 means no evaluation limit;
     seed < 0 draws a fresh seed (the outcome reports it); weights and criterion apply to models
-    with several objectives only; wall_time_limit in seconds, 0 for none (the run ends with the
-    best design so far).
+    with several objectives only (no weights: equal weights over its objectives);
+    wall_time_limit in seconds, 0 for none (the run ends with the best design so far).
     options: further ``minimize`` options; ``objective`` (an index) minimises that objective
     alone with ``minimize_objective`` instead (the ideal vector's rows of Table 1).
     """
@@ -106,11 +107,11 @@ class RunConfig:
         default=0, metadata=_parameter("integer", "random seed; negative draws one (reported)")
     )
     weights: tuple[float, ...] = field(
-        default=(0.25, 0.25, 0.25, 0.25),
+        default=(),
         metadata=_parameter(
             "double_array",
             "min-max weights of a model's objectives, non-negative, summing to 1 (one per "
-            "objective; models with one objective ignore them)",
+            "objective; empty: equal weights; models with one objective ignore them)",
         ),
     )
     criterion: str = field(
@@ -140,6 +141,12 @@ class RunConfig:
         except ModelInputError:
             return self.case_id
 
+    def model_weights(self, model: BalancingModel) -> np.ndarray:
+        """The weights (k,) of the model's k objectives: the given ones, or equal weights."""
+        if not self.weights:
+            return np.full(model.n_objectives, 1.0 / model.n_objectives)
+        return np.asarray(self.weights, dtype=np.float64)
+
     def minimize_kwargs(self, model: BalancingModel) -> dict[str, Any]:
         """Keyword arguments of ``minimize`` (all but model, method and seed; no objective)."""
         kwargs: dict[str, Any] = {
@@ -149,14 +156,17 @@ class RunConfig:
             **{k: v for k, v in self.options.items() if k != OBJECTIVE_OPTION},
         }
         if model.n_objectives > 1 and OBJECTIVE_OPTION not in self.options:
-            kwargs["weights"] = np.asarray(self.weights, dtype=np.float64)
+            kwargs["weights"] = self.model_weights(model)
             kwargs["criterion"] = self.criterion
         return kwargs
 
 
 @dataclass
 class RunOutcome:
-    """The end of a run: status (succeeded, cancelled, failed), message, result when one exists."""
+    """The end of a run: status (succeeded, cancelled, failed), message, result when one exists.
+
+    error_code: why it failed (``ErrorCode``); a failed run without one reports RUN_FAILED.
+    """
 
     run_id: str
     config: RunConfig
@@ -167,6 +177,14 @@ class RunOutcome:
     wall_time: float
     parameter_names: tuple[str, ...] = ()
     objective_names: tuple[str, ...] = ()
+    error_code: ErrorCode = ErrorCode.NONE
+
+    @property
+    def code(self) -> ErrorCode:
+        """The error code the outcome reports."""
+        if self.error_code == ErrorCode.NONE and self.status == STATUS_FAILED:
+            return ErrorCode.RUN_FAILED
+        return self.error_code
 
     def summary(self) -> dict[str, object]:
         """The outcome as the fields of a RunResult message (plain Python values)."""
@@ -179,6 +197,7 @@ class RunOutcome:
             "seed": self.seed,
             "status": self.status,
             "message": self.message,
+            "error_code": int(self.code),
             "wall_time": float(self.wall_time),
             "parameter_names": list(self.parameter_names),
             "objective_names": list(self.objective_names),
@@ -241,7 +260,8 @@ def check_run(config: RunConfig) -> None:
     if not (math.isfinite(config.wall_time_limit) and config.wall_time_limit >= 0):
         raise ValueError(f"wall_time_limit must be >= 0 seconds, got {config.wall_time_limit}")
     # well-formed whatever the model; their number is the model's objectives' (validate_options)
-    check_weights(config.weights, len(config.weights))
+    if config.weights:
+        check_weights(config.weights, len(config.weights))
     if config.criterion not in CRITERIA:
         choices = ", ".join(CRITERIA)
         raise ValueError(f"criterion must be one of {choices}, got {config.criterion!r}")
@@ -317,6 +337,7 @@ def execute_run(
     except Exception as exc:  # any failure ends the run with its reason, never the process
         outcome.wall_time = time.perf_counter() - start
         outcome.message = f"{type(exc).__name__}: {exc}"
+        outcome.error_code = exc.code if isinstance(exc, Refused) else ErrorCode.RUN_FAILED
         return outcome
     outcome.wall_time = time.perf_counter() - start
     outcome.result = result

@@ -51,6 +51,15 @@ class ToyModel(BalancingModel):
     def fixed_parameters(self) -> dict[str, float]:
         return {}
 
+    def fingerprint(self) -> dict[str, object]:
+        return {
+            "bounds": [self.lower_bounds.tolist(), self.upper_bounds.tolist()],
+            "centres": self.centres.tolist(),
+            "offsets": self.offsets.tolist(),
+            "constrained": self.constrained,
+            "always_infeasible": self.always_infeasible,
+        }
+
     def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
         self.count += len(designs)
         self.batches.append(designs.copy())
