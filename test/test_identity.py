@@ -300,9 +300,7 @@ def vary(spec: ModelSpec, setting: Setting, base: Base, tmp: Path) -> dict | Non
 WALK = [(spec, setting) for spec in REGISTRY.values() for setting in settings_of(spec)]
 
 
-@pytest.mark.parametrize(
-    ("spec", "setting"), WALK, ids=[f"{s.name}.{t.name}" for s, t in WALK]
-)
+@pytest.mark.parametrize(("spec", "setting"), WALK, ids=[f"{s.name}.{t.name}" for s, t in WALK])
 def test_a_setting_that_changes_the_evaluations_changes_the_hash(
     spec: ModelSpec, setting: Setting, tmp_path: Path
 ) -> None:
@@ -490,8 +488,8 @@ def test_the_model_service_builds_a_configured_model_once() -> None:
     service = ModelService()
     service.configure(settings)
     for name, case in (("apr20", 1), ("apr20", 3), ("puma560", 0)):
-        assert service.evaluate(name, case, REGISTRY[name].model(case).n_variables,
-                                np.ones(REGISTRY[name].model(case).n_variables)).success  # fmt: skip
+        n = REGISTRY[name].model(case).n_variables
+        assert service.evaluate(name, case, n, np.ones(n)).success
     service.configure(settings)
     assert service.describe("apr20", 2).success
     assert model_cache.MODEL_CACHE.builds == checked > before

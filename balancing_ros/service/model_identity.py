@@ -2,7 +2,7 @@
 
 The record (a run's ``settings["model_settings"]``) is the model's fingerprint with its hash
 (``model_hash``), the case and the setting values it was built from. Large inputs enter the
-fingerprint as a hash (the urdf model's URDF text) and the values keep their source (a file
+fingerprint as a hash (a robot description's text) and the values keep their source (a file
 path or the text itself), so a rebuild whose input no longer has that hash is refused.
 """
 
