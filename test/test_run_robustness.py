@@ -185,12 +185,14 @@ def test_a_remote_run_fails_clearly_when_the_model_node_settings_change(processe
     result = result_of(node, reply.message, timeout=60.0)
     assert result.status == "failed"
     assert "changed during the run" in result.message, result.message
+    assert result.error_code == result.ERROR_MODEL_MISMATCH
 
     # a new run starts with the optimiser's settings, which the model node no longer has
     again = trigger(node, node.start)
     assert again.success, again.message
     mismatch = result_of(node, again.message)
     assert mismatch.status == "failed" and "settings other than the run's" in mismatch.message
+    assert mismatch.error_code == mismatch.ERROR_MODEL_MISMATCH
     same = set_parameters(node, **{"apr20.grid": 10, "generations": 3})
     assert all(r.successful for r in same), [r.reason for r in same]
     third = trigger(node, node.start)
@@ -211,6 +213,7 @@ def test_a_remote_run_on_model_nodes_with_other_settings_fails_at_its_start(proc
     assert result.status == "failed" and result.generations == 0
     assert "/model_b" in result.message and "settings other than the run's" in result.message
     assert '"grid": 10' in result.message
+    assert result.error_code == result.ERROR_MODEL_MISMATCH
 
 
 def test_hybrid_runs_remotely_with_the_local_result(processes, optimizer):

@@ -21,6 +21,7 @@ from test_model_node import (
 
 from balancing_ros.bag import read_runs
 from balancing_ros.models import get_model
+from balancing_ros.service.model_identity import model_from_settings
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = ROOT / "config" / "urdf_puma560.yaml"
@@ -268,7 +269,7 @@ def test_a_bad_robot_description_fails_requests_and_the_node_keeps_serving(
     assert server.poll() is None
 
 
-def test_balancing_run_optimises_the_urdf_config_end_to_end(tmp_path, ros_env) -> None:
+def test_balancing_run_optimises_the_urdf_config_end_to_end(tmp_path, ros_env, monkeypatch) -> None:
     """balancing-run --launch --params-file config/urdf_puma560.yaml: nodes, run, bag."""
     bags = tmp_path / "bags"
     done = subprocess.run(
@@ -307,3 +308,9 @@ def test_balancing_run_optimises_the_urdf_config_end_to_end(tmp_path, ros_env) -
     best = np.array(run.result.best_parameters)
     expected = get_model("puma560").evaluate(best).objectives[0]
     np.testing.assert_allclose(run.result.best_objectives, expected, rtol=1e-9)
+    # the bag's settings rebuild the run's model (its file path is relative to the run's cwd)
+    monkeypatch.chdir(ROOT)
+    rebuilt = model_from_settings(run.result.settings)
+    for report in (run.generations[0], run.generations[-1]):
+        objectives = rebuilt.evaluate(np.array(report.best_parameters)).objectives[0]
+        np.testing.assert_allclose(objectives, report.best_objectives, rtol=1e-12, atol=0.0)
