@@ -21,6 +21,7 @@ import pytest
 import yaml
 
 from balancing_ros.models import BalancingModel, ModelInputError
+from balancing_ros.models.base import Evaluation
 from balancing_ros.models.registry import REGISTRY
 from balancing_ros.models.spec import ModelSpec, Setting
 from balancing_ros.nodes.accepted_run import AcceptedRun, Evaluator
@@ -36,7 +37,8 @@ from balancing_ros.service.model_service import (
     settings_from_flat,
     settings_hash,
 )
-from balancing_ros.service.runs import RunConfig, check_config
+from balancing_ros.service.refusals import ErrorCode, Refused
+from balancing_ros.service.runs import RunConfig, check_config, execute_run
 
 ROOT = Path(__file__).resolve().parent.parent
 PUMA_URDF = ROOT / "config" / "puma560_two_link.urdf"
@@ -493,3 +495,60 @@ def test_the_model_service_builds_a_configured_model_once() -> None:
     service.configure(settings)
     assert service.describe("apr20", 2).success
     assert model_cache.MODEL_CACHE.builds == checked > before
+
+
+# --- the generic run layer ------------------------------------------------------------------
+
+
+def test_a_run_without_weights_weighs_the_models_objectives_equally() -> None:
+    assert RunConfig().weights == ()
+    ur5 = accepted("urdf", ur5_values(), 0)  # two objectives: the defaults run it
+    assert ur5.model is not None and ur5.model.n_objectives == 2
+    np.testing.assert_array_equal(ur5.config.minimize_kwargs(ur5.model)["weights"], [0.5, 0.5])
+    puma = accepted("puma560", {}, 0)
+    assert puma.model is not None
+    np.testing.assert_array_equal(puma.config.minimize_kwargs(puma.model)["weights"], [0.25] * 4)
+
+
+class Mismatching(BalancingModel):
+    """Evaluates like ``inner`` until ``after`` designs, then refuses as a changed model node."""
+
+    def __init__(self, inner: BalancingModel, after: int, refusal: Exception) -> None:
+        self.inner, self.after, self.refusal, self.seen = inner, after, refusal, 0
+        for name in ("name", "variable_names", "units", "objective_names", "load_names"):
+            setattr(self, name, getattr(inner, name))
+        self.lower_bounds, self.upper_bounds = inner.lower_bounds, inner.upper_bounds
+
+    @property
+    def n_points(self) -> int:
+        return self.inner.n_points
+
+    def fixed_parameters(self) -> dict[str, float]:
+        return self.inner.fixed_parameters()
+
+    def fingerprint(self) -> dict[str, object]:
+        return self.inner.fingerprint()
+
+    def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
+        self.seen += len(designs)
+        if self.seen > self.after:
+            raise self.refusal
+        return self.inner.evaluate(designs, return_loads)
+
+
+@pytest.mark.parametrize(
+    ("refusal", "code"),
+    [
+        (Refused(ErrorCode.MODEL_MISMATCH, "changed during the run"), ErrorCode.MODEL_MISMATCH),
+        (RuntimeError("a broken evaluation"), ErrorCode.RUN_FAILED),
+    ],
+)
+def test_a_run_that_fails_reports_the_code_of_its_failure(
+    refusal: Exception, code: ErrorCode
+) -> None:
+    config = RunConfig(model="apr20", case_id=1, population_size=8, generations=5)
+    model = Mismatching(build_model(ModelSettings(), "apr20", 1), 20, refusal)
+    outcome = execute_run(config, model, seed=1, run_id="r")
+    assert outcome.status == "failed" and outcome.summary()["error_code"] == code
+    done = execute_run(config, build_model(ModelSettings(), "apr20", 1), seed=1, run_id="ok")
+    assert done.summary()["error_code"] == ErrorCode.NONE

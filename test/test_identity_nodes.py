@@ -53,3 +53,28 @@ def test_a_model_node_with_other_counterweights_fails_the_run_at_its_start(
     objectives = rebuilt.evaluate(np.array(done.best_parameters)).objectives[0]
     np.testing.assert_allclose(objectives, done.best_objectives, rtol=1e-12, atol=0.0)
     assert model.poll() is None and node.server.poll() is None
+
+
+def test_a_urdf_file_switched_during_a_remote_run_fails_it(processes, make_node, tmp_path) -> None:
+    """The model node's urdf.file changes to a copy with a heavier link: "changed during the
+    run", although the joints and their limits are the same."""
+    from balancing_interfaces.msg import RunResult
+    from conftest import spin_until
+    from test_run_robustness import model_parameters_client, set_model_parameters
+
+    heavier = tmp_path / "heavier.urdf"
+    text = (ROOT / "config" / "puma560_two_link.urdf").read_text()
+    heavier.write_text(text.replace('<mass value="6"/>', '<mass value="7.5"/>'))
+    model = processes.start("balancing-model-node", "--ros-args", *URDF)
+    node = optimizer_starter(processes, make_node)(*URDF, *REMOTE_RUN, "-p", "generations:=1000000")
+    wait_for_model_nodes(node, {"/balancing_model": model})
+    reply = trigger(node, node.start)
+    assert reply.success, reply.message
+    assert spin_until(node, lambda: len(node.reports) >= 3, 60.0)
+    client = model_parameters_client(node)
+    (switched,) = set_model_parameters(node, client, **{"urdf.file": str(heavier)})
+    assert switched.successful, switched.reason
+    result = result_of(node, reply.message, timeout=60.0)
+    assert result.status == "failed" and "changed during the run" in result.message
+    assert result.error_code == RunResult.ERROR_MODEL_MISMATCH
+    assert model.poll() is None and node.server.poll() is None
