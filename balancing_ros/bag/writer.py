@@ -57,6 +57,7 @@ RECOVERED_KEY = "reports_recovered"  # fetched from the optimiser after the run
 NO_RESULT_KEY = "result_missing"
 TOKEN_KEY = "balancing_ros.journal_token"
 MAX_NAME = 96
+INFINITE_NS = 2**63 - 1  # RMW_DURATION_INFINITE
 
 
 class JournalInUse(RuntimeError):
@@ -91,6 +92,37 @@ def qos_dict(qos: Qos) -> dict:
         else:
             data[key] = value
     return data
+
+
+def bag_qos(profile: Any, resolved: bool = False) -> Qos:
+    """The rosbags form of an rclpy QoS profile, stored as the topic's offered QoS.
+
+    A publisher's discovered profile is stored as it is; ``resolved`` fills in what rmw offers
+    for a profile's system defaults (automatic liveliness, infinite durations), for a topic whose
+    publisher is no longer seen.
+    """
+
+    def duration(value: Any) -> QosTime:
+        nanoseconds = int(value.nanoseconds)
+        if resolved and nanoseconds == 0:
+            nanoseconds = INFINITE_NS
+        sec, nsec = divmod(nanoseconds, 1_000_000_000)
+        return QosTime(sec, nsec)
+
+    liveliness = profile.liveliness.name
+    if resolved and liveliness == "SYSTEM_DEFAULT":
+        liveliness = "AUTOMATIC"
+    return Qos(
+        history=QosHistory[profile.history.name],
+        depth=profile.depth,
+        reliability=QosReliability[profile.reliability.name],
+        durability=QosDurability[profile.durability.name],
+        deadline=duration(profile.deadline),
+        lifespan=duration(profile.lifespan),
+        liveliness=QosLiveliness[liveliness],
+        liveliness_lease_duration=duration(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions,
+    )
 
 
 def qos_from_dict(data: dict) -> Qos:
