@@ -270,8 +270,13 @@ class RecorderNode(Node):
         if not self.context.ok():
             print(f"[{level.upper()}] [{NODE_NAME}]: {text}", file=sys.stderr)
             return
-        logger = self.get_logger()
-        {"info": logger.info, "warn": logger.warning, "error": logger.error}[level](text)
+        # rclpy's logger takes one severity per line of code that calls it
+        if level == "error":
+            self.get_logger().error(text)
+        elif level == "warn":
+            self.get_logger().warning(text)
+        else:
+            self.get_logger().info(text)
 
     def _recover_leftovers(self, folder: Path) -> None:
         for outcome in recover(folder):
