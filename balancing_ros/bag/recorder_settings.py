@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TypeVar
 
+from balancing_ros.bag.recording import RecordingSettings
 from balancing_ros.bag.writer import STORAGES
 from balancing_ros.models.spec import Setting
 
@@ -115,6 +116,15 @@ class RecorderSettings:
             idle_timeout=float(_typed(values, "idle_timeout", float)),
             fetch_timeout=float(_typed(values, "fetch_timeout", float)),
             recover_on_start=_typed(values, "recover_on_start", bool),
+        )
+
+    def recording(self, generation_topics: Sequence[str]) -> RecordingSettings:
+        """The state machine's settings, for these (resolved) generation topics."""
+        return RecordingSettings(
+            close_timeout=self.close_timeout,
+            idle_timeout=self.idle_timeout,
+            fetch_timeout=self.fetch_timeout,
+            generation_topics=tuple(generation_topics),
         )
 
 

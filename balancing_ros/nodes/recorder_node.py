@@ -34,7 +34,7 @@ from typing import Any, cast
 from balancing_interfaces.srv import GetReports
 from rclpy.client import Client
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from rclpy.subscription import Subscription
 from rclpy.utilities import remove_ros_args
@@ -52,7 +52,6 @@ from balancing_ros.bag.recording import (
     FetchedReport,
     FetchRequest,
     Recording,
-    RecordingSettings,
     Reply,
 )
 from balancing_ros.bag.recover import recover_command
@@ -75,12 +74,14 @@ DIRECT_GRACE = 2.0  # seconds a direct subscription outlives the last publisher 
 TIMER_SECONDS = 0.2
 
 
-def read_settings(node: Node) -> RecorderSettings:
-    """The node's typed settings; StartupError when they are not valid."""
-    try:
-        return RecorderSettings.from_values(values_of(node, RECORDER_SETTINGS))
-    except (SettingsError, ModelInputError) as exc:
-        raise StartupError(str(exc)) from None
+def reliable(depth: int, durability: DurabilityPolicy = DurabilityPolicy.VOLATILE) -> QoSProfile:
+    """A subscription profile: reliable, keep-last ``depth``."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=durability,
+    )
 
 
 class RecorderNode(Node):
@@ -89,10 +90,10 @@ class RecorderNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         declare_settings(self, RECORDER_SETTINGS, read_only=True)
-        settings = read_settings(self)
         try:
+            settings = RecorderSettings.from_values(values_of(self, RECORDER_SETTINGS))
             folder = check_output_dir(settings.output_dir, settings.create_output_dir)
-        except SettingsError as exc:
+        except (SettingsError, ModelInputError) as exc:
             raise StartupError(str(exc)) from None
         topics = []
         for topic in settings.topics:
@@ -110,12 +111,7 @@ class RecorderNode(Node):
             self._recover_leftovers(folder)
         self._generation_topics = [name for name, kind in topics if kind is GENERATION]
         self._recording = Recording(
-            RecordingSettings(
-                close_timeout=settings.close_timeout,
-                idle_timeout=settings.idle_timeout,
-                fetch_timeout=settings.fetch_timeout,
-                generation_topics=tuple(self._generation_topics),
-            ),
+            settings.recording(self._generation_topics),
             BagFolder(folder, settings.storage, settings.journal_sync),
             self,
         )
@@ -123,27 +119,15 @@ class RecorderNode(Node):
         self._direct: dict[str, Subscription] = {}  # generation topics subscribed to directly
         self._direct_unneeded: dict[str, float] = {}  # since when no publisher needed one
         self._direct_last: dict[str, float] = {}  # when a direct subscription last took one
-        self._queue = QoSProfile(
-            history=HistoryPolicy.KEEP_LAST,
-            depth=settings.queue_depth,
-            reliability=ReliabilityPolicy.RELIABLE,
-        )
-        batch_qos = QoSProfile(
-            history=HistoryPolicy.KEEP_LAST,
-            depth=BATCH_DEPTH,
-            reliability=ReliabilityPolicy.RELIABLE,
-        )
+        self._queue = reliable(settings.queue_depth)
         for name, kind in topics:
             if kind is GENERATION:
                 on_batch = functools.partial(self._on_batch, name)
-                self.create_subscription(BATCH_MSG_TYPE, batch_topic(name), on_batch, batch_qos)
-            else:
-                qos = QoSProfile(
-                    history=HistoryPolicy.KEEP_LAST,
-                    depth=settings.queue_depth,
-                    reliability=ReliabilityPolicy.RELIABLE,
-                    durability=RESULT.qos.durability,  # transient-local: reaches a late recorder
+                self.create_subscription(
+                    BATCH_MSG_TYPE, batch_topic(name), on_batch, reliable(BATCH_DEPTH)
                 )
+            else:  # transient-local: the last result reaches a late recorder
+                qos = reliable(settings.queue_depth, RESULT.qos.durability)
                 self._subscribe(name, kind.type_name, qos)
         self._follow_publishers()
         self.create_timer(TIMER_SECONDS, self._on_timer)
@@ -253,17 +237,8 @@ class RecorderNode(Node):
             )
             for r in reply.reports
         ]
-        self._recording.fetched(
-            token,
-            Reply(
-                bool(reply.success),
-                reply.message,
-                reports,
-                int(reply.published),
-                int(reply.remaining),
-                bool(reply.finished),
-            ),
-        )
+        facts = (int(reply.published), int(reply.remaining), bool(reply.finished))
+        self._recording.fetched(token, Reply(bool(reply.success), reply.message, reports, *facts))
 
     def log(self, level: str, text: str) -> None:
         """Log to rosout; to stderr after shutdown, when rosout is gone."""
