@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import errno
 import os
+import signal
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -465,26 +466,36 @@ def test_with_the_real_writer_the_journal_holds_each_message_and_the_bag_is_whol
     from balancing_ros.bag import check_bag, read_bag, recover
     from balancing_ros.bag.journal import read_journal
 
-    ports, clock = FakePorts(), Clock()
     settings = RecordingSettings(close_timeout=1.0, generation_topics=(TOPIC,))
-    machine = Recording(settings, BagFolder(tmp_path, "mcap", 0), ports, clock)
+    machine = Recording(settings, BagFolder(tmp_path, "mcap", 0), FakePorts(), Clock())
     for g in range(3):
         machine.message(TOPIC, GENERATION_TYPE, report_bytes("run/1", g), 10 + g)
         assert len(read_journal(tmp_path / "run_1.journal").messages) == g + 1
-    # a recorder killed now leaves its journal; recovery makes a bag of the run so far
     machine.message(RESULT_TOPIC, RESULT_TYPE, result_bytes("run/1", 4), 20)
     machine.message(TOPIC, GENERATION_TYPE, report_bytes("run/1", 3), 13)
     assert [m.timestamp for m in read_bag(tmp_path / "run_1")] == [10, 11, 12, 13, 20]
     check = check_bag(tmp_path / "run_1")
     assert check.complete and check.reports_published == 4
     assert not list(tmp_path.glob("*.journal")) and not recover(tmp_path)
-    data = report_bytes("killed", 0)
+
+
+def test_a_killed_recorders_journal_is_recovered_into_a_bag(tmp_path) -> None:
+    from balancing_ros.bag import check_bag, recover
+
+    settings = RecordingSettings(generation_topics=(TOPIC,))
+    data = [report_bytes("killed", g) for g in range(2)]
     pid = os.fork()
-    if pid == 0:  # a recorder that is killed after its first message
-        killed = Recording(settings, BagFolder(tmp_path, "mcap", 0), FakePorts(), clock)
-        killed.message(TOPIC, GENERATION_TYPE, data, 1)
-        os._exit(0)
-    assert os.waitpid(pid, 0)[1] == 0
+    if pid == 0:  # a recorder killed in the middle of its run
+        try:
+            machine = Recording(settings, BagFolder(tmp_path, "mcap", 0), FakePorts(), Clock())
+            for g, report in enumerate(data):
+                machine.message(TOPIC, GENERATION_TYPE, report, 1 + g)
+        finally:
+            os.kill(os.getpid(), signal.SIGKILL)
+    _, status = os.waitpid(pid, 0)
+    assert os.WIFSIGNALED(status) and os.WTERMSIG(status) == signal.SIGKILL
+    assert (tmp_path / "killed.journal").exists() and not (tmp_path / "killed").exists()
     (outcome,) = recover(tmp_path)
-    assert outcome.finalised is not None and outcome.finalised.messages == 1
-    assert check_bag(tmp_path / "killed").reports_recorded == 1
+    assert outcome.finalised is not None and outcome.finalised.messages == 2
+    check = check_bag(tmp_path / "killed")
+    assert check.reports_recorded == 2 and not check.has_result
