@@ -9,10 +9,9 @@ The reports come from ``<generation topic>_batch`` (GenerationBatch: many serial
 DDS sample, see balancing_ros.nodes.report_batches), which costs the optimiser far less than one
 sample per report; the generation topic itself is subscribed to, with a deep queue
 (``queue_depth``), while one of its publishers (``balancing-replay``, another program) does not
-publish batches, and dropped once no such publisher has been seen and no message has come on it
-for ``DIRECT_GRACE`` seconds. Either way they are stored as messages of the generation topic,
-each with its publication time (the DDS source timestamp; a batched or fetched report with its
-header stamp), so the bag keeps the optimiser's order across topics.
+publish batches (``_follow_publishers`` says when it goes). Either way they are stored as
+messages of the generation topic, each with its publication time (the DDS source timestamp; a
+batched or fetched report with its header stamp), so the bag keeps the optimiser's order.
 
 Crash safety: every message is appended to ``<name>.journal`` (balancing_ros.bag.journal) as soon
 as it is taken from DDS, and the standard bag ``<name>/`` is built from the journal when the bag
@@ -165,31 +164,32 @@ class RecorderNode(Node):
         return self.create_subscription(kind.msg_type, topic, callback, qos, raw=True)
 
     def _follow_publishers(self) -> None:
-        """Subscribe to a generation topic directly while a publisher of it sends no batches."""
+        """Subscribe to a generation topic directly while a publisher of it sends no batches.
+
+        Once none has for DIRECT_GRACE seconds the subscription goes; with no batching publisher
+        either (a replay ended), only once nothing has come on it for DIRECT_GRACE (what is
+        queued is recorded first).
+        """
         now = time.monotonic()
         for topic in self._generation_topics:
             direct = self._direct.get(topic)
-            if self._unbatched_publisher(topic):
+            batching = {
+                (info.node_namespace, info.node_name)
+                for info in self.get_publishers_info_by_topic(batch_topic(topic))
+            }
+            if any(
+                (info.node_namespace, info.node_name) not in batching
+                for info in self.get_publishers_info_by_topic(topic)
+            ):
                 self._direct_unneeded.pop(topic, None)
                 if direct is None:
                     self._direct[topic] = self._subscribe(topic, GENERATION.type_name, self._queue)
             elif direct is not None:
                 since = self._direct_unneeded.setdefault(topic, now)
-                last = self._direct_last.get(topic, since)
-                if now - since >= DIRECT_GRACE and now - last >= DIRECT_GRACE:
-                    self.destroy_subscription(direct)  # nothing came for a while: none queued
+                quiet = now - self._direct_last.get(topic, since) >= DIRECT_GRACE
+                if now - since >= DIRECT_GRACE and (batching or quiet):
+                    self.destroy_subscription(direct)
                     del self._direct[topic], self._direct_unneeded[topic]
-
-    def _unbatched_publisher(self, topic: str) -> bool:
-        """A node publishes the topic but not its batches."""
-        batching = {
-            (info.node_namespace, info.node_name)
-            for info in self.get_publishers_info_by_topic(batch_topic(topic))
-        }
-        return any(
-            (info.node_namespace, info.node_name) not in batching
-            for info in self.get_publishers_info_by_topic(topic)
-        )
 
     def _ns(self) -> int:
         return int(self.get_clock().now().nanoseconds)
