@@ -172,6 +172,7 @@ def test_action_runs_the_goal_configuration_and_refuses_bad_goals_with_a_reason(
     assert refused.result().status == GoalStatus.STATUS_ABORTED
     assert refused.result().result.result.status == "failed"
     assert "unknown method 'no_such_method'" in refused.result().result.result.message
+    assert refused.result().result.result.error_code == 1  # ERROR_INVALID_REQUEST
     assert server.poll() is None
     client.destroy()
 
@@ -220,3 +221,134 @@ def test_remote_evaluation_on_two_model_nodes_equals_local(processes, optimizer_
     assert remote_result.best_fitness == local_result.best_fitness
     assert list(remote_result.best_parameters) == list(local_result.best_parameters)
     assert remote_result.evaluations == local_result.evaluations
+
+
+# --- goal parameters and error codes ----------------------------------------------------------
+
+
+@pytest.fixture
+def action_node(processes, make_node):
+    """An optimiser process (feedback for every report) and a client node with its action
+    client (``node.action``) and parameter clients."""
+    from balancing_interfaces.action import Optimize
+    from rclpy.action import ActionClient
+
+    node = optimizer_client_node(make_node, "goal_parameters_client")
+    node.server = processes.start(
+        "balancing-optimizer-node", *ros_args("-p", "feedback_period:=0.0")
+    )
+    node.action = ActionClient(node, Optimize, "/balancing_optimizer/optimize")
+    assert spin_until(node, node.action.server_is_ready, EVENT_TIMEOUT), "no action server"
+    wait_for_service(node.get_params, node.server)
+    yield node
+    node.action.destroy()
+
+
+def parameters_of(node, names: list[str]) -> list:
+    from rcl_interfaces.srv import GetParameters
+
+    from balancing_ros.nodes.parameters import plain
+
+    reply = call(node, node.get_params, GetParameters.Request(names=names))
+    return [plain(v.string_value or v.double_value or v.integer_value) for v in reply.values]
+
+
+def test_a_goal_runs_with_its_parameters_and_leaves_the_nodes_parameters_as_they_were(
+    action_node,
+):
+    import json
+
+    from balancing_interfaces.action import Optimize
+    from balancing_interfaces.msg import RunResult
+
+    from balancing_ros.models import get_model
+    from balancing_ros.optimizers import minimize
+
+    node = action_node
+    names = ["puma560.step_deg", "publish_every", "evaluator"]
+    before = parameters_of(node, names)
+    assert before[1:] == [1, "local"] and before[0] != 30.0
+    goal = Optimize.Goal(
+        model="puma560",
+        population_size=6,
+        generations=4,
+        seed=5,
+        parameters=json.dumps({"puma560.step_deg": 30.0, "publish_every": 2}),
+    )
+    result, feedback = run_goal(node, node.action, goal)
+    assert result.status == "succeeded", result.message
+    assert result.error_code == RunResult.ERROR_NONE
+    assert result.reports_published == 3  # generations 0, 2 and 4
+    assert [f.report.generation for f in feedback] == [0, 2, 4]
+    assert json.loads(result.settings)["publish_every"] == 2
+    coarse = minimize(get_model("puma560", step_deg=30.0), "tlbo", seed=5, population_size=6,
+                      generations=4)  # fmt: skip
+    assert result.best_fitness == coarse.fun
+    np.testing.assert_array_equal(np.asarray(result.best_parameters), coarse.x)
+    assert parameters_of(node, names) == before
+
+    plain_goal = Optimize.Goal(model="puma560", population_size=6, generations=4, seed=5)
+    again, _ = run_goal(node, node.action, plain_goal)
+    assert again.status == "succeeded" and again.reports_published == 5
+    assert again.best_fitness != result.best_fitness  # the node's own grid
+
+
+def test_a_second_goal_while_one_runs_is_refused_busy_naming_the_run(action_node):
+    from action_msgs.msg import GoalStatus
+    from balancing_interfaces.action import Optimize
+    from balancing_interfaces.msg import RunResult
+
+    node = action_node
+    feedback = []
+    long_goal = Optimize.Goal(population_size=10, generations=1_000_000, seed=2)
+    sent = node.action.send_goal_async(long_goal, feedback_callback=feedback.append)
+    assert spin_until(node, lambda: sent.done() and feedback, EVENT_TIMEOUT)
+    running = feedback[0].feedback.report.run_id
+
+    second = Optimize.Goal(population_size=10, generations=5, seed=3)
+    refused, _ = run_goal(node, node.action, second)
+    assert refused.status == "failed" and refused.error_code == RunResult.ERROR_BUSY
+    assert refused.active_run_id == running and running in refused.message
+
+    first = sent.result()
+    finished = first.get_result_async()
+    cancelling = first.cancel_goal_async()
+    assert spin_until(node, lambda: cancelling.done() and finished.done(), EVENT_TIMEOUT)
+    assert finished.result().status == GoalStatus.STATUS_CANCELED
+    stopped = finished.result().result.result
+    assert stopped.run_id == running and stopped.status == "cancelled"
+    assert stopped.error_code == RunResult.ERROR_NONE and stopped.active_run_id == ""
+
+
+BAD_PARAMETERS = [
+    "{not json",
+    "[1, 2]",
+    '{"no_such_parameter": 1}',
+    '{"generations": 5}',
+    '{"puma560.step_deg": "fine"}',
+    '{"publish_every": 0}',
+    '{"evaluator": "elsewhere"}',
+]
+
+
+def test_bad_goal_parameters_are_refused_invalid_and_the_node_keeps_serving(action_node):
+    from action_msgs.msg import GoalStatus
+    from balancing_interfaces.action import Optimize
+    from balancing_interfaces.msg import RunResult
+
+    node = action_node
+    for text in BAD_PARAMETERS:
+        goal = Optimize.Goal(model="puma560", population_size=6, generations=2, parameters=text)
+        future = node.action.send_goal_async(goal)
+        assert spin_until(node, future.done, EVENT_TIMEOUT)
+        ended = future.result().get_result_async()
+        assert spin_until(node, ended.done, EVENT_TIMEOUT)
+        assert ended.result().status == GoalStatus.STATUS_ABORTED, text
+        refused = ended.result().result.result
+        assert refused.status == "failed", text
+        assert refused.error_code == RunResult.ERROR_INVALID_REQUEST, (text, refused.message)
+        assert refused.message and refused.run_id == "", text
+    assert node.server.poll() is None
+    good = Optimize.Goal(model="puma560", population_size=6, generations=2, seed=1)
+    result, _ = run_goal(node, node.action, good)
+    assert result.status == "succeeded" and result.error_code == RunResult.ERROR_NONE

@@ -15,7 +15,10 @@ from functools import cached_property
 
 from balancing_ros.models import BalancingModel
 from balancing_ros.service.model_service import model_fingerprint, settings_hash
-from balancing_ros.service.runs import RunConfig
+from balancing_ros.service.optimizer_settings import OptimizerSettings
+from balancing_ros.service.refusals import ErrorCode, Refused
+from balancing_ros.service.run_request import checked_model
+from balancing_ros.service.runs import RunConfig, new_run_id, resolve_seed
 
 
 @dataclass(frozen=True)
@@ -40,6 +43,7 @@ class AcceptedRun:
     min_subscribers: int = 0
     subscriber_timeout: float = 0.0
     goal_id: bytes | None = None
+    feedback_period: float = 0.1
     cancel: threading.Event = field(default_factory=threading.Event)
 
     @cached_property
@@ -96,13 +100,17 @@ class RunSlot:
     def active(self) -> AcceptedRun | None:
         return self._active
 
-    def reserve(self, run: AcceptedRun) -> str | None:
-        """Take the slot for a run; None when taken, else why not."""
+    def reserve(self, run: AcceptedRun) -> None:
+        """Take the slot for a run; Refused(BUSY) naming the active run when it is taken."""
         with self._lock:
-            if self._active is not None:
-                return f"a run is going ({self._active.run_id}); cancel it or wait for its result"
+            active = self._active
+            if active is not None:
+                raise Refused(
+                    ErrorCode.BUSY,
+                    f"a run is going ({active.run_id}); cancel it or wait for its result",
+                    active_run_id=active.run_id,
+                )
             self._active = run
-            return None
 
     def release(self, run: AcceptedRun) -> None:
         """Free the slot if this run holds it."""
@@ -118,3 +126,22 @@ class RunSlot:
                 return None
             run.cancel.set()
             return run
+
+
+def accept(settings: OptimizerSettings, goal_id: bytes | None = None) -> AcceptedRun:
+    """A run of these settings, checked once and fixed now; raises Refused with the code."""
+    model = checked_model(settings)
+    seed = resolve_seed(settings.run.seed)
+    node = settings.node
+    return AcceptedRun(
+        run_id=new_run_id(settings.run, seed),
+        seed=seed,
+        config=settings.run,
+        model=model,
+        evaluator=Evaluator(node.evaluator, node.model_nodes, node.remote_timeout),
+        publish_every=node.publish_every,
+        min_subscribers=node.min_subscribers,
+        subscriber_timeout=node.subscriber_timeout,
+        goal_id=goal_id,
+        feedback_period=node.feedback_period,
+    )

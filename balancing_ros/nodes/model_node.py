@@ -24,12 +24,27 @@ from std_msgs.msg import String
 from balancing_ros.models import ModelInputError
 from balancing_ros.models.registry import REGISTRY
 from balancing_ros.nodes.conversions import float_array, uint_array
-from balancing_ros.nodes.parameters import declare_model_parameters, model_settings
+from balancing_ros.nodes.parameters import (
+    declare_model_parameters,
+    model_settings,
+    parameter_values,
+    pending_values,
+)
 from balancing_ros.nodes.qos import DESCRIPTION_QOS, SERVICE_QOS
 from balancing_ros.nodes.runner import StartupError, run_node
-from balancing_ros.service.model_service import DescriptionReply, EvaluationReply, ModelService
+from balancing_ros.service.model_service import (
+    DescriptionReply,
+    EvaluationReply,
+    ModelService,
+    ModelSettings,
+    check_settings,
+)
+from balancing_ros.service.optimizer_settings import MODEL_PARAMETERS, model_settings_from
+from balancing_ros.service.refusals import ErrorCode
 
 NODE_NAME = "balancing_model"
+UNAVAILABLE = ErrorCode.MODEL_UNAVAILABLE
+"""The code of a reply the node could not compute (an internal error)."""
 
 
 class ModelNode(Node):
@@ -45,7 +60,7 @@ class ModelNode(Node):
         except (ModelInputError, TypeError, ValueError) as exc:
             raise StartupError(f"invalid model parameters: {exc}") from None
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.add_post_set_parameters_callback(lambda _: self._follow_topics())
+        self.add_post_set_parameters_callback(self._post_set_parameters)
         self._follow_topics()
         self.create_service(
             EvaluateDesigns, "~/evaluate", self._on_evaluate, qos_profile=SERVICE_QOS
@@ -55,13 +70,20 @@ class ModelNode(Node):
 
     # Settings ---------------------------------------------------------------------------------
 
+    def _updated(self, params: list[Parameter]) -> ModelSettings:
+        """The model settings with an update's values."""
+        return model_settings_from({**parameter_values(self), **pending_values(params)})
+
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        pending = {p.name: p for p in params}
+        """Check an update: every model that its settings let build must build."""
         for param in params:
             if param.type_ == ParameterType.PARAMETER_NOT_SET:
                 return SetParametersResult(successful=False, reason=f"{param.name} cannot be unset")
         try:
-            self._service.configure(model_settings(self, pending))
+            if any(p.name in MODEL_PARAMETERS for p in params):
+                check_settings(self._updated(params))
+            else:
+                self._updated(params)  # the batch limits: typed and in range
         except (ModelInputError, TypeError, ValueError, ArithmeticError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         except Exception as exc:  # an update is refused, never the node's end
@@ -69,6 +91,11 @@ class ModelNode(Node):
                 successful=False, reason=f"cannot apply the update: {type(exc).__name__}: {exc}"
             )
         return SetParametersResult(successful=True)
+
+    def _post_set_parameters(self, _: list[Parameter]) -> None:
+        """Apply a checked update: the service's settings, then the topics they name."""
+        self._service.configure(model_settings(self))
+        self._follow_topics()
 
     def _follow_topics(self) -> None:
         """Subscribe to each topic the models' settings name (and leave those no longer named)."""
@@ -111,9 +138,12 @@ class ModelNode(Node):
             )
         except Exception as exc:  # the node keeps serving whatever a request holds
             self.get_logger().error(f"evaluate failed: {type(exc).__name__}: {exc}")
-            reply = EvaluationReply(False, f"internal error: {type(exc).__name__}: {exc}")
+            reply = EvaluationReply(
+                False, f"internal error: {type(exc).__name__}: {exc}", error_code=UNAVAILABLE
+            )
         response.success = reply.success
         response.message = reply.message
+        response.error_code = int(reply.error_code)
         response.n_designs = reply.n_designs
         response.n_objectives = reply.n_objectives
         response.objectives = float_array(reply.objectives)
@@ -131,7 +161,9 @@ class ModelNode(Node):
         try:
             reply = self._service.describe(request.model, request.case_id)
         except Exception as exc:  # the node keeps serving whatever a request holds
-            reply = DescriptionReply(False, f"internal error: {type(exc).__name__}: {exc}")
+            reply = DescriptionReply(
+                False, f"internal error: {type(exc).__name__}: {exc}", error_code=UNAVAILABLE
+            )
         for name, value in dataclasses.asdict(reply).items():
             setattr(response, name, value)
         return response

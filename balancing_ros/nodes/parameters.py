@@ -1,55 +1,32 @@
-"""ROS parameters from settings tables: descriptors, declaration, typed reading.
+"""ROS parameters from settings tables: descriptors, declaration, reading as flat values.
 
 Every node parameter is declared here from a table of ``Setting``s: the models' settings from
 the model registry (``<model>.<setting>``, ``<model>.params.<field>``; declared by the model node,
 which serves evaluations, and by the optimiser node, whose local evaluator builds the same models,
-so both read a params file the same way) and the optimiser's run parameters (``RUN_PARAMETERS``).
-Numbers and arrays are typed dynamically, so that ``1`` in a params file is a valid double and
-an empty list (which has no type of its own) a valid list, and checked against their setting's
-type on every update; an array left empty is declared as an empty list of its type.
+so both read a params file the same way) and the optimiser's tables
+(``service.optimizer_settings``). Numbers and arrays are typed dynamically, so that ``1`` in a
+params file is a valid double and an empty list (which has no type of its own) a valid list;
+the nodes type the values they read with their settings dataclass and check them in their
+on-set callback. An array left empty is declared as an empty list of its type.
 """
 
 from __future__ import annotations
 
+import array
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable
 from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from balancing_ros.models import ModelInputError
-from balancing_ros.models.registry import REGISTRY
 from balancing_ros.models.spec import Setting
-from balancing_ros.service.model_service import (
-    DEFAULT_MAX_DESIGNS,
-    DEFAULT_MAX_LOAD_VALUES,
-    ModelSettings,
-)
-
-Pending = Mapping[str, Parameter]
-
-# The value of a fixed parameter that the requested case sets (a parameter whose default is None).
-FROM_CASE = "case"
-
-SERVICE_SETTINGS = (
-    Setting(
-        "max_designs",
-        "integer",
-        DEFAULT_MAX_DESIGNS,
-        "Largest number of designs accepted in one request",
-        1,
-        10**7,
-    ),
-    Setting(
-        "max_load_values",
-        "integer",
-        DEFAULT_MAX_LOAD_VALUES,
-        "Largest number of per-point load values (designs x points x components) per reply",
-        1,
-        5 * 10**8,
-    ),
+from balancing_ros.service.model_service import ModelSettings
+from balancing_ros.service.optimizer_settings import (
+    SERVICE_SETTINGS,
+    model_settings_from,
+    model_tables,
 )
 
 _TYPES = {
@@ -116,93 +93,29 @@ def declare_settings(
             node.set_parameters([Parameter(name, _TYPES[setting.type], list(setting.default))])
 
 
-def fixed_settings(model_name: str) -> tuple[Setting, ...]:
-    """A model's fixed parameters as settings: numbers, FROM_CASE for those the case sets."""
-    out = []
-    for f in REGISTRY[model_name].fixed_fields():
-        description = f"{model_name} fixed parameter {f.name} (SI units)"
-        if f.default is None:
-            default: object = FROM_CASE
-            description += f": a number, or '{FROM_CASE}' for the value of the requested case"
-        else:
-            default = float(f.default)  # type: ignore[arg-type]
-        out.append(Setting(f.name, "double", default, description))
-    return tuple(out)
-
-
 def declare_model_parameters(node: Node) -> None:
     """Declare every model's settings (defaults: the papers' values) and the batch limits."""
-    for name, spec in REGISTRY.items():
-        declare_settings(node, spec.settings, f"{name}.")
-        declare_settings(node, fixed_settings(name), f"{name}.params.")
+    for prefix, table in model_tables().items():
+        declare_settings(node, table, prefix)
     declare_settings(node, SERVICE_SETTINGS)
 
 
-def fixed_parameter(name: str, value: object, from_case: bool) -> float | None:
-    """A fixed parameter's number, or None for "the requested case's value" (from_case only).
-
-    Besides FROM_CASE, a from-case parameter takes NaN (the older form) and numbers written as
-    text (how ``ros2 param load`` reads back a value such as 1e-05).
-    """
-    if isinstance(value, bool):
-        raise ModelInputError(f"{name} must be a number, got {value!r}")
-    if isinstance(value, int | float):
-        number = float(value)
-    elif from_case and isinstance(value, str):
-        if value.strip().lower() in (FROM_CASE, "nan", ".nan"):
-            return None
-        try:
-            number = float(value)
-        except ValueError:
-            raise ModelInputError(
-                f"{name} must be a number or '{FROM_CASE}', got {value!r}"
-            ) from None
-    else:
-        raise ModelInputError(f"{name} must be a number, got {value!r}")
-    if from_case and math.isnan(number):
-        return None
-    return number
+def parameter_values(node: Node) -> dict[str, Any]:
+    """Parameter name -> value of every parameter of the node (arrays as lists)."""
+    names = list(node.get_parameters_by_prefix(""))
+    return {param.name: plain(param.value) for param in node.get_parameters(names)}
 
 
-def values_of(
-    node: Node, settings: Iterable[Setting], prefix: str = "", pending: Pending | None = None
-) -> dict[str, object]:
-    """Setting name -> typed value of the node's parameters, pending updates applied."""
-    pending = pending or {}
-    out = {}
-    for setting in settings:
-        name = prefix + setting.name
-        param = pending.get(name) or node.get_parameter(name)
-        out[setting.name] = setting.coerce(param.value, name)
-    return out
+def pending_values(params: Iterable[Parameter]) -> dict[str, Any]:
+    """Parameter name -> value of the parameters of an update (arrays as lists)."""
+    return {p.name: plain(p.value) for p in params}
 
 
-def model_settings(node: Node, pending: Pending | None = None) -> ModelSettings:
-    """The model settings from the node's parameters, with pending (not yet set) updates applied."""
-    pending = pending or {}
-    values: dict[str, dict[str, object]] = {}
-    for name, spec in REGISTRY.items():
-        values[name] = values_of(node, spec.settings, f"{name}.", pending)
-        for f in spec.fixed_fields():
-            key = f"{name}.params.{f.name}"
-            raw = (pending.get(key) or node.get_parameter(key)).value
-            number = fixed_parameter(key, raw, from_case=f.default is None)
-            if number is not None:
-                values[name][f"params.{f.name}"] = number
-    limits = values_of(node, SERVICE_SETTINGS, "", pending)
-    return ModelSettings(
-        values=values,
-        max_designs=int(limits["max_designs"]),  # type: ignore[call-overload]
-        max_load_values=int(limits["max_load_values"]),  # type: ignore[call-overload]
-    )
+def plain(value: object) -> Any:
+    """A parameter value as plain Python: a list for an array of any kind."""
+    return list(value) if isinstance(value, list | tuple | array.array) else value
 
 
-def check_in_range(node: Node, name: str, value: float, what: str) -> None:
-    """Raise ValueError unless value lies in the declared range of the node's parameter name."""
-    described = node.describe_parameter(name)
-    for bounds in (*described.integer_range, *described.floating_point_range):
-        if not (bounds.from_value <= value <= bounds.to_value):
-            raise ValueError(
-                f"{what} = {value} is outside the range of the parameter {name}: "
-                f"{bounds.from_value} to {bounds.to_value}"
-            )
+def model_settings(node: Node) -> ModelSettings:
+    """The model settings of the node's parameters."""
+    return model_settings_from(parameter_values(node))

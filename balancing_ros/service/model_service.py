@@ -17,6 +17,7 @@ import numpy as np
 from balancing_ros.models import BalancingModel, ModelInputError
 from balancing_ros.models.registry import REGISTRY, model_spec
 from balancing_ros.models.spec import Values
+from balancing_ros.service.refusals import ErrorCode, Refused
 
 CASE_RULE = "; ".join(spec.case_rule for spec in REGISTRY.values())
 """Which case_id each model takes."""
@@ -60,6 +61,7 @@ class EvaluationReply:
     loads_shape: list[int] = field(default_factory=list)
     load_names: list[str] = field(default_factory=list)
     settings_hash: str = ""
+    error_code: int = ErrorCode.NONE
 
 
 @dataclass
@@ -79,6 +81,7 @@ class DescriptionReply:
     fixed_parameter_values: list[float] = field(default_factory=list)
     settings_hash: str = ""
     settings: str = ""
+    error_code: int = ErrorCode.NONE
 
 
 def settings_from_flat(flat: Mapping[str, object], **limits: int) -> ModelSettings:
@@ -164,6 +167,18 @@ def build_model(
             f"{evaluation.objectives.ravel().tolist()} (not finite); a parameter is out of range"
         )
     return model
+
+
+def request_code(model_name: str, case_id: int) -> ErrorCode:
+    """Why a request's model cannot be had: INVALID_REQUEST for an unknown model or case,
+    MODEL_UNAVAILABLE for one that cannot be built now (not configured, waiting for input)."""
+    if model_name not in REGISTRY:
+        return ErrorCode.INVALID_REQUEST
+    try:
+        canonical_case(model_name, case_id)
+    except ModelInputError:
+        return ErrorCode.INVALID_REQUEST
+    return ErrorCode.MODEL_UNAVAILABLE
 
 
 def missing(model_name: str) -> str:
@@ -262,7 +277,7 @@ class ModelService:
         try:
             model = self.model(model_name, case_id)
         except ModelInputError as exc:
-            return DescriptionReply(False, str(exc))
+            return DescriptionReply(False, str(exc), error_code=request_code(model_name, case_id))
         fixed = model.fixed_parameters()
         return DescriptionReply(
             success=True,
@@ -291,21 +306,31 @@ class ModelService:
         """Evaluate a flat row-major batch of designs."""
         try:
             model = self.model(model_name, case_id)
+        except ModelInputError as exc:
+            return EvaluationReply(False, str(exc), error_code=request_code(model_name, case_id))
+        try:
             matrix = self._designs_matrix(model, n_variables, designs)
             if return_loads:
                 per_design = model.n_points * len(model.load_names)
                 limit = self._settings.max_load_values
                 if matrix.shape[0] * per_design > limit:
-                    raise ModelInputError(
+                    raise Refused(
+                        ErrorCode.TOO_LARGE,
                         f"per-point loads for {matrix.shape[0]} designs would be "
                         f"{matrix.shape[0] * per_design} values, above the limit of {limit}; ask "
-                        f"for loads on at most {limit // per_design} designs per request"
+                        f"for loads on at most {limit // per_design} designs per request",
                     )
             result = model.evaluate(matrix, return_loads=return_loads)
+        except Refused as exc:
+            return EvaluationReply(False, exc.message, error_code=exc.code)
         except ModelInputError as exc:
-            return EvaluationReply(False, str(exc))
+            return EvaluationReply(False, str(exc), error_code=ErrorCode.INVALID_REQUEST)
         except (ValueError, FloatingPointError, MemoryError) as exc:
-            return EvaluationReply(False, f"evaluation failed: {type(exc).__name__}: {exc}")
+            code = (
+                ErrorCode.TOO_LARGE if isinstance(exc, MemoryError) else ErrorCode.INVALID_REQUEST
+            )
+            message = f"evaluation failed: {type(exc).__name__}: {exc}"
+            return EvaluationReply(False, message, error_code=code)
         reply = EvaluationReply(
             success=True,
             message="",
@@ -339,8 +364,9 @@ class ModelService:
             )
         n = flat.size // n_variables
         if n > self._settings.max_designs:
-            raise ModelInputError(
+            raise Refused(
+                ErrorCode.TOO_LARGE,
                 f"{n} designs in one request exceed the limit of {self._settings.max_designs}; "
-                "split the batch"
+                "split the batch",
             )
         return model.validate(flat.reshape(n, n_variables))
