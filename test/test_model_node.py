@@ -109,26 +109,29 @@ def test_evaluate_and_describe_match_the_core(model_node, name, case_id, setting
     assert dict(described_fixed) == model.fixed_parameters()
 
 
+INVALID, TOO_LARGE = 1, 3  # EvaluateDesigns.Response.ERROR_INVALID_REQUEST, ERROR_TOO_LARGE
 BAD_REQUESTS = {
-    "unknown model": ("scara", 1, np.ones((1, 12)), None, "unknown model"),
-    "unknown apr20 case": ("apr20", 4, np.ones((1, 12)), None, "case"),
-    "puma560 case": ("puma560", 2, np.ones((1, 4)), None, "case"),
-    "zero designs": ("apr20", 1, np.zeros((0, 12)), 12, "empty"),
-    "length does not divide": ("apr20", 1, np.ones(13), 12, "multiple"),
-    "length does not match model": ("apr20", 1, np.ones((2, 6)), 6, "12 design variables"),
-    "zero n_variables": ("apr20", 1, np.ones(12), 0, "n_variables"),
-    "nan": ("apr20", 1, np.full((1, 12), np.nan), None, "finite"),
-    "inf": ("puma560", 0, np.array([[0.1, 0.1, np.inf, 1.0]]), None, "finite"),
-    "too many designs": ("apr20", 1, np.ones((2001, 12)), None, "limit"),
-}
+    "unknown model": ("scara", 1, np.ones((1, 12)), None, "unknown model", INVALID),
+    "unknown apr20 case": ("apr20", 4, np.ones((1, 12)), None, "case", INVALID),
+    "puma560 case": ("puma560", 2, np.ones((1, 4)), None, "case", INVALID),
+    "zero designs": ("apr20", 1, np.zeros((0, 12)), 12, "empty", INVALID),
+    "length does not divide": ("apr20", 1, np.ones(13), 12, "multiple", INVALID),
+    "length does not match model": ("apr20", 1, np.ones((2, 6)), 6, "12 design variables",
+                                    INVALID),
+    "zero n_variables": ("apr20", 1, np.ones(12), 0, "n_variables", INVALID),
+    "nan": ("apr20", 1, np.full((1, 12), np.nan), None, "finite", INVALID),
+    "inf": ("puma560", 0, np.array([[0.1, 0.1, np.inf, 1.0]]), None, "finite", INVALID),
+    "too many designs": ("apr20", 1, np.ones((2001, 12)), None, "limit", TOO_LARGE),
+}  # fmt: skip
 
 
 @pytest.mark.parametrize("case", list(BAD_REQUESTS), ids=list(BAD_REQUESTS))
 def test_bad_evaluate_requests_fail_clearly_and_the_node_keeps_serving(model_node, case) -> None:
-    name, case_id, designs, n_variables, fragment = BAD_REQUESTS[case]
+    name, case_id, designs, n_variables, fragment, code = BAD_REQUESTS[case]
     reply = evaluate(model_node, name, case_id, designs, n_variables)
     assert not reply.success
     assert fragment in reply.message
+    assert reply.error_code == code, reply.message
     assert len(reply.objectives) == 0
     assert_serves_correctly(model_node)
 
@@ -138,6 +141,7 @@ def test_loads_on_a_large_batch_are_refused_but_objectives_are_served(model_node
     designs = random_designs(model, 200)
     refused = evaluate(model_node, "puma560", 0, designs, loads=True)
     assert not refused.success and "loads" in refused.message and "at most" in refused.message
+    assert refused.error_code == TOO_LARGE
     served = evaluate(model_node, "puma560", 0, designs, loads=False)
     assert served.success and len(served.loads) == 0
     assert_serves_correctly(model_node)
@@ -231,3 +235,18 @@ def test_signals_shut_the_model_node_down_cleanly(processes, make_node, sig) -> 
     node = make_node("signal_client")
     wait_for_service(node.create_client(EvaluateDesigns, "/balancing_model/evaluate"), server)
     assert processes.stop(server, sig) == 0
+
+
+def test_a_model_that_is_not_configured_is_unavailable_and_the_node_keeps_serving(
+    model_node,
+) -> None:
+    from balancing_interfaces.srv import DescribeModel
+
+    unavailable = 4  # ERROR_MODEL_UNAVAILABLE of EvaluateDesigns and DescribeModel
+    described = call(
+        model_node, model_node.describe, DescribeModel.Request(model="urdf", case_id=0)
+    )
+    assert not described.success and described.error_code == unavailable, described.message
+    reply = evaluate(model_node, "urdf", 0, np.ones((1, 4)), 4)
+    assert not reply.success and reply.error_code == unavailable, reply.message
+    assert_serves_correctly(model_node)

@@ -113,23 +113,26 @@ def test_invalid_parameters_are_refused_with_a_reason_and_runs_use_the_old_value
     assert node.server.poll() is None
 
 
+INVALID, TOO_LARGE = 1, 3  # RunResult.ERROR_INVALID_REQUEST, RunResult.ERROR_TOO_LARGE
 BAD_GOALS = [
-    (dict(population_size=1, generations=3), "population"),
-    (dict(case_id=9, generations=3), "case"),
-    (dict(model="nope", generations=3), "unknown model"),
-    (dict(model="puma560", algorithm="minmax_ga", generations=3, weights=[1.0, 1.0]), "weights"),
+    (dict(population_size=1, generations=3), "population", INVALID),
+    (dict(case_id=9, generations=3), "case", INVALID),
+    (dict(model="nope", generations=3), "unknown model", INVALID),
+    (dict(model="puma560", algorithm="minmax_ga", generations=3, weights=[1.0, 1.0]), "weights",
+     INVALID),
     (
         dict(model="puma560", algorithm="ga", generations=3, weights=[0.7, 0.7, -0.4, 0.0]),
         "weights",
+        INVALID,
     ),
-    (dict(algorithm="no_such_method", generations=3), "unknown method"),
-    (dict(generations=0, max_evaluations=0), "budget"),
-    (dict(population_size=4_000_000_000, generations=1), "population_size"),
-    (dict(generations=4_000_000_000), "generations"),
-    (dict(generations=3, wall_time_limit=-1.0), "wall_time_limit"),
-    (dict(generations=3, wall_time_limit=math.nan), "wall_time_limit"),
-    (dict(algorithm="de", population_size=1_000_000, generations=1), "memory"),
-]
+    (dict(algorithm="no_such_method", generations=3), "unknown method", INVALID),
+    (dict(generations=0, max_evaluations=0), "budget", INVALID),
+    (dict(population_size=4_000_000_000, generations=1), "population_size", INVALID),
+    (dict(generations=4_000_000_000), "generations", INVALID),
+    (dict(generations=3, wall_time_limit=-1.0), "wall_time_limit", INVALID),
+    (dict(generations=3, wall_time_limit=math.nan), "wall_time_limit", INVALID),
+    (dict(algorithm="de", population_size=1_000_000, generations=1), "memory", TOO_LARGE),
+]  # fmt: skip
 
 
 def send_goal(node, client, goal, timeout: float = 60.0):
@@ -150,12 +153,13 @@ def test_bad_goals_are_refused_with_the_reason_in_the_result(optimizer) -> None:
     node = optimizer()
     client = ActionClient(node, Optimize, "/balancing_optimizer/optimize")
     assert spin_until(node, client.server_is_ready, EVENT_TIMEOUT)
-    for fields, fragment in BAD_GOALS:
+    for fields, fragment, code in BAD_GOALS:
         goal = Optimize.Goal(**{"model": "apr20", "algorithm": "tlbo", **fields})
         status, result = send_goal(node, client, goal)
         assert status == GoalStatus.STATUS_ABORTED, fields
         assert result.status == "failed", fields
         assert fragment in result.message, (fields, result.message)
+        assert result.error_code == code, (fields, result.message)
         assert result.run_id == "", fields
     status, result = send_goal(
         node, client, Optimize.Goal(population_size=6, generations=2, seed=5)
@@ -191,7 +195,7 @@ def test_a_killed_model_node_fails_the_run_clearly_and_the_next_start_is_served(
     model.kill()
     model.wait()
     result = result_of(node, reply.message)
-    assert result.status == "failed"
+    assert result.status == "failed" and result.error_code == 6  # RunResult.ERROR_RUN_FAILED
     assert "/balancing_model" in result.message and "answer" in result.message
     assert node.server.poll() is None
 

@@ -159,3 +159,18 @@ def test_feedback_is_throttled_and_the_last_report_flushed() -> None:
         throttle(i)
     throttle.flush()
     assert sent == [0, 3, 4]
+
+
+def test_the_model_service_replies_carry_codes() -> None:
+    import numpy as np
+
+    from balancing_ros.service.model_service import ModelService, ModelSettings
+
+    service = ModelService(ModelSettings(max_designs=2))
+    assert service.evaluate("apr20", 1, 12, np.ones(12)).error_code == ErrorCode.NONE
+    assert service.evaluate("apr20", 1, 12, np.ones(36)).error_code == ErrorCode.TOO_LARGE
+    assert service.evaluate("apr20", 1, 12, np.ones(13)).error_code == ErrorCode.INVALID_REQUEST
+    assert service.evaluate("scara", 1, 12, np.ones(12)).error_code == ErrorCode.INVALID_REQUEST
+    assert service.evaluate("apr20", 9, 12, np.ones(12)).error_code == ErrorCode.INVALID_REQUEST
+    assert service.describe("urdf", 0).error_code == ErrorCode.MODEL_UNAVAILABLE
+    assert service.describe("apr20", 2).error_code == ErrorCode.NONE

@@ -23,6 +23,10 @@ from test_optimizer_faults import (
     wait_for_model_nodes,
 )
 
+# RunResult.ERROR_BUSY, ERROR_MODEL_UNAVAILABLE (the model nodes cannot serve the run at its
+# start) and ERROR_RUN_FAILED (the run failed after it started)
+BUSY, UNAVAILABLE, RUN_FAILED = 2, 4, 6
+
 
 @pytest.fixture
 def optimizer(processes, make_node):
@@ -57,7 +61,7 @@ def test_a_run_that_fails_inside_ends_failed_with_the_reason_and_frees_the_slot(
     reply = trigger(node, node.start)
     assert reply.success, reply.message
     result = result_of(node, reply.message, timeout=60.0)
-    assert result.status == "failed"
+    assert result.status == "failed" and result.error_code == UNAVAILABLE
     assert "/liar" in result.message, result.message
     assert json.loads(result.settings)["evaluator"]["model_nodes"] == ["/liar"]
 
@@ -183,7 +187,7 @@ def test_a_remote_run_fails_clearly_when_the_model_node_settings_change(processe
     (changed,) = set_model_parameters(node, model_parameters_client(node), **{"apr20.grid": 10})
     assert changed.successful, changed.reason
     result = result_of(node, reply.message, timeout=60.0)
-    assert result.status == "failed"
+    assert result.status == "failed" and result.error_code == RUN_FAILED
     assert "changed during the run" in result.message, result.message
 
     # a new run starts with the optimiser's settings, which the model node no longer has
@@ -191,6 +195,7 @@ def test_a_remote_run_fails_clearly_when_the_model_node_settings_change(processe
     assert again.success, again.message
     mismatch = result_of(node, again.message)
     assert mismatch.status == "failed" and "settings other than the run's" in mismatch.message
+    assert mismatch.error_code == UNAVAILABLE
     same = set_parameters(node, **{"apr20.grid": 10, "generations": 3})
     assert all(r.successful for r in same), [r.reason for r in same]
     third = trigger(node, node.start)
@@ -209,6 +214,7 @@ def test_a_remote_run_on_model_nodes_with_other_settings_fails_at_its_start(proc
     assert reply.success, reply.message
     result = result_of(node, reply.message)
     assert result.status == "failed" and result.generations == 0
+    assert result.error_code == UNAVAILABLE
     assert "/model_b" in result.message and "settings other than the run's" in result.message
     assert '"grid": 10' in result.message
 
@@ -301,6 +307,7 @@ def race_start_and_goal(node, client, goal) -> None:
         assert finished.result().status == GoalStatus.STATUS_ABORTED
         refusal = finished.result().result.result
         assert refusal.status == "failed" and f"a run is going ({run_id})" in refusal.message
+        assert refusal.error_code == BUSY and refusal.active_run_id == run_id
     else:
         refused = re.search(r"a run is going \(([^)]+)\)", started.result().message)
         assert refused, started.result().message
@@ -314,6 +321,8 @@ def race_start_and_goal(node, client, goal) -> None:
     cancel_other = other.result().cancel_goal_async()
     assert spin_until(node, lambda: cancel_other.done() and other_done.done(), EVENT_TIMEOUT)
     assert other_done.result().result.result.status == "failed"
+    assert other_done.result().result.result.error_code == BUSY
+    assert other_done.result().result.result.active_run_id == run_id
     seen = count_reports(node, run_id)
     assert spin_until(node, lambda: count_reports(node, run_id) >= seen + 3, EVENT_TIMEOUT), (
         "the run stopped after another goal's cancel"

@@ -1,11 +1,14 @@
 """Model node: answers batched force/torque evaluations for every registered model.
 
 Services: ``~/evaluate`` (balancing_interfaces/srv/EvaluateDesigns) and ``~/describe``
-(DescribeModel). Parameters set the models' settings and fixed parameters; an update that a
-model does not accept is refused with the reason, and the old value stays. A model whose input
-comes from a topic its settings name (such as a robot description on ``/robot_description``,
-transient local, from robot_state_publisher) is rebuilt on every message; a message it cannot
-use makes its requests fail with the reason while the other models keep serving.
+(DescribeModel); a reply that is not a success carries its ``error_code`` (the service's
+ErrorCode). Parameters set the models' settings and fixed parameters: an update is checked in
+the on-set callback (the models it lets build must build; one that a model does not accept is
+refused with the reason, and the old value stays) and applied in the post-set callback. A
+model whose input comes from a topic its settings name (such as a robot description on
+``/robot_description``, transient local, from robot_state_publisher) is rebuilt on every
+message; a message it cannot use makes its requests fail with the reason while the other
+models keep serving.
 """
 
 from __future__ import annotations

@@ -1,17 +1,12 @@
 """Optimiser node: runs optimisations on request and publishes their progress and results.
 
-Services ``~/start`` (run with the node's parameters; the reply's message is the run id) and
-``~/cancel`` (std_srvs/Trigger); the action ``~/optimize`` (balancing_interfaces/action/Optimize)
-runs with the goal's fields and its ``parameters`` for that goal only. Both doors go through one
-path (``_serve``): the request is checked once (``service.run_request``), takes the one run slot
-and runs; a refusal carries its ErrorCode in the goal's RunResult (``~/start`` says why in its
-message). Topics: ``~/generation`` (GenerationReport, every ``publish_every`` generations and the
-last), ``~/generation_batch`` (the same reports, many per GenerationBatch, for recorders: see
-``report_batches``) and ``~/result`` (RunResult, transient-local: a late subscriber still gets
-the last result). A run executes on a worker thread while a multi-threaded executor keeps the
-services responsive. Parameter updates are checked in the on-set callback and applied (typed,
-``OptimizerSettings``) in the post-set callback; a run's configuration is fixed when it is
-accepted.
+Doors: ``~/start`` (std_srvs/Trigger: a run of the node's parameters; the reply's message is
+the run id or why not) and the action ``~/optimize`` (a goal's fields and ``parameters`` for
+that goal only); ``~/cancel``. Both go through ``_serve``: checked once
+(``service.run_request``), one run slot, a RunResult with its ``error_code``. Outputs:
+``run_topics``. A run executes on a worker thread while a multi-threaded executor keeps the
+services responsive. Updates are checked on set and applied (typed ``OptimizerSettings``)
+after.
 """
 
 from __future__ import annotations
