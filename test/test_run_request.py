@@ -174,3 +174,21 @@ def test_the_model_service_replies_carry_codes() -> None:
     assert service.evaluate("apr20", 9, 12, np.ones(12)).error_code == ErrorCode.INVALID_REQUEST
     assert service.describe("urdf", 0).error_code == ErrorCode.MODEL_UNAVAILABLE
     assert service.describe("apr20", 2).error_code == ErrorCode.NONE
+
+
+@pytest.mark.parametrize(
+    ("values", "code"),
+    [
+        ({"puma560.params.l1": 1e300}, ErrorCode.INVALID_REQUEST),
+        ({"generations": 0, "max_evaluations": 0}, ErrorCode.INVALID_REQUEST),
+        ({"model": "urdf"}, ErrorCode.MODEL_UNAVAILABLE),
+        ({"model_nodes": [], "evaluator": "remote"}, ErrorCode.INVALID_REQUEST),
+    ],
+)
+def test_start_up_settings_are_checked_whole(values: dict, code: ErrorCode) -> None:
+    from balancing_ros.service.run_request import initial_settings
+
+    with pytest.raises(Refused) as refused:
+        initial_settings(values)
+    assert refused.value.code == code, refused.value.message
+    assert initial_settings({"publish_every": 3}).node.publish_every == 3

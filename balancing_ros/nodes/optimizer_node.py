@@ -39,17 +39,17 @@ from balancing_ros.nodes.remote_model import RemoteModel
 from balancing_ros.nodes.run_topics import RunTopics
 from balancing_ros.nodes.runner import StartupError, run_node
 from balancing_ros.optimizers import GenerationInfo
-from balancing_ros.service.model_service import check_settings
-from balancing_ros.service.optimizer_settings import NODE_SETTINGS, OptimizerSettings
+from balancing_ros.service.optimizer_settings import NODE_SETTINGS
 from balancing_ros.service.refusals import ErrorCode, Refused
 from balancing_ros.service.run_request import (
     RunRequest,
     as_refused,
     check_update,
-    checked_model,
+    initial_settings,
     outcome_code,
     refusal_fields,
     settings_for,
+    trigger_message,
 )
 from balancing_ros.service.runs import RUN_PARAMETERS, STATUS_FAILED, RunOutcome, execute_run
 from balancing_ros.service.throttle import FeedbackThrottle, ReportPicker
@@ -69,9 +69,7 @@ class OptimizerNode(Node):
         declare_settings(self, NODE_SETTINGS)
         declare_model_parameters(self)
         try:
-            self._settings = OptimizerSettings.from_values(parameter_values(self))
-            check_settings(self._settings.models)
-            checked_model(self._settings)
+            self._settings = initial_settings(parameter_values(self))
         except (Refused, ValueError, TypeError, ArithmeticError) as exc:
             raise StartupError(f"invalid optimiser parameters: {exc}") from None
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -256,9 +254,7 @@ class OptimizerNode(Node):
         answered.wait()
         answer = answers[0]
         if isinstance(answer, Refused):
-            busy = answer.code == ErrorCode.BUSY
-            response.success = False
-            response.message = answer.message if busy else f"invalid configuration: {answer}"
+            response.success, response.message = False, trigger_message(answer)
         else:
             response.success, response.message = True, answer.run_id
         return response

@@ -153,6 +153,17 @@ def _check_objective_option(options: Mapping[str, object], n_objectives: int) ->
         raise ValueError(f"option objective must be 0..{n_objectives - 1}, got {index}")
 
 
+def initial_settings(values: Mapping[str, object]) -> OptimizerSettings:
+    """A node's settings at start-up, every model and the run checked; raises Refused."""
+    settings = OptimizerSettings.from_values(values)
+    try:
+        check_settings(settings.models)
+    except _INVALID as exc:
+        raise Refused(ErrorCode.INVALID_REQUEST, str(exc)) from None
+    checked_model(settings)
+    return settings
+
+
 def check_update(current: OptimizerSettings, values: Mapping[str, object]) -> OptimizerSettings:
     """The settings after a parameter update, checked; raises Refused.
 
@@ -184,6 +195,13 @@ def as_refused(exc: Exception) -> Refused:
     if isinstance(exc, Refused):
         return exc
     return Refused(ErrorCode.INVALID_REQUEST, f"cannot accept the run: {type(exc).__name__}: {exc}")
+
+
+def trigger_message(refused: Refused) -> str:
+    """The message of a ``~/start`` refusal: BUSY's names the run; the others say why."""
+    return (
+        refused.message if refused.code == ErrorCode.BUSY else f"invalid configuration: {refused}"
+    )
 
 
 def refusal_fields(refused: Refused, label: Mapping[str, object]) -> dict[str, object]:
