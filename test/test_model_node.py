@@ -147,6 +147,21 @@ def test_loads_on_a_large_batch_are_refused_but_objectives_are_served(model_node
     assert_serves_correctly(model_node)
 
 
+def test_a_model_that_is_not_configured_is_unavailable_and_the_node_keeps_serving(
+    model_node,
+) -> None:
+    from balancing_interfaces.srv import DescribeModel
+
+    unavailable = 4  # ERROR_MODEL_UNAVAILABLE of EvaluateDesigns and DescribeModel
+    described = call(
+        model_node, model_node.describe, DescribeModel.Request(model="urdf", case_id=0)
+    )
+    assert not described.success and described.error_code == unavailable, described.message
+    reply = evaluate(model_node, "urdf", 0, np.ones((1, 4)), 4)
+    assert not reply.success and reply.error_code == unavailable, reply.message
+    assert_serves_correctly(model_node)
+
+
 def test_designs_outside_the_bounds_are_evaluated_with_a_violation(model_node) -> None:
     model = get_model("apr20", case=1)
     designs = random_designs(model, 2)
@@ -235,18 +250,3 @@ def test_signals_shut_the_model_node_down_cleanly(processes, make_node, sig) -> 
     node = make_node("signal_client")
     wait_for_service(node.create_client(EvaluateDesigns, "/balancing_model/evaluate"), server)
     assert processes.stop(server, sig) == 0
-
-
-def test_a_model_that_is_not_configured_is_unavailable_and_the_node_keeps_serving(
-    model_node,
-) -> None:
-    from balancing_interfaces.srv import DescribeModel
-
-    unavailable = 4  # ERROR_MODEL_UNAVAILABLE of EvaluateDesigns and DescribeModel
-    described = call(
-        model_node, model_node.describe, DescribeModel.Request(model="urdf", case_id=0)
-    )
-    assert not described.success and described.error_code == unavailable, described.message
-    reply = evaluate(model_node, "urdf", 0, np.ones((1, 4)), 4)
-    assert not reply.success and reply.error_code == unavailable, reply.message
-    assert_serves_correctly(model_node)
