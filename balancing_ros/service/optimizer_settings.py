@@ -289,7 +289,8 @@ def goal_parameters(text: str) -> dict[str, object]:
     if unknown:
         raise Refused(
             ErrorCode.INVALID_REQUEST,
-            f"goal parameters name no parameter of the optimiser: {', '.join(unknown)}",
+            f"goal parameters can be model settings, the evaluator's and the reporting "
+            f"parameters; not {', '.join(unknown)}",
         )
     return parameters
 
