@@ -17,7 +17,6 @@ from balancing_ros.service.refusals import ErrorCode, Refused
 from balancing_ros.service.run_request import (
     RunRequest,
     check_update,
-    outcome_code,
     refusal_fields,
     settings_for,
 )
@@ -128,8 +127,8 @@ def test_an_outcome_has_a_code_only_when_it_failed() -> None:
     def outcome(status: str) -> RunOutcome:
         return RunOutcome("r", BASE.run, 1, status, "", None, 0.0)
 
-    assert outcome_code(outcome(STATUS_FAILED)) == ErrorCode.RUN_FAILED
-    assert outcome_code(outcome(STATUS_SUCCEEDED)) == ErrorCode.NONE
+    assert outcome(STATUS_FAILED).code == ErrorCode.RUN_FAILED
+    assert outcome(STATUS_SUCCEEDED).code == ErrorCode.NONE
 
 
 def test_an_update_of_the_reporting_builds_nothing(monkeypatch: pytest.MonkeyPatch) -> None:

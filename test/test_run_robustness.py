@@ -7,12 +7,12 @@ where a test needs a misbehaving peer, a model node that lies).
 from __future__ import annotations
 
 import json
-import re
 import resource
 import time
 from pathlib import Path
 
 import pytest
+from balancing_interfaces.msg import RunResult
 from conftest import EVENT_TIMEOUT, spin_until
 from test_optimizer_faults import (
     REMOTE_RUN,
@@ -23,9 +23,13 @@ from test_optimizer_faults import (
     wait_for_model_nodes,
 )
 
-# RunResult.ERROR_BUSY, ERROR_MODEL_UNAVAILABLE (the model nodes cannot serve the run at its
-# start) and ERROR_RUN_FAILED (the run failed after it started)
-BUSY, UNAVAILABLE, RUN_FAILED = 2, 4, 6
+# ERROR_MODEL_UNAVAILABLE: the model nodes cannot serve the run at its start; ERROR_RUN_FAILED:
+# the run failed after it started
+BUSY, UNAVAILABLE, RUN_FAILED = (
+    RunResult.ERROR_BUSY,
+    RunResult.ERROR_MODEL_UNAVAILABLE,
+    RunResult.ERROR_RUN_FAILED,
+)
 
 
 @pytest.fixture
@@ -187,7 +191,7 @@ def test_a_remote_run_fails_clearly_when_the_model_node_settings_change(processe
     (changed,) = set_model_parameters(node, model_parameters_client(node), **{"apr20.grid": 10})
     assert changed.successful, changed.reason
     result = result_of(node, reply.message, timeout=60.0)
-    assert result.status == "failed" and result.error_code == RUN_FAILED
+    assert result.status == "failed"
     assert "changed during the run" in result.message, result.message
     assert result.error_code == result.ERROR_MODEL_MISMATCH
 
@@ -215,7 +219,6 @@ def test_a_remote_run_on_model_nodes_with_other_settings_fails_at_its_start(proc
     assert reply.success, reply.message
     result = result_of(node, reply.message)
     assert result.status == "failed" and result.generations == 0
-    assert result.error_code == UNAVAILABLE
     assert "/model_b" in result.message and "settings other than the run's" in result.message
     assert '"grid": 10' in result.message
     assert result.error_code == result.ERROR_MODEL_MISMATCH
@@ -311,9 +314,10 @@ def race_start_and_goal(node, client, goal) -> None:
         assert refusal.status == "failed" and f"a run is going ({run_id})" in refusal.message
         assert refusal.error_code == BUSY and refusal.active_run_id == run_id
     else:
-        refused = re.search(r"a run is going \(([^)]+)\)", started.result().message)
-        assert refused, started.result().message
-        run_id = refused[1]  # the goal's run: it reports, and it is not an earlier, ended run
+        assert not started.result().success
+        # the goal's run: the first report on ~/generation after the start was refused
+        assert spin_until(node, lambda: len(node.reports) > 0, EVENT_TIMEOUT)
+        run_id = node.reports[0].run_id
         assert not any(r.run_id == run_id for r in node.results)
         assert spin_until(node, lambda: count_reports(node, run_id) > 0, EVENT_TIMEOUT)
 

@@ -47,7 +47,6 @@ from balancing_ros.service.run_request import (
     as_refused,
     check_update,
     initial_settings,
-    outcome_code,
     refusal_fields,
     settings_for,
     trigger_message,
@@ -150,21 +149,18 @@ class OptimizerNode(Node):
 
         Whatever happens in the run, it ends with a result and frees the slot.
         """
-        code = ErrorCode.NONE
         try:
             outcome = self._execute(run, feedback)
-            code = outcome_code(outcome)
-        except Refused as refused:
-            outcome, code = self._failed(run, refused.message), refused.code
+        except Refused as refused:  # e.g. a model node with another model: its code
+            outcome = self._failed(run, refused.message, refused.code)
         except Exception as exc:  # any failure ends the run, not the node
-            outcome, code = self._failed(run, f"{type(exc).__name__}: {exc}"), ErrorCode.RUN_FAILED
+            outcome = self._failed(run, f"{type(exc).__name__}: {exc}")
         finally:
             self._slot.release(run)
         try:
-            result = self._result_message(outcome, run, code)
+            result = self._result_message(outcome, run)
         except Exception as exc:  # a result goes out whatever the outcome holds
-            failed = self._failed(run, f"cannot report: {exc}")
-            result = self._result_message(failed, run, ErrorCode.RUN_FAILED)
+            result = self._result_message(self._failed(run, f"cannot report: {exc}"), run)
         self._topics.result(result)
         self.get_logger().info(
             f"run {outcome.run_id} {outcome.status}: best {result.best_fitness:.6g} after "
@@ -237,8 +233,8 @@ class OptimizerNode(Node):
             feedback.flush()
         return outcome
 
-    def _result_message(self, outcome: RunOutcome, run: AcceptedRun, code: int) -> RunResult:
-        msg = RunResult(**outcome.summary(), error_code=int(code))
+    def _result_message(self, outcome: RunOutcome, run: AcceptedRun) -> RunResult:
+        msg = RunResult(**outcome.summary())
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.settings_hash = run.settings_hash
         msg.settings = run.settings_json

@@ -163,7 +163,8 @@ class RemoteModel(BalancingModel):
             raise RemoteEvaluationError(
                 f"{name} described {self.name} inconsistently ({m} variables, "
                 f"{len(reply.objective_names)} objectives, {lower.size} lower and {upper.size} "
-                "upper bounds)"
+                "upper bounds)",
+                ErrorCode.MODEL_UNAVAILABLE,
             )
         if self.settings_hash is not None and reply.settings_hash != self.settings_hash:
             described = _parsed(reply.settings)

@@ -33,7 +33,7 @@ from balancing_ros.service.optimizer_settings import (
     goal_parameters,
 )
 from balancing_ros.service.refusals import ErrorCode, Refused
-from balancing_ros.service.runs import OBJECTIVE_OPTION, STATUS_FAILED, RunOutcome, check_run
+from balancing_ros.service.runs import OBJECTIVE_OPTION, STATUS_FAILED, check_run
 
 _INVALID = (ModelInputError, TypeError, ValueError, ArithmeticError)
 
@@ -183,11 +183,6 @@ def check_update(current: OptimizerSettings, values: Mapping[str, object]) -> Op
     if changed & run_inputs or any(n.startswith(f"{new.run.model}.") for n in changed):
         checked_model(new)
     return new
-
-
-def outcome_code(outcome: RunOutcome) -> ErrorCode:
-    """The error code of a finished run: RUN_FAILED when it failed, else NONE."""
-    return ErrorCode.RUN_FAILED if outcome.status == STATUS_FAILED else ErrorCode.NONE
 
 
 def as_refused(exc: Exception) -> Refused:
