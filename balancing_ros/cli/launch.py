@@ -1,7 +1,8 @@
 """``balancing-launch``: start the model node, optimiser node and recorder as processes.
 
 Each node runs from its console script with a params file, on a private ROS graph unless told
-otherwise (see balancing_ros.cli.graph). The nodes die with the launcher: each is started in a
+otherwise (see balancing_ros.cli.graph; ``--output-dir``, ``--domain`` and ``--network`` mean what
+``balancing_ros.cli.args`` says). The nodes die with the launcher: each is started in a
 process group of its own (a Ctrl-C on the terminal reaches only the launcher, which stops them
 in order) with the kernel's parent-death signal set, so even a SIGKILLed launcher takes them
 along. SIGINT, SIGTERM and SIGHUP stop every node; the launcher waits until all have exited.
@@ -18,7 +19,7 @@ import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from balancing_ros.cli.graph import Graph, choose_graph
+from balancing_ros.cli.args import add_graph_arguments, add_output_dir, graph_or_error
 from balancing_ros.cli.stop_signals import StopSignals
 
 STOP_TIMEOUT = 10.0
@@ -172,30 +173,6 @@ class System:
         self.stop()
 
 
-def add_graph_arguments(parser: argparse.ArgumentParser) -> None:
-    """--domain and --network, shared by balancing-launch and balancing-run."""
-    parser.add_argument(
-        "--domain",
-        type=int,
-        help="ROS domain id of the nodes (default: ROS_DOMAIN_ID, else a free private one)",
-    )
-    parser.add_argument(
-        "--network",
-        action="store_true",
-        help="discover over the local network (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET), "
-        "not only on this machine",
-    )
-
-
-def graph_or_error(args: argparse.Namespace, prog: str) -> Graph | None:
-    """The graph the options ask for, or None after printing why it cannot be had."""
-    try:
-        return choose_graph(args.domain, args.network)
-    except (ValueError, RuntimeError) as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return None
-
-
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="balancing-launch", description=__doc__.splitlines()[0])
     parser.add_argument("--params-file", type=Path, default=default_params_file())
@@ -203,7 +180,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--model-nodes", type=int, default=1, help="number of model nodes (>1: remote evaluation)"
     )
-    parser.add_argument("--output-dir", help="the recorder's output_dir")
+    add_output_dir(parser, None, "the recorder's bags", "the recorder's output_dir parameter")
     add_graph_arguments(parser)
     return parser.parse_args(argv)
 

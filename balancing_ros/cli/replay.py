@@ -1,7 +1,7 @@
 """Replay: republish a recorded run on its topics, as other nodes would have seen it live.
 
 ``balancing-replay BAG [--rate R] [--max-rate M] [--topics T ...] [--subscribers N]
-[--nodes NAME ...] [--wait S] [--linger S]`` publishes the bag's messages unchanged (the recorded
+[--nodes NAME ...] [--wait S] [--linger S] [--domain N] [--network]`` publishes the bag's messages unchanged (the recorded
 CDR bytes) on their recorded topics with the optimiser's QoS (balancing_ros.nodes.qos), but with
 a history that holds the whole bag, so no message leaves the publisher before every reliable
 subscriber acknowledged it; spaced by their recorded times divided by ``R`` (``--rate 0``: no
@@ -35,6 +35,7 @@ from rclpy.utilities import remove_ros_args
 from rclpy.validate_full_topic_name import validate_full_topic_name
 
 from balancing_ros.bag import BagError, BagMessage, read_bag
+from balancing_ros.cli.args import add_graph_arguments, join_graph
 from balancing_ros.nodes.qos import kind_of_type
 
 NODE_NAME = "balancing_replay"
@@ -179,6 +180,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--linger", type=float, default=0.0, help="seconds to stay up after the last message"
     )
+    add_graph_arguments(parser)
     return parser
 
 
@@ -189,6 +191,10 @@ def main(args: list[str] | None = None) -> int:
     options = parser.parse_args(remove_ros_args(argv)[1:])
     if min(options.rate, options.max_rate, options.wait, options.linger, options.subscribers) < 0:
         parser.error("--rate, --max-rate, --subscribers, --wait and --linger must not be negative")
+    try:
+        join_graph(options)
+    except ValueError as exc:
+        parser.error(str(exc))
     try:
         messages = replayable(options.bag, options.topics)
     except BagError as exc:

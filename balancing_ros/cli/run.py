@@ -1,36 +1,41 @@
-"""``balancing-run``: trigger one optimisation through ROS, show progress, print the result.
+"""``balancing-run``: one optimisation through ROS: send it, show progress, print the result.
 
-With ``--launch`` it first brings up the model node, optimiser node and recorder (as
-``balancing-launch`` does: on a private ROS graph unless told otherwise) and stops them
-afterwards. Options given on the command line set the optimiser's parameters for this run
-(through its parameter service). ``--in-process`` runs the same optimisation without ROS, for
-comparison.
+The run goes to the optimiser's ``~/optimize`` action as one goal that carries its whole
+configuration: the optimiser's run parameters, overridden by the options given on the command
+line (the node's parameters stay as they are). With ``--launch`` it first brings up the model
+node, optimiser node and recorder (as ``balancing-launch`` does: on a private ROS graph unless
+told otherwise) and stops them afterwards. ``--in-process`` runs the same optimisation without
+ROS, for comparison. The shared options (``--launch``, ``--output-dir``, ``--domain``,
+``--network``) mean what ``balancing_ros.cli.args`` says.
 
 SIGINT, SIGTERM and SIGHUP cancel the run: the command waits (bounded) for the cancelled run's
 result and bag, stops the nodes it launched, prints the result and exits with 130, 143 or 129.
 A second signal cuts the waits short. An optimiser that disappears during the run ends the
-command with an error (exit 1) within seconds.
+command with an error (exit 1) within seconds; a refused run (error_code of its result) exits 2.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import os
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
-from balancing_ros.cli.launch import (
-    System,
+from balancing_ros.cli.args import (
     add_graph_arguments,
-    default_params_file,
+    add_launch,
+    add_output_dir,
     graph_or_error,
+    join_graph,
 )
+from balancing_ros.cli.launch import System, default_params_file
 from balancing_ros.cli.stop_signals import StopSignals
 from balancing_ros.service.runs import RUN_PARAMETERS, STATUS_SUCCEEDED
 
@@ -48,9 +53,9 @@ PARAMETER_OPTIONS = {
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="balancing-run", description=__doc__.splitlines()[0])
-    parser.add_argument("--launch", action="store_true", help="start the nodes, stop them after")
+    add_launch(parser)
     parser.add_argument("--params-file", type=Path, default=default_params_file())
-    parser.add_argument("--output-dir", default="bags", help="where the recorder writes bags")
+    add_output_dir(parser, "bags", "the recorder's bags (without --launch: where to find them)")
     parser.add_argument("--model-nodes", type=int, default=1, help="with --launch: model nodes")
     parser.add_argument("--no-recorder", action="store_true", help="with --launch: no recorder")
     for name, kind in PARAMETER_OPTIONS.items():
@@ -245,6 +250,23 @@ def alone(client: Any, private: bool) -> bool:
     return count <= 1
 
 
+GOAL_FIELDS = ("model", "case_id", "algorithm", "population_size", "generations",
+               "max_evaluations", "seed", "weights", "wall_time_limit", "criterion")  # fmt: skip
+
+
+def goal_from(node_values: Mapping[str, Any], values: Mapping[str, Any]) -> Any:
+    """The Optimize goal of a run: the node's run parameters, overridden by ``values`` (run
+    parameters by name; any other name goes to the goal's ``parameters``, for this run only)."""
+    from balancing_interfaces.action import Optimize
+
+    chosen = {**node_values, **values}
+    extra = {n: v for n, v in values.items() if n not in GOAL_FIELDS}
+    fields: dict[str, Any] = {n: chosen[n] for n in GOAL_FIELDS if chosen.get(n) is not None}
+    if "weights" in fields:
+        fields["weights"] = [float(w) for w in fields["weights"]]
+    return Optimize.Goal(**fields, parameters=json.dumps(extra, sort_keys=True) if extra else "")
+
+
 def drive(
     client: Any,
     args: argparse.Namespace,
@@ -252,11 +274,11 @@ def drive(
     stop: StopSignals,
     private: bool = False,
 ) -> Run:
-    """Set the parameters, start the run, follow it to its result (cancel it when told to).
+    """Send the run's goal, follow it to its result (cancel it when told to).
 
     ``private``: the nodes are on a domain reserved for them (no other optimiser to expect).
     """
-    from balancing_ros.cli.client import OptimizerGone
+    from balancing_ros.cli.client import OptimizerGone, refusal
 
     if not client.wait_ready(READY_TIMEOUT, system, stop.requested):
         if stop.requested.is_set():
@@ -271,58 +293,74 @@ def drive(
     if args.launch:
         # hold the run until this client (and the recorder) receive its messages
         values["min_subscribers"] = 1 if args.no_recorder else 2
-    if values:
-        reason = client.set_parameters(values)
-        if reason:
-            error(f"parameters refused: {reason}")
-            return Run(2)
-    total = client.get_parameter("generations")
-    progress = Progress(int(total) if total else None)
+    goal = goal_from(client.get_parameters(client.optimizer, GOAL_FIELDS), values)
+    progress = Progress(int(goal.generations) or None)
     if stop.requested.is_set():
         say(f"balancing-run: {stop.first.name} before the run started: stopped", sys.stderr)
         return Run(stop.exit_code)
     if not alone(client, private=True):  # looked at again, without waiting
         return Run(2)
-    ok, run_id = client.start()
-    if not ok:
-        error(f"the optimiser refused to start: {run_id}")
+    run = client.run_goal(goal)
+    if run.rejected:
+        error(f"the optimiser rejected the goal of {client.optimizer}/optimize")
         return Run(2)
-    say(f"started run {run_id}")
+    started = False
 
     def on_report(report: Any) -> None:
+        nonlocal started
+        if not started:
+            started = True
+            say(f"started run {report.run_id}")
         progress.update(report.generation, report.evaluations, report.best_fitness)
 
     code = 0
     try:
         limit = args.timeout if args.timeout is not None else float("inf")
-        result = client.wait_result(run_id, limit, on_report, stop=stop.requested)
+        result = client.follow(run, limit, on_report, stop=stop.requested)
+        if result is not None and refusal(result):
+            progress.finish()
+            error(f"the optimiser refused to start: {result.message}")
+            return Run(2)
+        if result is not None and not started and result.run_id:
+            started = True
+            say(f"started run {result.run_id}")
         if result is None:
             progress.finish()
+            what = run.run_id or "the run"
             if stop.requested.is_set():
-                say(f"balancing-run: {stop.first.name}: cancelling {run_id}", sys.stderr)
+                say(f"balancing-run: {stop.first.name}: cancelling {what}", sys.stderr)
                 code = stop.exit_code
             else:
-                error(f"the run took longer than {args.timeout} s: cancelling {run_id}")
+                error(f"the run took longer than {args.timeout} s: cancelling {what}")
                 code = 1
-            client.cancel()
-            result = client.wait_result(run_id, CANCEL_WAIT, on_report, stop=stop.hurry)
+            client.cancel_goal(run)
+            result = client.follow(run, CANCEL_WAIT, on_report, stop=stop.hurry)
             if result is None:
-                error(f"no result for the cancelled run {run_id} within {CANCEL_WAIT} s")
+                error(f"no result for the cancelled run {what} within {CANCEL_WAIT} s")
     except OptimizerGone as exc:
         progress.finish()
-        error(f"{exc}; run {run_id} has no result")
-        return Run(stop.exit_code if stop.requested.is_set() else 1, None, run_id)
+        error(f"{exc}; run {run.run_id or '(not started)'} has no result")
+        return Run(stop.exit_code if stop.requested.is_set() else 1, None, run.run_id)
     progress.finish()
     if code == 0 and (result is None or result.status != STATUS_SUCCEEDED):
         code = 1
-    return Run(code, result, run_id)
+    return Run(code, result, run.run_id)
 
 
 def run_through_ros(args: argparse.Namespace, stop: StopSignals) -> int:
     from balancing_ros.cli.client import OptimizerClient
 
     system = graph = None
-    if args.launch:
+    if args.launch is not None and args.launch != 1:
+        error("balancing-run --launch starts one optimiser (balancing-campaign runs on several)")
+        return 2
+    if not args.launch:
+        try:
+            join_graph(args)
+        except ValueError as exc:
+            error(str(exc))
+            return 2
+    else:
         graph = graph_or_error(args, "balancing-run")
         if graph is None:
             return 2

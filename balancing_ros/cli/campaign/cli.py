@@ -2,10 +2,12 @@
 
 Writes ``campaign.csv`` (one row per finished run, appended as runs finish) and ``summary.md``
 (per group: best / median / mean / worst / std of the best fitness, as Table 2) into the output
-folder. ``--launch N`` starts N optimiser nodes, the model node and the recorder on a private
-ROS domain (localhost only) and stops them at the end; otherwise it uses the nodes it finds (or
-the names given). SIGINT/SIGTERM stop the campaign: running goals are cancelled, finished rows
-stay, and ``--resume`` runs only the runs campaign.csv does not hold yet.
+folder. ``--launch [N]`` starts N optimiser nodes (default 1), the model node and the recorder
+(its bags in the output folder too) on the graph of ``--domain``/``--network`` (a private
+domain, localhost only, unless told otherwise) and stops them at the end; otherwise it uses the
+nodes it finds (or the names given). The shared options mean what ``balancing_ros.cli.args``
+says. SIGINT/SIGTERM stop the campaign: running goals are cancelled, finished rows stay, and
+``--resume`` runs only the runs campaign.csv does not hold yet.
 """
 
 from __future__ import annotations
@@ -24,6 +26,13 @@ from typing import Any
 
 import yaml
 
+from balancing_ros.cli.args import (
+    add_graph_arguments,
+    add_launch,
+    add_output_dir,
+    graph_or_error,
+    join_graph,
+)
 from balancing_ros.cli.campaign.bag_check import BAG_COMPLETE, check_bag
 from balancing_ros.cli.campaign.spec import CampaignRun, SpecError, load
 from balancing_ros.cli.campaign.table import CampaignTable, Finished, row_of, summary
@@ -36,24 +45,14 @@ BAG_TIMEOUT = 15.0
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="balancing-campaign", description=__doc__.splitlines()[0])
     parser.add_argument("spec", type=Path, help="campaign file (YAML: sweeps and/or runs)")
-    parser.add_argument(
-        "--launch",
-        type=int,
-        metavar="N",
-        help="start N optimiser nodes (and the model node, recorder)",
-    )
+    add_launch(parser)
     parser.add_argument(
         "--optimizers",
         nargs="+",
         metavar="NAME",
         help="optimiser nodes to use (default: every node serving ~/optimize)",
     )
-    parser.add_argument(
-        "--output-dir",
-        type=Path,
-        default=Path("campaign"),
-        help="folder of campaign.csv, summary.md (and, with --launch, bags/, logs/)",
-    )
+    add_output_dir(parser, "campaign", "campaign.csv, summary.md (with --launch: the bags, logs/)")
     parser.add_argument(
         "--resume",
         action="store_true",
@@ -62,7 +61,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--bags",
         type=Path,
-        help="the recorder's output_dir, to check each run's bag (with --launch: OUTPUT/bags)",
+        help="the recorder's output_dir, to check each run's bag (with --launch: --output-dir)",
     )
     parser.add_argument(
         "--params-file",
@@ -82,7 +81,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         default=60.0,
         help="seconds without feedback or result after which a node counts as stopped",
     )
-    return parser.parse_args(argv)  # fmt: skip
+    add_graph_arguments(parser)
+    args = parser.parse_args(argv)
+    args.output_dir = Path(args.output_dir)
+    return args
 
 
 class Progress:
@@ -214,9 +216,6 @@ def launch_params(source: Path, names: list[str], folder: Path) -> Path:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
-    if args.launch is not None and args.launch < 1:
-        print("error: --launch needs at least 1 optimiser node", file=sys.stderr)
-        return 2
     if args.launch is not None and not args.params_file.is_file():
         print(f"error: params file {args.params_file} does not exist", file=sys.stderr)
         return 2
@@ -257,17 +256,20 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, interrupt)
     signal.signal(signal.SIGTERM, interrupt)
-    system = reservation = None
+    system = graph = None
     bags = args.bags
-    if args.launch is not None:
-        from balancing_ros.cli.domains import reserve_domain
-
-        reservation = reserve_domain()
-        os.environ.update(
-            ROS_DOMAIN_ID=str(reservation.domain),
-            ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-        )
-        bags = bags or output / "bags"
+    if args.launch is None:
+        try:
+            join_graph(args)
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+    else:
+        graph = graph_or_error(args, "balancing-campaign")
+        if graph is None:
+            return 2
+        os.environ.update(graph.environment())
+        bags = bags or output
         names = System(args.params_file, optimizers=args.launch).optimizer_node_names()
         system = System(
             launch_params(args.params_file, names, output / "logs"),
@@ -276,18 +278,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             extra_args=["-p", "min_subscribers:=1"],  # the recorder
             log_dir=output / "logs",
         )
-        print(
-            f"nodes on ROS_DOMAIN_ID={reservation.domain}, localhost only: {', '.join(names)}",
-            flush=True,
-        )
+        print(f"{graph.describe()}: {', '.join(names)}", flush=True)
         system.start()
     try:
         return run_campaign(args, runs, todo, table, bags, system, stop, received)
     finally:
         if system is not None:
             system.stop()
-        if reservation is not None:
-            reservation.release()
+        if graph is not None:
+            graph.release()
 
 
 def launch_failure(system: System) -> str:
