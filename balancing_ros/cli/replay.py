@@ -1,7 +1,7 @@
 """Replay: republish a recorded run on its topics, as other nodes would have seen it live.
 
 ``balancing-replay BAG [--rate R] [--max-rate M] [--topics T ...] [--subscribers N]
-[--nodes NAME ...] [--wait S] [--linger S] [--domain N] [--network]`` publishes the bag's messages unchanged (the recorded
+[--nodes NAME ...] [--wait S] [--linger S]`` publishes the bag's messages unchanged (the recorded
 CDR bytes) on their recorded topics with the optimiser's QoS (balancing_ros.nodes.qos), but with
 a history that holds the whole bag, so no message leaves the publisher before every reliable
 subscriber acknowledged it; spaced by their recorded times divided by ``R`` (``--rate 0``: no
@@ -14,7 +14,8 @@ happen within ``--wait`` seconds (default 30) it exits 1 without publishing. At 
 for every subscriber to acknowledge every message (DDS acknowledges on its heartbeat, so this can
 take a few seconds), and exits 0. A path that is not a readable bag of the project's topics,
 or a bag with a topic that is not a valid ROS name, exits 2 with a one-line reason, before
-anything is published.
+anything is published. ``--domain N`` and ``--network`` choose the graph it publishes on
+(balancing_ros.cli.args).
 """
 
 from __future__ import annotations
