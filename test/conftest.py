@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -235,24 +234,38 @@ def start_run(node: object, client: object, tries: int = 4, per_try: float = 30.
     """Trigger an optimiser's ``~/start`` and return the run id it gives.
 
     A reply can be lost while the service's reply path is still being discovered, so the
-    request is sent again (``per_try`` seconds per try); a retry that finds the run of our
-    own first request going takes that run.
+    request is sent again (``per_try`` seconds per try). After a lost reply the optimiser's
+    ``~/generation`` is watched: a retry that is refused takes the run whose reports arrive
+    (the node runs one run at a time: the run of our own first request). Tests that need a
+    refusal's code use the ``~/optimize`` action, whose RunResult carries it.
     """
+    from balancing_interfaces.msg import GenerationReport
     from std_srvs.srv import Trigger
 
-    retried = False
-    for _ in range(tries):
-        future = client.call_async(Trigger.Request())
-        if spin_until(node, future.done, per_try):
-            reply = future.result()
-            going = re.match(r"a run is going \(([^)]+)\)", reply.message)
-            if retried and not reply.success and going:
-                return going[1]
-            assert reply.success, reply.message
-            return reply.message
-        client.remove_pending_request(future)
-        retried = True
-    pytest.fail(f"no reply from {client.srv_name} in {tries} tries of {per_try} s")
+    from balancing_ros.nodes.qos import GENERATION_QOS
+
+    live: list[str] = []
+    watch = None
+    try:
+        for _ in range(tries):
+            future = client.call_async(Trigger.Request())
+            if spin_until(node, future.done, per_try):
+                reply = future.result()
+                if watch is not None and not reply.success:
+                    assert spin_until(node, lambda: bool(live), per_try), reply.message
+                    return live[0]
+                assert reply.success, reply.message
+                return reply.message
+            client.remove_pending_request(future)
+            if watch is None:  # from now on, a live run's reports name it
+                topic = f"{client.srv_name.rsplit('/', 1)[0]}/generation"
+                watch = node.create_subscription(
+                    GenerationReport, topic, lambda m: live.append(m.run_id), GENERATION_QOS
+                )
+        pytest.fail(f"no reply from {client.srv_name} in {tries} tries of {per_try} s")
+    finally:
+        if watch is not None:
+            node.destroy_subscription(watch)
 
 
 def subscriptions_matched(node: object) -> bool:

@@ -3,22 +3,24 @@
 A file has ``sweeps`` and/or ``runs``::
 
     sweeps:
-      - models: {MODEL: {cases: [1, 2]}, OTHER: {weights: [[0.25, 0.25, 0.25, 0.25]]}}
+      - models: {MODEL: {cases: [1, 2]}, OTHER: {weights: [[0.5, 0.5]]}}
         algorithms: [tlbo, {name: hybrid, options: {ideal: table1}}]
         seeds: {first: 0, count: 30}        # or a list: [0, 1, 2]
         budget: {max_evaluations: 2000}     # population_size, generations, max_evaluations
-        parameters: {OTHER.step_deg: 1.0}   # optimiser node parameters set before each run
+        parameters: {OTHER.step_deg: 1.0}   # optimiser node parameters, in each run's goal
     runs:
       - {model: MODEL, case: 3, algorithm: nm, seed: 1, max_evaluations: 1000}
 
 (``config/campaign_example.yaml`` names real models.) A model takes ``cases`` (default its first)
-and ``weights`` (vectors, default equal weights; used by models with several objectives).
+and ``weights`` (vectors, one weight per objective; default equal weights for the model's
+objectives; used by models with several objectives).
 
 Every run has an explicit seed >= 0, so a run re-sent to another node gives the same result.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 from collections.abc import Mapping
@@ -30,11 +32,10 @@ import yaml
 
 from balancing_ros.models import MODELS, ModelInputError
 from balancing_ros.models.registry import REGISTRY
-from balancing_ros.service.model_service import ModelSettings, settings_from_flat
+from balancing_ros.service.model_service import ModelSettings, build_model, settings_from_flat
 from balancing_ros.service.runs import RunConfig, check_config
 
 BUDGET_KEYS = ("population_size", "generations", "max_evaluations")
-DEFAULT_WEIGHTS = (0.25, 0.25, 0.25, 0.25)
 
 
 class SpecError(ValueError):
@@ -144,7 +145,7 @@ def _model_points(models: Any, where: str) -> list[tuple[str, int, tuple[float, 
         if not isinstance(settings, Mapping) or set(settings) - {"cases", "weights"}:
             raise SpecError(f"{where}: {name} takes cases and weights")
         cases = _list(settings.get("cases", [REGISTRY[name].cases[0]]), where)
-        vectors = _list(settings.get("weights", [list(DEFAULT_WEIGHTS)]), where)
+        vectors = _list(settings.get("weights", [[]]), where)  # []: the model's equal weights
         points += [(name, int(c), tuple(float(w) for w in v)) for c in cases for v in vectors]
     return points
 
@@ -194,12 +195,23 @@ def _row(row: Any, where: str) -> tuple[RunConfig, dict]:
         case_id=int(row.get("case", 1)),
         algorithm=algorithm,
         seed=seed,
-        weights=tuple(float(w) for w in row.get("weights", DEFAULT_WEIGHTS)),
+        weights=tuple(float(w) for w in row.get("weights", ())),
         criterion=str(row.get("criterion", RunConfig.criterion)),
         options=options,
         **_run_budget(_budget({k: row[k] for k in BUDGET_KEYS if k in row}, where)),
     )
     return config, dict(row.get("parameters") or {})
+
+
+def with_weights(config: RunConfig, settings: ModelSettings) -> RunConfig:
+    """The config with equal weights for its model's objectives when it gives none."""
+    if config.weights:
+        return config
+    try:
+        count = build_model(settings, config.model, config.effective_case).n_objectives
+    except ModelInputError:
+        count = 1  # check_config says why the model cannot be built
+    return dataclasses.replace(config, weights=(1.0 / count,) * count)
 
 
 def expand(document: Any) -> list[CampaignRun]:
@@ -229,10 +241,13 @@ def expand(document: Any) -> list[CampaignRun]:
         run = CampaignRun(index, config, parameters)
         try:
             try:
-                model = check_config(config, settings_from_flat(parameters))
+                settings = settings_from_flat(parameters)
+                config = with_weights(config, settings)
+                model = check_config(config, settings)
             except (ValueError, TypeError):
                 # parameters the node will refuse when the run is sent (a row with the reason);
                 # the run itself must be valid with the node's defaults
+                config = with_weights(config, ModelSettings())
                 model = check_config(config, ModelSettings())
         except (ValueError, TypeError, ModelInputError) as exc:
             raise SpecError(
