@@ -18,7 +18,7 @@ from conftest import entry_point, log_of
 from balancing_ros.cli.campaign.bag_check import BAG_COMPLETE, missing_from_run
 from balancing_ros.cli.campaign.spec import SpecError, expand
 from balancing_ros.cli.campaign.table import summary
-from balancing_ros.service.model_service import ModelSettings
+from balancing_ros.service.model_service import ModelSettings, settings_from_flat
 from balancing_ros.service.runs import RunConfig, check_config, execute_run
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -47,10 +47,48 @@ def test_a_sweep_is_the_product_of_its_lists_and_rows_follow() -> None:
     assert ("puma560", 0, "de", 5) in combos and ("apr20", 3, "tlbo", 4) in combos
     assert runs[-1].config == RunConfig(
         model="apr20", case_id=2, algorithm="nm", seed=9, population_size=0, generations=0,
-        max_evaluations=300,
+        max_evaluations=300, weights=(1.0,),
     )  # fmt: skip
     assert all(r.config.max_evaluations == 500 for r in runs[:-1])
     assert len({r.key() for r in runs}) == len(runs)
+
+
+def test_a_model_without_weights_gets_equal_weights_for_its_own_objectives() -> None:
+    from balancing_ros.cli.run import params_file_parameters
+
+    urdf = {
+        name: value
+        for name, value in params_file_parameters(ROOT / "config" / "urdf_puma560.yaml").items()
+        if name.startswith("urdf.") and name != "urdf.file"
+    } | {"urdf.file": str(ROOT / "config" / "puma560_two_link.urdf")}
+    puma, robot, apr20 = expand({
+        "sweeps": [{"models": {"puma560": None}, "algorithms": ["tlbo"], "seeds": [1],
+                    "budget": {"generations": 2}},
+                   {"models": {"urdf": None}, "algorithms": ["tlbo"], "seeds": [1],
+                    "budget": {"generations": 2}, "parameters": urdf}],
+        "runs": [row()],
+    })  # fmt: skip
+    for run in (puma, robot, apr20):
+        model = check_config(run.config, settings_from_flat(dict(run.parameters)))
+        count = model.n_objectives
+        assert run.config.weights == pytest.approx((1.0 / count,) * count)
+        assert run.several_objectives == (count > 1)
+    assert len(puma.config.weights) == 4 and len(apr20.config.weights) == 1
+    assert robot.several_objectives and robot.columns()["weights"]
+
+
+def test_a_campaign_goal_carries_the_runs_node_parameters() -> None:
+    import json
+
+    from balancing_ros.cli.campaign.dispatch import goal_of
+
+    (run,) = expand({"runs": [row(parameters={"apr20.grid": 4, "publish_every": 2})]})
+    goal = goal_of(run)
+    assert json.loads(goal.parameters) == {"apr20.grid": 4, "publish_every": 2}
+    assert (goal.model, goal.case_id, goal.algorithm, goal.seed) == ("apr20", 1, "tlbo", 1)
+    assert goal.generations == 3 and list(goal.weights) == [] and goal.criterion == ""
+    (plain,) = expand({"runs": [row()]})
+    assert goal_of(plain).parameters == ""
 
 
 def row(**fields: object) -> dict:
@@ -165,7 +203,9 @@ class Campaign:
     """balancing-campaign as a process; its output lines are read as they come."""
 
     def __init__(self, *args: str, log: Path, env: dict[str, str] | None = None) -> None:
-        env = dict(env or os.environ, PYTHONUNBUFFERED="1")
+        if env is None:  # a new user's environment: --launch picks a private domain
+            env = {k: v for k, v in os.environ.items() if not k.startswith("ROS_")}
+        env = dict(env, PYTHONUNBUFFERED="1")
         self.log = log
         self.proc = subprocess.Popen(
             [entry_point("balancing-campaign"), *args], env=env, stdout=subprocess.PIPE,
@@ -321,7 +361,7 @@ def test_a_run_that_fails_is_a_row_with_its_reason(campaigns, tmp_path: Path) ->
     campaign = campaigns(str(spec), "--launch", "1", "--output-dir", str(out))
     assert campaign.finish() == 1, campaign.output
     bad, good = sorted(read_rows(out), key=lambda r: r["run"])
-    assert bad["status"] == "failed" and "refused the run's parameters" in bad["message"]
+    assert bad["status"] == "failed" and "refused the run (INVALID_REQUEST)" in bad["message"]
     assert "springs" in bad["message"] and bad["run_id"] == ""
     assert good["status"] == "succeeded" and good["bag_check"] == BAG_COMPLETE
     assert "| r0001 | failed |" in (out / "summary.md").read_text()
