@@ -4,9 +4,9 @@
 std_msgs/Header header
 # The run's id, as in the Trigger reply of ~/start and in its RunResult.
 string run_id
-# Model name: "apr20" or "puma560".
+# Model name, one of the registered models (balancing_ros.models.MODELS).
 string model
-# APR 20 case 1-3; 0 for PUMA-560 (its one case).
+# The model's case (a model with one case reports 0).
 uint8 case_id
 string algorithm
 # Seed of the run's random number generator (the drawn one when a negative seed was asked for).
@@ -15,8 +15,8 @@ uint64 seed
 uint32 generation
 # Objective evaluations used so far, the initial population included (exact count).
 uint64 evaluations
-# Scalar fitness of the best design so far (APR 20: fav in N; PUMA-560: the weighted fitness
-# of the run's criterion and weights).
+# Scalar fitness of the best design so far: its objective for a model with one objective, the
+# fitness of the run's criterion and weights for a model with several.
 float64 best_fitness
 # Mean scalar fitness of the current population's finite values (NaN for methods without one).
 float64 mean_fitness
@@ -25,7 +25,8 @@ float64 best_violation
 # The best design so far, one value per name in parameter_names (units: DescribeModel).
 float64[] best_parameters
 string[] parameter_names
-# All objective values of the best design (APR 20: fav; PUMA-560: f1..f4).
+# All objective values of the best design, one per name in objective_names (units:
+# DescribeModel).
 float64[] best_objectives
 string[] objective_names
 # Hash of the run's whole configuration, fixed when the run was accepted (in every report).

@@ -20,16 +20,17 @@ uint8 ERROR_RUN_FAILED=6
 
 std_msgs/Header header
 string run_id
-# Model name: "apr20" or "puma560".
+# Model name, one of the registered models (balancing_ros.models.MODELS).
 string model
-# APR 20 case 1-3; 0 for PUMA-560 (its one case).
+# The model's case (a model with one case reports 0).
 uint8 case_id
 string algorithm
 # Seed of the run (the drawn one when a negative seed was asked for): same seed, same result.
 uint64 seed
 # One of the STATUS_* constants.
 string status
-# Why the run ended: the optimiser's stop reason, "cancelled on request", or what failed.
+# Why the run ended: the optimiser's stop reason, "cancelled on request", or what failed or
+# was refused (for people: clients decide on status and error_code).
 string message
 # One of the ERROR_* constants.
 uint8 error_code
