@@ -71,3 +71,5 @@ def test_a_run_goal_is_the_nodes_run_parameters_with_the_command_lines_over_them
     assert list(goal.weights) == [0.5, 0.5] and goal.criterion == "weighted_sum"
     assert json.loads(goal.parameters) == {"min_subscribers": 2}  # for this goal only
     assert run.goal_from(node, {}).parameters == ""
+    assert run.goal_from(node, {"model": "puma560"}).case_id == 0  # the node picks its case
+    assert run.goal_from(node, {"model": "puma560", "case_id": 1}).case_id == 1

@@ -256,10 +256,13 @@ GOAL_FIELDS = ("model", "case_id", "algorithm", "population_size", "generations"
 
 def goal_from(node_values: Mapping[str, Any], values: Mapping[str, Any]) -> Any:
     """The Optimize goal of a run: the node's run parameters, overridden by ``values`` (run
-    parameters by name; any other name goes to the goal's ``parameters``, for this run only)."""
+    parameters by name; any other name goes to the goal's ``parameters``, for this run only).
+    A model named in ``values`` without a case gets case 0: the node picks its case."""
     from balancing_interfaces.action import Optimize
 
     chosen = {**node_values, **values}
+    if "model" in values and "case_id" not in values:
+        chosen["case_id"] = 0  # the node's case_id, or the one case of a model with one
     extra = {n: v for n, v in values.items() if n not in GOAL_FIELDS}
     fields: dict[str, Any] = {n: chosen[n] for n in GOAL_FIELDS if chosen.get(n) is not None}
     if "weights" in fields:
