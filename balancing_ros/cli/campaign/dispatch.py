@@ -93,7 +93,6 @@ class Dispatcher:
         self._last_graph = 0.0
         self._open = False  # connected without names: nodes that appear later join
         self._looked_for_new = 0.0
-        self._joining: set[str] = set()  # found late, their action server not ready yet
         self._stopping = False
 
     def close(self) -> None:
@@ -157,14 +156,12 @@ class Dispatcher:
         for name in self.client.optimizers_in_graph():
             if name in known:
                 continue
-            self._joining.add(name)
             if not self.client.action_ready(name):
-                continue
+                continue  # found late, its action server not ready yet
             try:
                 publish_every = self._publish_every(name)
             except TimeoutError:
                 continue  # asked again at the next look
-            self._joining.discard(name)
             self.workers.append(Worker(name, publish_every))
             self.note(f"{name} found: {len(self.workers)} optimiser nodes now")
 
