@@ -1,4 +1,5 @@
-"""``balancing-run --in-process``: the params file's run and model settings, no ROS."""
+"""``balancing-run``: in process (the params file's run and model settings, no ROS), and its
+refusal by a busy optimiser."""
 
 from __future__ import annotations
 
@@ -74,3 +75,41 @@ def test_in_process_refuses_a_bad_model_setting(tmp_path) -> None:
     )
     assert done.returncode == 2
     assert "apr20.grid must be an integer" in done.stderr
+
+
+def test_a_busy_optimiser_refuses_the_command_by_its_code_and_keeps_its_run(
+    processes, make_node, ros_env, tmp_path
+) -> None:
+    """balancing-run against a node whose run (of another client) is going: exit 2, the run
+    goes on; the refusal is ERROR_BUSY naming that run."""
+    from balancing_interfaces.action import Optimize
+    from balancing_interfaces.msg import RunResult
+    from conftest import EVENT_TIMEOUT, call, spin_until, start_run, wait_for_service
+    from rclpy.action import ActionClient
+    from std_srvs.srv import Trigger
+
+    server = processes.start(
+        "balancing-optimizer-node", "--ros-args", "-p", "generations:=10000000"
+    )
+    node = make_node("busy_test_client")
+    start = node.create_client(Trigger, "/balancing_optimizer/start")
+    wait_for_service(start, server)
+    run_id = start_run(node, start)
+    done = subprocess.run(
+        [entry_point("balancing-run"), "--no-recorder", "--generations", "5"],
+        capture_output=True, text=True, timeout=180, env=ros_env, cwd=tmp_path,
+    )  # fmt: skip
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert "refused to start" in done.stderr and "started run" not in done.stdout
+    action = ActionClient(node, Optimize, "/balancing_optimizer/optimize")
+    assert spin_until(node, action.server_is_ready, EVENT_TIMEOUT)
+    sent = action.send_goal_async(Optimize.Goal(generations=5))
+    assert spin_until(node, sent.done, EVENT_TIMEOUT)
+    result = sent.result().get_result_async()
+    assert spin_until(node, result.done, EVENT_TIMEOUT)
+    refused = result.result().result.result
+    assert refused.error_code == RunResult.ERROR_BUSY and refused.active_run_id == run_id
+    cancel = node.create_client(Trigger, "/balancing_optimizer/cancel")
+    wait_for_service(cancel, server)
+    assert call(node, cancel, Trigger.Request()).success  # the first run was still going
+    action.destroy()
