@@ -1,17 +1,12 @@
 """Optimiser node: runs optimisations on request and publishes their progress and results.
 
-Services ``~/start`` (run with the node's parameters; the reply's message is the run id) and
-``~/cancel`` (std_srvs/Trigger); the action ``~/optimize`` (balancing_interfaces/action/Optimize)
-runs with the goal's fields and its ``parameters`` for that goal only. Both doors go through one
-path (``_serve``): the request is checked once (``service.run_request``), takes the one run slot
-and runs; a refusal carries its ErrorCode in the goal's RunResult (``~/start`` says why in its
-message). Topics: ``~/generation`` (GenerationReport, every ``publish_every`` generations and the
-last), ``~/generation_batch`` (the same reports, many per GenerationBatch, for recorders: see
-``report_batches``) and ``~/result`` (RunResult, transient-local: a late subscriber still gets
-the last result). A run executes on a worker thread while a multi-threaded executor keeps the
-services responsive. Parameter updates are checked in the on-set callback and applied (typed,
-``OptimizerSettings``) in the post-set callback; a run's configuration is fixed when it is
-accepted.
+Doors: ``~/start`` (std_srvs/Trigger: a run of the node's parameters; the reply's message is
+the run id or why not) and the action ``~/optimize`` (a goal's fields and ``parameters`` for
+that goal only); ``~/cancel``. Both go through ``_serve``: checked once
+(``service.run_request``), one run slot, a RunResult with its ``error_code``. Outputs:
+``run_topics``. A run executes on a worker thread while a multi-threaded executor keeps the
+services responsive. Updates are checked on set and applied (typed ``OptimizerSettings``)
+after.
 """
 
 from __future__ import annotations
@@ -44,17 +39,17 @@ from balancing_ros.nodes.remote_model import RemoteModel
 from balancing_ros.nodes.run_topics import RunTopics
 from balancing_ros.nodes.runner import StartupError, run_node
 from balancing_ros.optimizers import GenerationInfo
-from balancing_ros.service.model_service import check_settings
-from balancing_ros.service.optimizer_settings import NODE_SETTINGS, OptimizerSettings
+from balancing_ros.service.optimizer_settings import NODE_SETTINGS
 from balancing_ros.service.refusals import ErrorCode, Refused
 from balancing_ros.service.run_request import (
     RunRequest,
     as_refused,
     check_update,
-    checked_model,
+    initial_settings,
     outcome_code,
     refusal_fields,
     settings_for,
+    trigger_message,
 )
 from balancing_ros.service.runs import RUN_PARAMETERS, STATUS_FAILED, RunOutcome, execute_run
 from balancing_ros.service.throttle import FeedbackThrottle, ReportPicker
@@ -74,9 +69,7 @@ class OptimizerNode(Node):
         declare_settings(self, NODE_SETTINGS)
         declare_model_parameters(self)
         try:
-            self._settings = OptimizerSettings.from_values(parameter_values(self))
-            check_settings(self._settings.models)
-            checked_model(self._settings)
+            self._settings = initial_settings(parameter_values(self))
         except (Refused, ValueError, TypeError, ArithmeticError) as exc:
             raise StartupError(f"invalid optimiser parameters: {exc}") from None
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -261,9 +254,7 @@ class OptimizerNode(Node):
         answered.wait()
         answer = answers[0]
         if isinstance(answer, Refused):
-            busy = answer.code == ErrorCode.BUSY
-            response.success = False
-            response.message = answer.message if busy else f"invalid configuration: {answer}"
+            response.success, response.message = False, trigger_message(answer)
         else:
             response.success, response.message = True, answer.run_id
         return response
