@@ -281,7 +281,8 @@ def drive(
 
     ``private``: the nodes are on a domain reserved for them (no other optimiser to expect).
     """
-    from balancing_ros.cli.client import OptimizerGone, refusal
+    from balancing_ros.cli.client import OptimizerGone
+    from balancing_ros.cli.ros_client import refusal
 
     if not client.wait_ready(READY_TIMEOUT, system, stop.requested):
         if stop.requested.is_set():

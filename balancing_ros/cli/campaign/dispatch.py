@@ -22,7 +22,7 @@ from balancing_interfaces.action import Optimize
 
 from balancing_ros.cli.campaign.spec import CampaignRun
 from balancing_ros.cli.campaign.table import Finished
-from balancing_ros.cli.client import GoalRun, RosClient, refusal
+from balancing_ros.cli.ros_client import GoalRun, RosClient, refusal
 from balancing_ros.service.refusals import ErrorCode
 
 STATUS_FAILED = "failed"
