@@ -1,55 +1,56 @@
-"""A client of the optimiser node for scripts: set parameters, start a run, wait for its result.
+"""The client of one optimiser node, for balancing-run and scripts (balancing-campaign drives
+several through the same ``RosClient``, balancing_ros.cli.ros_client).
 
-It owns its rclpy context and spins in a background thread, so a script can use it with plain
-blocking calls. While waiting for a result it watches the optimiser: when the optimiser's node
-leaves the graph, or its result publisher stops asserting its liveliness (a killed process
-says nothing to DDS), for GONE_AFTER seconds, ``wait_result`` raises OptimizerGone.
+``OptimizerClient`` is a ``RosClient`` for one named optimiser: waiting for it, following a
+goal to its result, cancelling it, and the ``~/start`` and ``~/cancel`` services. While it
+follows a run it watches the optimiser: when the optimiser's node leaves the graph, or its
+result publisher stops asserting its liveliness (a killed process says nothing to DDS), for
+GONE_AFTER seconds, it raises OptimizerGone.
+
+Refusals are read from ``RunResult.error_code`` (``refusal``), never from the message.
 """
 
 from __future__ import annotations
 
-import os
 import queue
-import re
 import threading
 import time
 from collections.abc import Callable
 from typing import Any
 
-import rclpy
+from balancing_interfaces.action import Optimize
 from balancing_interfaces.msg import GenerationReport, RunResult
 from rcl_interfaces.srv import GetParameters, SetParametersAtomically
-from rclpy.context import Context
 from rclpy.event_handler import QoSLivelinessChangedInfo, SubscriptionEventCallbacks
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
+from balancing_ros.cli.ros_client import ACTION, GoalRun, RosClient, refusal
 from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS, watching
+
+__all__ = ["GONE_AFTER", "GoalRun", "OptimizerClient", "OptimizerGone", "RosClient", "refusal"]
 
 LIVELINESS_WATCH = 2.0  # seconds without a liveliness assertion before a publisher counts as lost
 GONE_AFTER = 2.0  # seconds the optimiser must stay lost or off the graph before it counts as gone
 GRAPH_CHECK_EVERY = 0.25  # seconds between looks at the graph while waiting
-RUN_GOING = re.compile(r"a run is going \(([^)]+)\)")  # ~/start's refusal (nodes/accepted_run.py)
+DRAIN = 2.0  # seconds to wait after a result for the reports up to its last generation
 
 
 class OptimizerGone(RuntimeError):
     """The optimiser a client waits on left the graph or lost its liveliness."""
 
 
-class OptimizerClient:
-    """Blocking calls to an optimiser node (default ``/balancing_optimizer``)."""
+class OptimizerClient(RosClient):
+    """Blocking calls to one optimiser node (default ``/balancing_optimizer``)."""
 
     def __init__(self, optimizer: str = "/balancing_optimizer", call_timeout: float = 10.0) -> None:
+        super().__init__("balancing_client", call_timeout)
         self.optimizer = optimizer.rstrip("/")
-        self.call_timeout = call_timeout
-        self.context = Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node(f"balancing_client_{os.getpid()}", context=self.context)
         self.reports: queue.Queue[GenerationReport] = queue.Queue()
         self.results: queue.Queue[RunResult] = queue.Queue()
+        self._last_report: tuple[float, str] | None = None  # (monotonic s, run id)
         self.node.create_subscription(
-            GenerationReport, f"{self.optimizer}/generation", self.reports.put, GENERATION_QOS
+            GenerationReport, f"{self.optimizer}/generation", self._on_report, GENERATION_QOS
         )
         self._alive_publishers: int | None = None  # None until the first liveliness event
         self._absent_since: float | None = None
@@ -66,32 +67,19 @@ class OptimizerClient:
             SetParametersAtomically, f"{self.optimizer}/set_parameters_atomically"
         )
         self._get = self.node.create_client(GetParameters, f"{self.optimizer}/get_parameters")
-        self._executor = SingleThreadedExecutor(context=self.context)
-        self._executor.add_node(self.node)
-        self._spinner = threading.Thread(target=self._spin, daemon=True)
-        self._spinner.start()
-
-    def _spin(self) -> None:
-        while self.context.ok():
-            try:
-                self._executor.spin_once(timeout_sec=0.05)
-            except Exception:  # the context was shut down while spinning
-                return
-
-    def close(self) -> None:
-        self.context.try_shutdown()
-        self._spinner.join(timeout=2.0)
-        self._executor.shutdown()
-        self.node.destroy_node()
+        self._getters[self.optimizer] = self._get
 
     def __enter__(self) -> OptimizerClient:
         return self
 
-    def __exit__(self, *_: object) -> None:
-        self.close()
+    def _on_report(self, report: GenerationReport) -> None:
+        self._last_report = (time.monotonic(), report.run_id)
+        self.reports.put(report)
 
     def _on_liveliness(self, info: QoSLivelinessChangedInfo) -> None:
         self._alive_publishers = info.alive_count
+
+    # The optimiser on the graph ----------------------------------------------------------------
 
     def optimizer_nodes(self) -> int:
         """How many nodes of the optimiser's name this client sees on the graph."""
@@ -141,12 +129,16 @@ class OptimizerClient:
         system: Any | None = None,
         stop: threading.Event | None = None,
     ) -> bool:
-        """Wait for the optimiser's services and node; False on timeout, on ``stop`` or when a
-        launched process died."""
+        """Wait for the optimiser's action, services and node; False on timeout, on ``stop`` or
+        when a launched process died."""
         deadline = time.monotonic() + timeout
         clients = (self._start, self._cancel, self._set, self._get)
         while time.monotonic() < deadline:
-            if all(c.service_is_ready() for c in clients) and self.optimizer_nodes() > 0:
+            if (
+                all(c.service_is_ready() for c in clients)
+                and self.action_ready(self.optimizer)
+                and self.optimizer_nodes() > 0
+            ):
                 return True
             if system is not None and system.failed():
                 return False
@@ -155,67 +147,66 @@ class OptimizerClient:
             time.sleep(0.05)
         return False
 
-    def _call(self, client: Any, request: Any) -> Any:
-        event = threading.Event()
-        future = client.call_async(request)
-        future.add_done_callback(lambda _: event.set())
-        if not event.wait(self.call_timeout):
-            raise TimeoutError(f"no reply from {client.srv_name} within {self.call_timeout} s")
-        return future.result()
+    # Parameters --------------------------------------------------------------------------------
 
     def set_parameters(self, values: dict[str, object]) -> str:
         """Set the optimiser's parameters together; return '' or the reason of the refusal."""
         request = SetParametersAtomically.Request(
             parameters=[Parameter(n, value=v).to_parameter_msg() for n, v in values.items()]
         )
-        reply = self._call(self._set, request)
+        reply = self.call(self._set, request)
         return "" if reply.result.successful else reply.result.reason
 
     def get_parameter(self, name: str) -> Any:
-        reply = self._call(self._get, GetParameters.Request(names=[name]))
-        return parameter_value_to_python(reply.values[0])
+        return self.get_parameters(self.optimizer, [name])[name]
 
-    def start(self, tries: int = 3) -> tuple[bool, str]:
-        """Trigger ``~/start``: (True, run_id) or (False, reason).
+    # A run through the action ------------------------------------------------------------------
 
-        DDS can lose a reply while the service's reply path is still being discovered, so a
-        request without a reply within ``call_timeout`` is sent again, up to ``tries`` times.
-        A retry refused because a run is going takes that run as the one the first request
-        started. TimeoutError when no try got a reply.
-        """
-        for attempt in range(tries):
-            event = threading.Event()
-            future = self._start.call_async(Trigger.Request())
-            future.add_done_callback(lambda _, done=event: done.set())
-            if event.wait(self.call_timeout):
-                reply = future.result()
-                going = RUN_GOING.match(reply.message)
-                if attempt > 0 and not reply.success and going:
-                    return True, going[1]
-                return reply.success, reply.message
-            self._start.remove_pending_request(future)
-        raise TimeoutError(
-            f"no reply from {self._start.srv_name} in {tries} tries of {self.call_timeout} s"
-        )
+    def run_goal(self, goal: Optimize.Goal) -> GoalRun:
+        """Send a goal; TimeoutError when the node does not answer within ``call_timeout``."""
+        run = self.send_goal(self.optimizer, goal)
+        if not run.answered.wait(self.call_timeout):
+            raise TimeoutError(
+                f"no answer from {self.optimizer}/{ACTION} to a goal within {self.call_timeout:g} s"
+            )
+        return run
 
-    def cancel(self) -> tuple[bool, str]:
-        reply = self._call(self._cancel, Trigger.Request())
-        return reply.success, reply.message
-
-    def wait_result(
+    def follow(
         self,
-        run_id: str,
+        run: GoalRun,
         timeout: float,
         on_report: Callable[[GenerationReport], None] | None = None,
         stop: threading.Event | None = None,
     ) -> RunResult | None:
-        """Wait for the RunResult of a run, passing its generation reports to on_report.
+        """Wait for a goal's result, passing its feedback reports to ``on_report``.
 
-        Only messages of ``run_id`` count. The two topics arrive independently: after the
-        result, the reports up to the one of the result's last generation are still passed on
-        (for at most 2 s). None after ``timeout`` or once ``stop`` is set; OptimizerGone when
-        the optimiser disappears meanwhile.
+        The result and the feedback arrive independently: after the result, the reports up
+        to the result's last generation are still passed on (for at most DRAIN s). None after
+        ``timeout`` or once ``stop`` is set; OptimizerGone when the optimiser disappears.
         """
+
+        def next_report() -> GenerationReport | None:
+            try:
+                return run.reports.get_nowait()
+            except queue.Empty:
+                return None
+
+        def result() -> RunResult | None:
+            if run.result is None:
+                self.changed.wait(0.02)
+                self.changed.clear()
+            return run.result
+
+        return self._follow(timeout, next_report, result, on_report, stop)
+
+    def _follow(
+        self,
+        timeout: float,
+        next_report: Callable[[], GenerationReport | None],
+        result_of: Callable[[], RunResult | None],
+        on_report: Callable[[GenerationReport], None] | None,
+        stop: threading.Event | None,
+    ) -> RunResult | None:
         deadline = drain_deadline = time.monotonic() + timeout
         next_check = time.monotonic() + GRAPH_CHECK_EVERY
         self._absent_since = None
@@ -227,26 +218,88 @@ class OptimizerClient:
             if result is None and time.monotonic() >= next_check:
                 self.check_present()
                 next_check = time.monotonic() + GRAPH_CHECK_EVERY
-            try:
-                report = self.reports.get_nowait()
-            except queue.Empty:
-                report = None
+            report = next_report()
             if report is not None:
-                if report.run_id == run_id:
-                    last_seen = max(last_seen, report.generation)
-                    if on_report is not None:
-                        on_report(report)
+                last_seen = max(last_seen, report.generation)
+                if on_report is not None:
+                    on_report(report)
                 continue
             if result is not None:
                 if last_seen >= result.generations or time.monotonic() > drain_deadline:
                     return result
                 time.sleep(0.01)
                 continue
+            result = result_of()
+            if result is not None:
+                drain_deadline = min(deadline, time.monotonic() + DRAIN)
+        return result
+
+    # A run through ~/start ---------------------------------------------------------------------
+
+    def start(self, tries: int = 3) -> tuple[bool, str]:
+        """Trigger ``~/start``: (True, run_id) or (False, reason).
+
+        DDS can lose a reply while the service's reply path is still being discovered, so a
+        request without a reply within ``call_timeout`` is sent again, up to ``tries`` times.
+        A retry that is refused takes the run whose reports arrive meanwhile (the node runs one
+        at a time) as the one the first request started. TimeoutError when no try got a reply.
+        """
+        first = time.monotonic()
+        for attempt in range(tries):
+            event = threading.Event()
+            future = self._start.call_async(Trigger.Request())
+            future.add_done_callback(lambda _, done=event: done.set())
+            if event.wait(self.call_timeout):
+                reply = future.result()
+                if attempt > 0 and not reply.success:
+                    going = self._live_run(first, time.monotonic() + self.call_timeout)
+                    if going:
+                        return True, going
+                return reply.success, reply.message
+            self._start.remove_pending_request(future)
+        raise TimeoutError(
+            f"no reply from {self._start.srv_name} in {tries} tries of {self.call_timeout:g} s"
+        )
+
+    def _live_run(self, since: float, until: float) -> str:
+        """The run id of a report received after ``since`` (waits until ``until``; '' if none)."""
+        while True:
+            last = self._last_report
+            if last is not None and last[0] >= since:
+                return last[1]
+            if time.monotonic() >= until:
+                return ""
+            time.sleep(0.02)
+
+    def cancel(self) -> tuple[bool, str]:
+        reply = self.call(self._cancel, Trigger.Request())
+        return reply.success, reply.message
+
+    def wait_result(
+        self,
+        run_id: str,
+        timeout: float,
+        on_report: Callable[[GenerationReport], None] | None = None,
+        stop: threading.Event | None = None,
+    ) -> RunResult | None:
+        """Wait for the RunResult of a run on ``~/result``, passing its reports on
+        ``~/generation`` to ``on_report``; only messages of ``run_id`` count (else as
+        ``follow``)."""
+
+        def next_report() -> GenerationReport | None:
+            while True:
+                try:
+                    report = self.reports.get_nowait()
+                except queue.Empty:
+                    return None
+                if report.run_id == run_id:
+                    return report
+
+        def result() -> RunResult | None:
             try:
                 candidate = self.results.get(timeout=0.02)
             except queue.Empty:
-                continue
-            if candidate.run_id == run_id:
-                result = candidate
-                drain_deadline = min(deadline, time.monotonic() + 2.0)
-        return result
+                return None
+            return candidate if candidate.run_id == run_id else None
+
+        return self._follow(timeout, next_report, result, on_report, stop)

@@ -14,7 +14,8 @@ happen within ``--wait`` seconds (default 30) it exits 1 without publishing. At 
 for every subscriber to acknowledge every message (DDS acknowledges on its heartbeat, so this can
 take a few seconds), and exits 0. A path that is not a readable bag of the project's topics,
 or a bag with a topic that is not a valid ROS name, exits 2 with a one-line reason, before
-anything is published.
+anything is published. ``--domain N`` and ``--network`` choose the graph it publishes on
+(balancing_ros.cli.args).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from rclpy.utilities import remove_ros_args
 from rclpy.validate_full_topic_name import validate_full_topic_name
 
 from balancing_ros.bag import BagError, BagMessage, read_bag
+from balancing_ros.cli.args import add_graph_arguments, join_graph
 from balancing_ros.nodes.qos import kind_of_type
 
 NODE_NAME = "balancing_replay"
@@ -179,6 +181,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--linger", type=float, default=0.0, help="seconds to stay up after the last message"
     )
+    add_graph_arguments(parser)
     return parser
 
 
@@ -189,6 +192,10 @@ def main(args: list[str] | None = None) -> int:
     options = parser.parse_args(remove_ros_args(argv)[1:])
     if min(options.rate, options.max_rate, options.wait, options.linger, options.subscribers) < 0:
         parser.error("--rate, --max-rate, --subscribers, --wait and --linger must not be negative")
+    try:
+        join_graph(options)
+    except ValueError as exc:
+        parser.error(str(exc))
     try:
         messages = replayable(options.bag, options.topics)
     except BagError as exc:
