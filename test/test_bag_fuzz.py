@@ -72,6 +72,7 @@ def run_report(bag: Path, output: Path) -> subprocess.CompletedProcess:
     )
 
 
+@pytest.mark.processes
 def test_fewer_objective_names_than_values_are_shown_with_numbered_names(tmp_path) -> None:
     messages = [
         (GENERATION, report({"generation": g, "objective_names": ["f1"]})) for g in range(3)
@@ -86,6 +87,7 @@ def test_fewer_objective_names_than_values_are_shown_with_numbered_names(tmp_pat
     assert "  f4 " in done.stdout
 
 
+@pytest.mark.processes
 def test_fitness_values_beyond_plotting_are_left_out_and_counted(tmp_path) -> None:
     values = [1e308, -1e308, 3.0, math.inf, 2.0]
     messages = [
@@ -98,6 +100,7 @@ def test_fitness_values_beyond_plotting_are_left_out_and_counted(tmp_path) -> No
     assert (tmp_path / "out" / "bag-convergence.png").is_file()
 
 
+@pytest.mark.processes
 def test_run_ids_that_differ_only_in_unsafe_characters_get_their_own_figures(tmp_path) -> None:
     messages = [
         (GENERATION, report({"run_id": run_id, "generation": g}, model="apr20"))

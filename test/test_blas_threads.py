@@ -7,6 +7,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 PROBE = """
 import numpy  # before the package, as most scripts do
 import ctypes
@@ -34,6 +36,7 @@ def probe(**env: str) -> str:
     return done.stdout.strip()
 
 
+@pytest.mark.processes
 def test_an_openblas_loaded_before_the_package_is_limited_to_one_thread() -> None:
     counts, variable = probe().rsplit(" ", 1)
     assert counts != "[]", "numpy's OpenBLAS was not found in the process"
@@ -41,5 +44,6 @@ def test_an_openblas_loaded_before_the_package_is_limited_to_one_thread() -> Non
     assert variable == "1"  # and child processes inherit it
 
 
+@pytest.mark.processes
 def test_a_thread_count_chosen_in_the_environment_is_kept() -> None:
     assert probe(OPENBLAS_NUM_THREADS="2") == "[2] 2"

@@ -256,6 +256,7 @@ def campaigns(tmp_path: Path):
             campaign.finish(timeout=60.0)
 
 
+@pytest.mark.processes
 def test_the_example_campaign_on_two_launched_nodes(campaigns, tmp_path: Path) -> None:
     out = tmp_path / "example"
     campaign = campaigns(str(EXAMPLE), "--launch", "2", "--output-dir", str(out))
@@ -302,6 +303,7 @@ def write_spec(path: Path, runs: int, generations: int) -> Path:
     return path
 
 
+@pytest.mark.processes
 def test_a_killed_optimisers_run_is_re_sent_and_gives_the_same_result(
     campaigns, tmp_path: Path
 ) -> None:
@@ -321,6 +323,7 @@ def test_a_killed_optimisers_run_is_re_sent_and_gives_the_same_result(
     assert f"{victim} -> /balancing_optimizer_0" in campaign.output
 
 
+@pytest.mark.processes
 def test_an_interrupted_campaign_resumes_without_redoing_finished_runs(
     campaigns, tmp_path: Path
 ) -> None:
@@ -349,6 +352,7 @@ def test_an_interrupted_campaign_resumes_without_redoing_finished_runs(
     assert read_rows(out) == after
 
 
+@pytest.mark.processes
 def test_a_run_that_fails_is_a_row_with_its_reason(campaigns, tmp_path: Path) -> None:
     spec = tmp_path / "spec.yaml"
     spec.write_text(
@@ -379,6 +383,7 @@ def bench_module(name: str):
         sys.path.remove(str(ROOT / "bench"))
 
 
+@pytest.mark.processes
 def test_table2_through_ros_gives_the_in_process_numbers(tmp_path: Path) -> None:
     table2 = bench_module("reproduce_table2")
     tasks = [(1, "tlbo", 0, 600), (2, "de", 1, 600), (3, "nm", 2, 600), (1, "hybrid", 3, 600)]
@@ -392,6 +397,7 @@ def test_table2_through_ros_gives_the_in_process_numbers(tmp_path: Path) -> None
         np.testing.assert_array_equal(remote.history_fav, local.history_fav)
 
 
+@pytest.mark.processes
 def test_table1_through_ros_gives_the_in_process_designs(tmp_path: Path) -> None:
     table1 = bench_module("reproduce_table1")
     budget = table1.Budget(

@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 from conftest import call, wait_for_service
 
 
@@ -71,6 +72,7 @@ def test_interfaces_import_with_their_fields() -> None:
     assert hasattr(Optimize.Result(), "result")
 
 
+@pytest.mark.processes
 def test_messages_serialise_and_deserialise_in_another_process() -> None:
     from balancing_interfaces.msg import GenerationReport
     from rclpy.serialization import serialize_message

@@ -150,6 +150,7 @@ def result_lines(stdout: str) -> dict[str, str]:
     return dict(line.split(None, 1) for line in stdout.splitlines() if " " in line.strip())
 
 
+@pytest.mark.processes
 def test_two_launches_at_once_keep_to_their_own_graphs(commands, tmp_path) -> None:
     """Started together in the default environment, each run sees only its own nodes."""
     from balancing_ros.bag import list_bags, read_runs
@@ -186,6 +187,7 @@ def test_two_launches_at_once_keep_to_their_own_graphs(commands, tmp_path) -> No
 STOP_SIGNALS = [signal.SIGINT, signal.SIGTERM, signal.SIGHUP]
 
 
+@pytest.mark.processes
 @pytest.mark.parametrize("sig", STOP_SIGNALS, ids=lambda s: s.name)
 def test_a_stop_signal_cancels_the_run_and_stops_the_nodes(commands, tmp_path, sig) -> None:
     from balancing_ros.bag import read_runs
@@ -207,6 +209,7 @@ def test_a_stop_signal_cancels_the_run_and_stops_the_nodes(commands, tmp_path, s
     assert run.generations[-1].generation == run.result.generations
 
 
+@pytest.mark.processes
 def test_a_killed_launcher_takes_its_nodes_along(commands, tmp_path) -> None:
     from balancing_ros.bag import list_bags, read_runs
 
@@ -261,6 +264,7 @@ def test_a_client_refuses_two_optimisers_of_one_name(processes, ros_env, monkeyp
     assert "2 nodes are called /balancing_optimizer" in capsys.readouterr().err
 
 
+@pytest.mark.processes
 def test_balancing_launch_serves_a_client_that_exports_its_graph(commands, tmp_path) -> None:
     """The printed domain and range are all another terminal needs; SIGTERM stops the nodes."""
     launcher = commands(

@@ -6,6 +6,7 @@ import random
 import subprocess
 import sys
 
+import pytest
 from support.ros_env import domain_in_use, isolated_env, reserve_domain
 
 
@@ -26,6 +27,7 @@ def test_reservations_are_distinct_and_released() -> None:
     second.release()
 
 
+@pytest.mark.processes
 def test_a_domain_with_a_participant_is_in_use(tmp_path) -> None:
     with reserve_domain() as reservation:
         domain = reservation.domain

@@ -44,6 +44,7 @@ def run_in_process(tmp_path, *args: str) -> dict[str, str]:
     return dict(line.split(None, 1) for line in done.stdout.splitlines() if " " in line.strip())
 
 
+@pytest.mark.processes
 def test_in_process_runs_take_the_optimisers_model_settings(tmp_path) -> None:
     lines = run_in_process(tmp_path)
     assert lines["status"].startswith("succeeded")
@@ -58,12 +59,14 @@ def test_in_process_runs_take_the_optimisers_model_settings(tmp_path) -> None:
     assert best != pytest.approx(default.fun, rel=1e-5)
 
 
+@pytest.mark.processes
 def test_in_process_command_line_options_override_the_file(tmp_path) -> None:
     lines = run_in_process(tmp_path, "--seed", "6", "--generations", "2")
     assert lines["model"].startswith("apr20 case 2, tlbo, seed 6")
     assert lines["budget"].startswith("50 evaluations, 2 generations")
 
 
+@pytest.mark.processes
 def test_in_process_refuses_a_bad_model_setting(tmp_path) -> None:
     params = tmp_path / "bad.yaml"
     params.write_text(PARAMS.replace("grid: 4", "grid: fine"))
