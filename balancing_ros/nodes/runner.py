@@ -1,47 +1,139 @@
-"""Entry-point plumbing shared by the nodes: init, spin, clean shutdown on SIGINT/SIGTERM."""
+"""Entry-point plumbing shared by the nodes: init, spin, an ordered stop on SIGINT/SIGTERM/SIGHUP.
+
+Why the nodes handle the stop signals themselves: rclpy's handler (installed by ``rclpy.init``)
+wakes the executor from a thread of its own in two steps, first triggering the executor's
+signal guard condition, then shutting the context down. When the executor's thread runs in
+between (a loaded machine, a node busy with a participant that just left), it wakes, finds the
+context still valid, and waits again, without a timeout, on a wait set that nothing triggers any
+more: the node spins on, with its context shut down, until some unrelated event wakes it. A
+node started with SIGINT ignored (``node &`` in a script) has no Python SIGINT handler either,
+so no KeyboardInterrupt comes to end that wait. Here rclpy installs no handlers; ours only set a
+flag (and abort the node's construction when it is still being built), and the executor waits
+at most SPIN_PERIOD at a time, so the flag is seen within that period whichever thread the
+signal reached.
+"""
 
 from __future__ import annotations
 
+import os
+import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
+from types import FrameType
+from typing import Any
 
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+SPIN_PERIOD = 0.1  # s: the longest the executor waits before it looks at the stop flag again
+
+
+class StartupError(RuntimeError):
+    """A node cannot start with the parameters it was given."""
+
+
+class StopDuringStartup(BaseException):
+    """Raised by the stop handler while the node is still being built."""
+
+
+class NodeStop:
+    """While entered, the stop signals set ``requested``; during start-up they also raise.
+
+    ``starting`` is true until the node is built and added to its executor: a signal then
+    raises StopDuringStartup in the main thread, so that a slow construction is cut short.
+    """
+
+    def __init__(self) -> None:
+        self.requested = threading.Event()
+        self.starting = True
+        self._previous: dict[int, Any] = {}
+
+    def _handle(self, number: int, _: FrameType | None) -> None:
+        self.requested.set()
+        if self.starting:
+            raise StopDuringStartup(signal.Signals(number).name)
+
+    def __enter__(self) -> NodeStop:
+        for number in STOP_SIGNALS:
+            self._previous[number] = signal.signal(number, self._handle)
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        for number, handler in self._previous.items():
+            signal.signal(number, handler)
+        self._previous.clear()
 
 
 def run_node(
     make_node: Callable[[], Node],
     args: Sequence[str] | None = None,
     executor_factory: Callable[[], Executor] = SingleThreadedExecutor,
+    *,
+    exit_process: bool = True,
 ) -> int:
-    """Create a node, spin it until SIGINT/SIGTERM, destroy it; return the exit code.
+    """Create a node, spin it until SIGINT/SIGTERM/SIGHUP, close and destroy it; the exit code.
 
-    A clean shutdown by signal exits with 0; errors while building the node (invalid
-    parameters, including values outside a parameter's declared range or of the wrong type)
-    exit with 2 after printing the reason on one line.
+    A stop by signal exits with 0 after ``node.close()`` (when the node has one), whenever it
+    comes (a signal during start-up ends the construction); errors while building the node
+    (invalid parameters, including values outside a parameter's declared range or of the wrong
+    type) exit with 2 after printing the reason on one line. With ``exit_process`` the process
+    ends right there (see ``end_process``); else the code is returned.
     """
+    with NodeStop() as stop:
+        try:
+            code = _run(stop, make_node, args, executor_factory)
+        except StopDuringStartup:
+            code = 0
+    if exit_process:
+        end_process(code)
+    return code
+
+
+def end_process(code: int) -> None:
+    """Destroy the ROS context (its DDS participant leaves the graph now), flush, and _exit.
+
+    Everything the node owes is done by then (bags closed, node destroyed); what is left is the
+    interpreter's own finalisation, which can take seconds on a loaded machine and does nothing a
+    peer or a file needs.
+    """
+    rclpy.get_default_context().destroy()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
+def _run(
+    stop: NodeStop,
+    make_node: Callable[[], Node],
+    args: Sequence[str] | None,
+    executor_factory: Callable[[], Executor],
+) -> int:
     try:
-        rclpy.init(args=list(args) if args is not None else sys.argv)
+        rclpy.init(
+            args=list(args) if args is not None else sys.argv,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
+    except StopDuringStartup:
+        rclpy.try_shutdown()
+        raise
     except Exception as exc:  # arguments rcl cannot parse (e.g. a -p value): one line, exit 2
         print(f"error: invalid arguments: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     node = None
     executor = None
     try:
-        try:
-            # the executor first: a signal that ends the context while the node is being built
-            # then interrupts only the node's construction, which ends quietly
-            executor = executor_factory()
-            node = make_node()
-            executor.add_node(node)
-            executor.spin()
-        except Exception:
-            if rclpy.ok():
-                raise
-            # SIGINT/SIGTERM arrived while the node was being built: a clean shutdown
-    except (KeyboardInterrupt, ExternalShutdownException):
+        executor = executor_factory()
+        node = make_node()
+        executor.add_node(node)
+        stop.starting = False
+        while not stop.requested.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_PERIOD)
+    except (StopDuringStartup, ExternalShutdownException):
         pass
     except StartupError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -51,6 +143,8 @@ def run_node(
         print(f"error: invalid parameters: {reason}", file=sys.stderr)
         return 2
     finally:
+        stop.starting = False  # from here on a signal is only a request: the stop is under way
+        rclpy.try_shutdown()  # what the node's workers look at to give up their waits
         if node is not None:
             close = getattr(node, "close", None)
             if close is not None:
@@ -58,10 +152,4 @@ def run_node(
             node.destroy_node()
         if executor is not None:
             executor.shutdown()
-        if rclpy.ok():
-            rclpy.shutdown()
     return 0
-
-
-class StartupError(RuntimeError):
-    """A node cannot start with the parameters it was given."""
