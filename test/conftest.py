@@ -2,7 +2,8 @@
 
 Every test gets its own ROS_DOMAIN_ID and localhost-only discovery, so tests never see each
 other or other machines. At teardown a test fails when a process it started (or one of theirs)
-is still alive, or when the log of a process it started holds a Python traceback.
+is still alive, or when the log of a process it started holds a Python traceback. SIGTERM or
+SIGHUP to pytest stops every process the run started (support/session_cleanup.py).
 """
 
 from __future__ import annotations
@@ -19,6 +20,13 @@ from pathlib import Path
 
 import pytest
 from support.ros_env import isolated_env, reserve_domain
+from support.session_cleanup import (  # noqa: F401  (the hooks: SIGTERM/SIGHUP stop the processes)
+    SESSION_KEY,
+    marked_processes,
+    pytest_configure,
+    pytest_unconfigure,
+    session_prefix,
+)
 
 BIN = Path(sys.executable).parent
 # How long a test waits for an event (a process serving, a reply, a message) before failing:
@@ -73,32 +81,12 @@ def node_factory(context: object) -> Iterator[Callable[[str], object]]:
             node.destroy_node()
 
 
-SESSION_KEY = "BALANCING_TEST_ENV"
-
-
-def leftover_processes(marker: str) -> list[int]:
-    """Pids of live processes (not this one) whose environment holds SESSION_KEY=marker."""
-    wanted = f"{SESSION_KEY}={marker}".encode()
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit() or int(entry.name) == os.getpid():
-            continue
-        try:
-            environ = (entry / "environ").read_bytes().split(b"\0")
-            state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
-        except OSError:
-            continue
-        if wanted in environ and state != "Z":
-            found.append(int(entry.name))
-    return found
-
-
 @contextlib.contextmanager
 def marked_env(domain: int) -> Iterator[dict[str, str]]:
     """The environment of a test's processes; at exit, fail if one of them is still alive."""
-    marker = f"{os.getpid()}-{domain}-{time.monotonic_ns()}"
+    marker = f"{session_prefix()}{domain}-{time.monotonic_ns()}"
     yield isolated_env(domain, **{SESSION_KEY: marker})
-    left = leftover_processes(marker)
+    left = marked_processes(marker)
     for pid in left:
         with contextlib.suppress(OSError):
             os.kill(pid, signal.SIGKILL)
