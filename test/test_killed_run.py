@@ -15,7 +15,7 @@ from conftest import EVENT_TIMEOUT
 
 TEST_DIR = Path(__file__).resolve().parent
 
-INNER = '''
+INNER = """
 import os, subprocess, sys, time
 from pathlib import Path
 from support.session_cleanup import SESSION_KEY, session_prefix
@@ -28,7 +28,7 @@ def test_starts_a_node_and_waits():
     )
     Path(os.environ["NODE_PID_FILE"]).write_text(str(node.pid))
     time.sleep(600)
-'''
+"""
 
 
 def alive(pid: int) -> bool:

@@ -12,15 +12,17 @@ It first waits until every topic has ``N`` matched subscribers (default 1) and t
 of every node named by ``--nodes`` (e.g. ``balancing_recorder``) are matched; when that does not
 happen within ``--wait`` seconds (default 30) it exits 1 without publishing. At the end it waits
 for every subscriber to acknowledge every message (DDS acknowledges on its heartbeat, so this can
-take a few seconds), and exits 0. A path that is not a readable bag of the project's topics,
-or a bag with a topic that is not a valid ROS name, exits 2 with a one-line reason, before
-anything is published.
+take a few seconds), and exits 0. SIGINT, SIGTERM and SIGHUP stop it within a fraction of a
+second, whatever it is doing (waiting, publishing, flushing): exit 130, 143 or 129. A path
+that is not a readable bag of the project's topics, or a bag with a topic that is not a valid
+ROS name, exits 2 with a one-line reason, before anything is published.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import threading
 import time
 from collections import Counter
 from pathlib import Path
@@ -31,21 +33,25 @@ from rclpy.exceptions import InvalidTopicNameException
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile
+from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from rclpy.validate_full_topic_name import validate_full_topic_name
 
 from balancing_ros.bag import BagError, BagMessage, read_bag
+from balancing_ros.cli.stop_signals import StopSignals
 from balancing_ros.nodes.qos import kind_of_type
 
 NODE_NAME = "balancing_replay"
 FLUSH_SECONDS = 30.0  # for the acknowledgements at the end (DDS repairs on its heartbeat)
+POLL_SECONDS = 0.05  # s: how often the waits look at a stop request
 
 
 class ReplayNode(Node):
     """Holds one publisher per recorded topic."""
 
-    def __init__(self, messages: list[BagMessage]) -> None:
+    def __init__(self, messages: list[BagMessage], stop: threading.Event | None = None) -> None:
         super().__init__(NODE_NAME)
+        self._stop = stop if stop is not None else threading.Event()
         self._by_topic: dict[str, Publisher] = {}
         counts = Counter(message.topic for message in messages)
         for message in messages:
@@ -85,7 +91,7 @@ class ReplayNode(Node):
         deadline = time.monotonic() + timeout
         while True:
             missing = self.unmatched(count, nodes)
-            if not missing or time.monotonic() >= deadline or not self.context.ok():
+            if not missing or time.monotonic() >= deadline or not self.going():
                 return missing
             time.sleep(0.02)
 
@@ -99,23 +105,32 @@ class ReplayNode(Node):
         allowed = start
         for count, message in enumerate(messages):
             due = start + (message.timestamp - first) / 1e9 / rate if rate > 0 else start
-            if not self.sleep_until(max(due, allowed)) or not self.context.ok():
+            if not self.sleep_until(max(due, allowed)) or not self.going():
                 return count
             self._by_topic[message.topic].publish(message.data)
             allowed = time.monotonic() + gap
         return len(messages)
 
+    def going(self) -> bool:
+        """False once a stop was asked for (a signal) or ROS shut down."""
+        return self.context.ok() and not self._stop.is_set()
+
     def flush(self, timeout: float) -> bool:
-        """Wait until every subscriber acknowledged every message (reliable QoS)."""
-        wait = Duration(seconds=timeout)
-        return all(p.wait_for_all_acked(wait) for p in self._by_topic.values())
+        """Wait until every subscriber acknowledged every message (reliable QoS); False when
+        that did not happen within ``timeout`` s or a stop came first."""
+        deadline = time.monotonic() + timeout
+        slice_ = Duration(seconds=POLL_SECONDS)
+        pending = list(self._by_topic.values())
+        while pending and self.going() and time.monotonic() < deadline:
+            pending = [p for p in pending if not p.wait_for_all_acked(slice_)]
+        return not pending
 
     def sleep_until(self, due: float) -> bool:
         """Sleep until a monotonic time; False when ROS shut down (SIGINT/SIGTERM) meanwhile."""
         while (left := due - time.monotonic()) > 0:
-            if not self.context.ok():
+            if not self.going():
                 return False
-            time.sleep(min(left, 0.05))
+            time.sleep(min(left, POLL_SECONDS))
         return True
 
 
@@ -184,6 +199,12 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(args: list[str] | None = None) -> int:
     """Entry point; ``args`` are the command-line arguments after the program name."""
+    with StopSignals() as stop:
+        code = _replay(args, stop)
+    return stop.exit_code if stop.requested.is_set() else code
+
+
+def _replay(args: list[str] | None, stop: StopSignals) -> int:
     argv = [sys.argv[0], *(sys.argv[1:] if args is None else args)]
     parser = _parser()
     options = parser.parse_args(remove_ros_args(argv)[1:])
@@ -194,8 +215,11 @@ def main(args: list[str] | None = None) -> int:
     except BagError as exc:
         print("error: " + " ".join(str(exc).split()), file=sys.stderr)
         return 2
-    rclpy.init(args=argv)
-    node = ReplayNode(messages)
+    if stop.requested.is_set():
+        return 0
+    # the handlers are StopSignals': rclpy's would only shut the context down, from a thread
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    node = ReplayNode(messages, stop.requested)
     try:
         missing = node.wait_for_subscribers(options.subscribers, options.nodes, options.wait)
         if missing:
@@ -204,7 +228,7 @@ def main(args: list[str] | None = None) -> int:
                 f"{'; '.join(missing)}; nothing replayed",
                 file=sys.stderr,
             )
-            return 1
+            return 1 if node.going() else 0
         began = time.monotonic()
         sent = node.play(messages, options.rate, options.max_rate)
         print(
@@ -212,7 +236,7 @@ def main(args: list[str] | None = None) -> int:
             f"in {time.monotonic() - began:.2f} s",
             flush=True,
         )
-        if node.context.ok() and not node.flush(FLUSH_SECONDS):
+        if node.going() and not node.flush(FLUSH_SECONDS):
             print("warning: not every subscriber acknowledged every message", file=sys.stderr)
         node.sleep_until(time.monotonic() + options.linger)
     finally:

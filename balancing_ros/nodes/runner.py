@@ -30,7 +30,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-SPIN_PERIOD = 0.1  # s: the longest the executor waits before it looks at the stop flag again
+SPIN_PERIOD = 0.25  # s: the longest the executor waits before it looks at the stop flag again
 
 
 class StartupError(RuntimeError):
