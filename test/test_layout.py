@@ -134,3 +134,47 @@ def test_the_private_name_check_sees_each_form() -> None:
         ". _d",
         "balancing_ros.models _e",
     ]
+
+
+def eager_imports(path: Path, known: set[str]) -> set[str]:
+    """The package modules a file imports when it is imported (module level, not in functions
+    or type checks), with the packages those modules are in."""
+    tree = ast.parse(path.read_text())
+    out: set[str] = set()
+
+    def walk(body: list[ast.stmt]) -> None:
+        for node in body:
+            if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+                walk(node.orelse)
+            elif isinstance(node, ast.If | ast.Try | ast.With):
+                for block in ("body", "orelse", "finalbody", "handlers"):
+                    for part in getattr(node, block, []):
+                        walk(part.body if isinstance(part, ast.ExceptHandler) else [part])
+            elif isinstance(node, ast.Import):
+                out.update(a.name for a in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                for alias in node.names:
+                    sub = f"{node.module}.{alias.name}"
+                    out.add(sub if sub in known else node.module)
+
+    walk(tree.body)
+    with_packages = set(out)
+    for name in out:
+        parts = name.split(".")
+        with_packages.update(".".join(parts[:i]) for i in range(1, len(parts)))
+    return with_packages & known
+
+
+@pytest.mark.parametrize("node", ["model_node", "recorder_node"])
+def test_a_node_that_runs_no_optimisation_loads_no_optimiser(node: str) -> None:
+    """Every test and launch starts these nodes: their start-up imports stay light (the
+    optimisers bring scipy.optimize and pymoo)."""
+    table = modules()
+    graph = {name: eager_imports(path, set(table)) for name, path in table.items()}
+    seen, todo = set(), [f"balancing_ros.nodes.{node}"]
+    while todo:
+        name = todo.pop()
+        if name not in seen:
+            seen.add(name)
+            todo += sorted(graph[name])
+    assert not {n for n in seen if n.startswith("balancing_ros.optimizers")}, sorted(seen)

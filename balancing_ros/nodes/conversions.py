@@ -4,14 +4,16 @@ from __future__ import annotations
 
 import array
 from collections.abc import Iterable
+from typing import TYPE_CHECKING
 
 import numpy as np
 from balancing_interfaces.msg import GenerationReport
 from builtin_interfaces.msg import Time
 
-from balancing_ros.models import BalancingModel
-from balancing_ros.nodes.accepted_run import AcceptedRun
-from balancing_ros.optimizers import GenerationInfo
+if TYPE_CHECKING:  # annotations only: the model node imports this module without the optimisers
+    from balancing_ros.models import BalancingModel
+    from balancing_ros.nodes.accepted_run import AcceptedRun
+    from balancing_ros.optimizers import GenerationInfo
 
 
 def float_array(values: np.ndarray | Iterable[float]) -> array.array:

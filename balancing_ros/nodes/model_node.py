@@ -42,7 +42,7 @@ from balancing_ros.service.model_service import (
     ModelSettings,
     check_settings,
 )
-from balancing_ros.service.optimizer_settings import MODEL_PARAMETERS, model_settings_from
+from balancing_ros.service.model_settings import MODEL_PARAMETERS, model_settings_from
 from balancing_ros.service.refusals import ErrorCode
 
 NODE_NAME = "balancing_model"

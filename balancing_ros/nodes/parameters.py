@@ -23,7 +23,7 @@ from rclpy.parameter import Parameter
 
 from balancing_ros.models.spec import Setting
 from balancing_ros.service.model_service import ModelSettings
-from balancing_ros.service.optimizer_settings import (
+from balancing_ros.service.model_settings import (
     SERVICE_SETTINGS,
     model_settings_from,
     model_tables,

@@ -23,7 +23,6 @@ from typing import Any
 import numpy as np
 from scipy.optimize import NonlinearConstraint, differential_evolution
 from scipy.optimize import OptimizeResult as ScipyResult
-from scipy.stats import qmc
 
 from balancing_ros.models.base import BalancingModel
 from balancing_ros.optimizers.problem import BudgetExhausted, Problem
@@ -127,6 +126,8 @@ def run(problem: Problem, settings: RunSettings, progress: Progress) -> Optimize
     init_seed, de_seed = np.random.SeedSequence(settings.seed).spawn(2)
     init_rng = np.random.default_rng(init_seed)
     if o["init"] == "latinhypercube":
+        from scipy.stats import qmc  # imported when used: scipy.stats costs seconds to import
+
         fractions = qmc.LatinHypercube(d=m, rng=init_rng).random(n)
     else:
         fractions = init_rng.random((n, m))

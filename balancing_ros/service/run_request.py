@@ -24,8 +24,8 @@ from balancing_ros.service.model_service import (
     local_input,
     model_values,
 )
+from balancing_ros.service.model_settings import MODEL_PARAMETERS
 from balancing_ros.service.optimizer_settings import (
-    MODEL_PARAMETERS,
     RUN_NAMES,
     SERVICE_NAMES,
     OptimizerSettings,
