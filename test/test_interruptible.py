@@ -41,13 +41,13 @@ def test_cancel_ends_every_method_with_the_best_of_its_last_generation(model, me
 def record_batches(model) -> list[int]:
     """Make the model record the size of every batch it evaluates."""
     calls: list[int] = []
-    inner = model.evaluate
+    inner = model.evaluate_validated
 
     def evaluate(designs, return_loads=False):
         calls.append(len(designs))
         return inner(designs, return_loads)
 
-    model.evaluate = evaluate
+    model.evaluate_validated = evaluate
     return calls
 
 
@@ -67,13 +67,29 @@ def test_chunked_evaluation_equals_one_batch_bit_for_bit() -> None:
         np.testing.assert_array_equal(parts.loads, whole.loads)
 
 
+def test_a_chunked_population_is_validated_once() -> None:
+    model = get_model("apr20", case=2, grid=30)
+    validated = []
+    inner_validate = model.validate
+
+    def validate(designs):
+        validated.append(len(designs))
+        return inner_validate(designs)
+
+    model.validate = validate
+    guarded = InterruptibleModel(model, threading.Event(), chunk_point_evaluations=5000)
+    designs = np.tile((model.lower_bounds + model.upper_bounds) / 2, (301, 1))
+    guarded.evaluate(designs)
+    assert validated == []  # the wrapper validated the population; its chunks are not checked again
+
+
 def test_a_cancel_between_chunks_stops_the_evaluation() -> None:
     cancel = threading.Event()
     model = get_model("apr20", case=1, grid=50)
     guarded = InterruptibleModel(model, cancel, chunk_point_evaluations=2500)  # 64 designs
 
     calls = []
-    inner_evaluate = model.evaluate
+    inner_evaluate = model.evaluate_validated
 
     def evaluate(designs, return_loads=False):
         calls.append(len(designs))
@@ -81,7 +97,7 @@ def test_a_cancel_between_chunks_stops_the_evaluation() -> None:
             cancel.set()
         return inner_evaluate(designs, return_loads)
 
-    model.evaluate = evaluate
+    model.evaluate_validated = evaluate
     designs = np.tile((model.lower_bounds + model.upper_bounds) / 2, (640, 1))
     with pytest.raises(RunInterrupted, match="cancelled"):
         guarded.evaluate(designs)
@@ -110,7 +126,7 @@ def test_any_exception_inside_a_run_fails_it_with_the_reason() -> None:
     def broken(designs, return_loads=False):
         raise MemoryError("Unable to allocate 112 GiB")
 
-    model.evaluate = broken
+    model.evaluate_validated = broken
     outcome = execute_run(RunConfig(), model, seed=1, run_id="m")
     assert outcome.status == "failed"
     assert outcome.message == "MemoryError: Unable to allocate 112 GiB"

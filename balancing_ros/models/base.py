@@ -113,6 +113,11 @@ class BalancingModel(ABC):
         """
         return self._evaluate(self.validate(designs), return_loads)
 
+    def evaluate_validated(self, designs: np.ndarray, return_loads: bool = False) -> Evaluation:
+        """``evaluate`` of designs that ``validate`` already returned (a wrapper that splits a
+        validated population into chunks checks it once, not once per chunk)."""
+        return self._evaluate(designs, return_loads)
+
     def bounds_violation(self, designs: np.ndarray) -> np.ndarray:
         """Sum over variables of the distance outside [lower, upper], shape (n,)."""
         below = np.maximum(self.lower_bounds - designs, 0.0)

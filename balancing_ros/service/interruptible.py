@@ -76,7 +76,7 @@ class InterruptibleModel(BalancingModel):
         count = -(-len(designs) // self._chunk)
         for chunk in np.array_split(designs, count):
             self.check()
-            part = self.inner.evaluate(chunk, return_loads)
+            part = self.inner.evaluate_validated(chunk, return_loads)
             self.evaluations += len(chunk)
             parts.append(part)
         if len(parts) == 1:
