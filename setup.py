@@ -39,9 +39,9 @@ setup(
     python_requires=">=3.11",
     entry_points={
         "console_scripts": [
-            "balancing-model-node = balancing_ros.nodes.model_node:main",
-            "balancing-optimizer-node = balancing_ros.nodes.optimizer_node:main",
-            "balancing-recorder = balancing_ros.nodes.recorder_node:main",
+            "balancing-model-node = balancing_ros.nodes.entry:model_node",
+            "balancing-optimizer-node = balancing_ros.nodes.entry:optimizer_node",
+            "balancing-recorder = balancing_ros.nodes.entry:recorder_node",
             "balancing-launch = balancing_ros.cli.launch:main",
             "balancing-run = balancing_ros.cli.run:main",
             "balancing-replay = balancing_ros.cli.replay:main",
