@@ -181,13 +181,16 @@ def wait_for_model_nodes(node, servers: dict) -> None:
 # A killed model node is dropped after remote_timeout: long enough for a live one to answer on a
 # loaded machine.
 REMOTE_RUN = ("-p", "evaluator:=remote", "-p", "remote_timeout:=30.0", "-p", "population_size:=20")
+# A killed model node is given up after remote_timeout: a short one where the kill is the point
+# (an APR 20 batch of 20 designs takes milliseconds to evaluate)
+LOSING_RUN = ("-p", "evaluator:=remote", "-p", "remote_timeout:=8.0", "-p", "population_size:=20")
 
 
 def test_a_killed_model_node_fails_the_run_clearly_and_the_next_start_is_served(
     processes, optimizer
 ) -> None:
     model = processes.start("balancing-model-node")
-    node = optimizer(*REMOTE_RUN, "-p", "generations:=1000000")
+    node = optimizer(*LOSING_RUN, "-p", "generations:=1000000")
     wait_for_model_nodes(node, {"/balancing_model": model})
     reply = trigger(node, node.start)
     assert reply.success, reply.message
@@ -195,7 +198,7 @@ def test_a_killed_model_node_fails_the_run_clearly_and_the_next_start_is_served(
     model.kill()
     model.wait()
     result = result_of(node, reply.message)
-    assert result.status == "failed" and result.error_code == 6  # RunResult.ERROR_RUN_FAILED
+    assert result.status == "failed" and result.error_code == result.ERROR_RUN_FAILED
     assert "/balancing_model" in result.message and "answer" in result.message
     assert node.server.poll() is None
 
@@ -222,7 +225,7 @@ def test_a_run_survives_losing_one_of_two_model_nodes_with_the_same_result(
     first = processes.start("balancing-model-node", *ros_args("-r", "__node:=model_a"))
     second = processes.start("balancing-model-node", *ros_args("-r", "__node:=model_b"))
     node = optimizer(
-        *REMOTE_RUN,
+        *LOSING_RUN,
         "-p",
         'model_nodes:=["/model_a", "/model_b"]',
         "-p",
