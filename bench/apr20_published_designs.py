@@ -16,24 +16,15 @@ from pathlib import Path
 
 import numpy as np
 
+from balancing_ros.models.apr20 import (
+    LOWER_BOUNDS,
+    PUBLISHED_DESIGNS,
+    UPPER_BOUNDS,
+    VARIABLE_NAMES,
+    APR20Model,
+)
+
 ROOT = Path(__file__).resolve().parents[1]
-try:
-    from balancing_ros.models.apr20 import (
-        LOWER_BOUNDS,
-        PUBLISHED_DESIGNS,
-        UPPER_BOUNDS,
-        VARIABLE_NAMES,
-        APR20Model,
-    )
-except ImportError:  # run from a checkout without the package installed
-    sys.path.insert(0, str(ROOT))
-    from balancing_ros.models.apr20 import (
-        LOWER_BOUNDS,
-        PUBLISHED_DESIGNS,
-        UPPER_BOUNDS,
-        VARIABLE_NAMES,
-        APR20Model,
-    )
 
 DEFAULT_OUTPUT = ROOT / "docs" / "apr20_published.md"
 

@@ -21,9 +21,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from results_md import write_section
-from through_ros import run_campaign
-
+from balancing_dev.results_md import write_section
+from balancing_dev.through_ros import run_campaign
 from balancing_ros.models import get_model
 from balancing_ros.optimizers import minimize
 

@@ -1,7 +1,7 @@
 """Load on one model node: concurrent client processes, every reply checked.
 
 Starts a model node (default settings) on an empty ROS domain and N client processes, each
-sending R ``~/evaluate`` requests of B APR 20 designs (test/support/load.py): every request
+sending R ``~/evaluate`` requests of B APR 20 designs (balancing_dev/load.py): every request
 must get exactly one reply, equal to the in-process evaluation of its designs. Prints the
 counts, the throughput (designs/s) and the p50/p99 latency beside the in-process rate, and
 writes them as the ``load`` section of docs/results.md. Exit code 1 when a reply was lost,
@@ -20,16 +20,16 @@ import time
 from pathlib import Path
 
 import numpy as np
-from results_md import RESULTS, write_section
-from support.load import (
+
+from balancing_dev.load import (
     DEFAULT_DEPTH,
     LoadResult,
     LoadSpec,
     request_designs,
     run_load,
 )
-from support.ros_env import free_domain, isolated_env, start_script, stop
-
+from balancing_dev.results_md import RESULTS, write_section
+from balancing_dev.ros_env import free_domain, isolated_env, start_script, stop
 from balancing_ros.service.model_service import ModelSettings, build_model
 
 

@@ -32,8 +32,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from results_md import write_section
 
+from balancing_dev.results_md import write_section
 from balancing_ros.models import get_model
 from balancing_ros.models.base import BalancingModel
 from balancing_ros.optimizers import minimize

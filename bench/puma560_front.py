@@ -27,8 +27,8 @@ import time
 import numpy as np
 from pymoo import __version__ as pymoo_version
 from pymoo.util.nds.non_dominated_sorting import find_non_dominated
-from results_md import write_section
 
+from balancing_dev.results_md import write_section
 from balancing_ros.models import get_model
 from balancing_ros.models.base import BalancingModel
 from balancing_ros.optimizers import minimize

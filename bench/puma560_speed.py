@@ -17,8 +17,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numba
 import numpy as np
 from puma560_reference import ReferenceObjectives
-from results_md import write_section
 
+from balancing_dev.results_md import write_section
 from balancing_ros.models.puma560 import PUMA560Model
 
 #: The previous implementation on this machine when idle (1-degree grid, 1000 designs).

@@ -19,14 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
+from balancing_ros.models import puma560_table1 as table1
+from balancing_ros.models.puma560 import PUMA560Model
+
 ROOT = Path(__file__).resolve().parents[1]
-try:
-    from balancing_ros.models import puma560_table1 as table1
-    from balancing_ros.models.puma560 import PUMA560Model
-except ImportError:  # run from a checkout without the package installed
-    sys.path.insert(0, str(ROOT))
-    from balancing_ros.models import puma560_table1 as table1
-    from balancing_ros.models.puma560 import PUMA560Model
 
 TABLE_NAME, MODEL_NAME = "puma560_table1.md", "puma560_model.md"
 SMALL_X4, LARGE_X4 = 0.002, 3.0

@@ -31,9 +31,8 @@ import threading
 import time
 from pathlib import Path
 
-from results_md import RESULTS, write_section
-from support.ros_env import free_domain, isolated_env, start_script, stop
-
+from balancing_dev.results_md import RESULTS, write_section
+from balancing_dev.ros_env import free_domain, isolated_env, start_script, stop
 from balancing_ros.bag import check_bag
 
 SLOW_SECONDS = 0.2

@@ -24,8 +24,8 @@ import tracemalloc
 
 from balancing_interfaces.msg import GenerationReport
 from rclpy.serialization import deserialize_message, serialize_message
-from results_md import write_section
 
+from balancing_dev.results_md import write_section
 from balancing_ros.models import get_model
 from balancing_ros.nodes.conversions import float_array
 from balancing_ros.nodes.report_archive import MAX_REPLY

@@ -40,9 +40,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-from results_md import ROOT, write_section
-from through_ros import run_campaign
 
+from balancing_dev.results_md import ROOT, write_section
+from balancing_dev.through_ros import run_campaign
 from balancing_ros.models import get_model
 from balancing_ros.models.base import BalancingModel
 from balancing_ros.models.puma560_table1 import TABLE1, Table1Row

@@ -28,9 +28,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-from results_md import ROOT, write_section
-from through_ros import bag_history, run_campaign
 
+from balancing_dev.results_md import ROOT, write_section
+from balancing_dev.through_ros import bag_history, run_campaign
 from balancing_ros.models import get_model
 from balancing_ros.optimizers import minimize
 

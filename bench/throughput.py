@@ -33,10 +33,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from results_md import RESULTS, write_section
-from support.load import LoadSpec, request_designs, run_load
-from support.ros_env import free_domain, isolated_env, start_script, stop
 
+from balancing_dev.load import LoadSpec, request_designs, run_load
+from balancing_dev.results_md import RESULTS, write_section
+from balancing_dev.ros_env import free_domain, isolated_env, start_script, stop
 from balancing_ros.models import get_model
 from balancing_ros.service.model_service import ModelSettings, build_model
 

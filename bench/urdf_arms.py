@@ -31,7 +31,8 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 import yaml
-from results_md import RESULTS, ROOT, write_section
+
+from balancing_dev.results_md import RESULTS, ROOT, write_section
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt

@@ -3,7 +3,7 @@
 Every test gets its own ROS_DOMAIN_ID and localhost-only discovery, so tests never see each
 other or other machines. At teardown a test fails when a process it started (or one of theirs)
 is still alive, or when the log of a process it started holds a Python traceback. SIGTERM or
-SIGHUP to pytest stops every process the run started (support/session_cleanup.py).
+SIGHUP to pytest stops every process the run started (balancing_dev/session_cleanup.py).
 """
 
 from __future__ import annotations
@@ -18,8 +18,9 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
-from support.ros_env import isolated_env, reserve_domain
-from support.session_cleanup import (  # noqa: F401  (the hooks: SIGTERM/SIGHUP stop the processes)
+
+from balancing_dev.ros_env import isolated_env, reserve_domain
+from balancing_dev.session_cleanup import (  # noqa: F401  (the hooks: SIGTERM/SIGHUP stop the processes)
     SESSION_KEY,
     marked_processes,
     pytest_configure,
@@ -27,7 +28,7 @@ from support.session_cleanup import (  # noqa: F401  (the hooks: SIGTERM/SIGHUP 
     session_prefix,
 )
 
-pytest_plugins = ["support.tiers"]
+pytest_plugins = ["balancing_dev.tiers"]
 
 BIN = Path(sys.executable).parent
 # How long a test waits for an event (a process serving, a reply, a message) before failing:

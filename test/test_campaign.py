@@ -372,15 +372,15 @@ def test_a_run_that_fails_is_a_row_with_its_reason(campaigns, tmp_path: Path) ->
 
 
 def bench_module(name: str):
-    """A benchmark script of bench/ as a module (its helpers import each other by name)."""
-    import importlib
+    """A benchmark script of bench/ as a module (its shared helpers come from balancing_dev)."""
+    import importlib.util
     import sys
 
-    sys.path.insert(0, str(ROOT / "bench"))
-    try:
-        return importlib.import_module(name)
-    finally:
-        sys.path.remove(str(ROOT / "bench"))
+    spec = importlib.util.spec_from_file_location(f"bench_{name}", ROOT / "bench" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
 
 
 @pytest.mark.processes

@@ -6,8 +6,8 @@ import os
 import signal
 
 import pytest
-from support.ros_env import reserve_domain
 
+from balancing_dev.ros_env import reserve_domain
 from balancing_ros.cli.graph import choose_graph
 from balancing_ros.cli.stop_signals import StopSignals
 

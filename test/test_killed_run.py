@@ -1,5 +1,6 @@
-"""A test run that is killed cleans up: SIGTERM or SIGHUP to pytest stops every process its tests
-started (support/session_cleanup.py), here a real model node of a pytest run in a subprocess."""
+"""A test run that is killed cleans up: SIGTERM or SIGHUP to pytest stops every process its
+tests started (balancing_dev/session_cleanup.py), here a real model node of a pytest run in a
+subprocess."""
 
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ TEST_DIR = Path(__file__).resolve().parent
 INNER = """
 import os, subprocess, sys, time
 from pathlib import Path
-from support.session_cleanup import SESSION_KEY, session_prefix
+from balancing_dev.session_cleanup import SESSION_KEY, session_prefix
 
 def test_starts_a_node_and_waits():
     env = dict(os.environ, **{SESSION_KEY: session_prefix() + "inner"})
@@ -49,7 +50,7 @@ def test_a_signalled_pytest_stops_the_processes_its_tests_started(
     paths = [str(TEST_DIR.parent), str(TEST_DIR), ros_env.get("PYTHONPATH", "")]
     env = dict(ros_env, NODE_PID_FILE=str(pid_file), PYTHONPATH=os.pathsep.join(paths))
     command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider"]
-    command += ["-p", "support.session_cleanup", "test_inner.py"]
+    command += ["-p", "balancing_dev.session_cleanup", "test_inner.py"]
     with (tmp_path / "inner.log").open("w") as log:
         inner = subprocess.Popen(command, cwd=tmp_path, env=env, stdout=log, stderr=log)
     try:

@@ -95,7 +95,7 @@ def test_the_core_imports_no_ros(folder: str) -> None:
 
 def test_test_support_is_not_in_the_package() -> None:
     assert not (PACKAGE / "tools").exists()
-    assert (PACKAGE.parent / "test" / "support" / "ros_env.py").exists()
+    assert (PACKAGE.parent / "balancing_dev" / "ros_env.py").exists()
 
 
 def private_imports(source: str) -> list[str]:

@@ -16,7 +16,8 @@ from conftest import (
     subscriptions_matched,
     wait_for_service,
 )
-from support.load import LoadSpec, run_load
+
+from balancing_dev.load import LoadSpec, run_load
 
 GENERATIONS = 100
 SLEEP = 0.2  # seconds the slow subscriber spends on each GenerationReport

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-from support.toy import two_parabolas
 
+from balancing_dev.toy import two_parabolas
 from balancing_ros.models.puma560_table1 import TABLE1
 from balancing_ros.optimizers import ideal_vector
 from balancing_ros.optimizers.minmax import (

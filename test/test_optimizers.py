@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from support.toy import constrained_sphere, two_objectives
 
+from balancing_dev.toy import constrained_sphere, two_objectives
 from balancing_ros.models.base import BalancingModel
 from balancing_ros.optimizers import (
     METHODS,

@@ -7,7 +7,8 @@ import subprocess
 import sys
 
 import pytest
-from support.ros_env import domain_in_use, isolated_env, reserve_domain
+
+from balancing_dev.ros_env import domain_in_use, isolated_env, reserve_domain
 
 
 def test_reservations_are_distinct_and_released() -> None:

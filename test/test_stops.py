@@ -21,8 +21,9 @@ from pathlib import Path
 
 import pytest
 from conftest import entry_point, marked_env
-from support.ros_env import reserve_domain
 from test_launch import LONG_RUN, commands, default_env, result_lines, wait_until_gone
+
+from balancing_dev.ros_env import reserve_domain
 
 __all__ = ["commands"]  # the fixture, for the command tests below
 

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from support.toy import ToyModel, appendix_sphere
 
+from balancing_dev.toy import ToyModel, appendix_sphere
 from balancing_ros.optimizers import minimize
 from balancing_ros.optimizers.problem import Problem
 from balancing_ros.optimizers.scalarisation import Scalarisation

@@ -26,7 +26,7 @@ from balancing_ros.service.model_identity import model_from_settings
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = ROOT / "config" / "urdf_puma560.yaml"
 URDF = ROOT / "config" / "puma560_two_link.urdf"
-PUBLISHER = Path(__file__).resolve().parent / "support" / "description_publisher.py"
+PUBLISHER = ROOT / "balancing_dev" / "description_publisher.py"
 
 
 @pytest.fixture(scope="module")

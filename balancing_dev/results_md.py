@@ -6,12 +6,9 @@ only that text (or appends the section), so several scripts share the file.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-# the benchmarks share the tests' support package (ROS environments, load clients)
-sys.path.insert(0, str(ROOT / "test"))
 RESULTS = ROOT / "docs" / "results.md"
 TITLE = "# Benchmark results\n\nEach section is written by the script it names (see the README).\n"
 

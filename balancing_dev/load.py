@@ -1,6 +1,6 @@
 """Load on a model node's ``~/evaluate`` from concurrent client processes, every reply checked.
 
-Each client process (``python test/support/load.py``) draws its designs from a seed, its
+Each client process (``python balancing_dev/load.py``) draws its designs from a seed, its
 client id and the request index, so it knows what every reply must hold: it checks each reply
 against the in-process evaluation of the same designs and counts, per request, the responses
 rclpy took from the middleware (a lost reply counts 0, a duplicate 2). ``run_load`` starts the

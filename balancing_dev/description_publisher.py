@@ -1,7 +1,7 @@
 """Publish a file's text once on a std_msgs/String topic, transient local (as
 robot_state_publisher offers /robot_description), and keep it offered until SIGINT/SIGTERM.
 
-    python test/support/description_publisher.py FILE [TOPIC]
+    python balancing_dev/description_publisher.py FILE [TOPIC]
 """
 
 from __future__ import annotations

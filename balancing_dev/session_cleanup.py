@@ -5,7 +5,7 @@ live on. Every process a test starts carries ``SESSION_KEY=<pytest's pid>-...`` 
 environment (conftest's ``marked_env``; children inherit it, also in process groups of their
 own). On SIGTERM or SIGHUP this plugin signals every such process with SIGTERM, SIGKILLs those
 still running after STOP_GRACE seconds, then raises KeyboardInterrupt so that pytest unwinds and
-runs the fixtures' finalisers. Loaded by test/conftest.py (or ``-p support.session_cleanup``).
+runs the fixtures' finalisers. Loaded by test/conftest.py (or ``-p balancing_dev.session_cleanup``).
 """
 
 from __future__ import annotations

@@ -1,1 +1,0 @@
-"""Test support (not installed): ROS test environments, load clients, a shared toy model."""
