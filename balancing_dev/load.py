@@ -25,6 +25,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -38,7 +39,7 @@ GO = "go"
 DEFAULT_DEPTH = 1000
 
 
-def request_designs(model: object, seed: int, client: int, index: int, batch: int) -> np.ndarray:
+def request_designs(model: Any, seed: int, client: int, index: int, batch: int) -> np.ndarray:
     """The designs of request ``index`` of ``client``: uniform within the model's bounds."""
     rng = np.random.default_rng([seed, client, index])
     return rng.uniform(model.lower_bounds, model.upper_bounds, size=(batch, model.n_variables))
@@ -70,13 +71,13 @@ class _TakeCounter:
     the lookup to see every take.
     """
 
-    def __init__(self, client: object) -> None:
+    def __init__(self, client: Any) -> None:
         self.takes: collections.Counter[int] = collections.Counter()
         self.index_of: dict[int, int] = {}
         self.futures: dict[int, int] = {}
         lookup = client.get_pending_request
 
-        def counted(sequence: int) -> object:
+        def counted(sequence: int) -> Any:
             self.takes[sequence] += 1
             future = lookup(sequence)
             self.index_of.setdefault(sequence, self.futures.get(id(future), -1))
@@ -120,7 +121,7 @@ def run_client(args: argparse.Namespace) -> ClientReport:
         print(READY, flush=True)
         if sys.stdin.readline().strip() != GO:
             raise RuntimeError("the driver did not say go")
-        inflight: dict[int, tuple[object, float]] = {}
+        inflight: dict[int, tuple[Any, float]] = {}
         done: dict[int, tuple[object, float, float]] = {}
         next_index = 0
         report.first_send = time.monotonic()
@@ -173,7 +174,7 @@ def run_client(args: argparse.Namespace) -> ClientReport:
         rclpy.try_shutdown()
 
 
-def check_reply(model: object, args: argparse.Namespace, index: int, reply: object) -> str:
+def check_reply(model: Any, args: argparse.Namespace, index: int, reply: Any) -> str:
     """Why a reply is not the in-process evaluation of its request's designs ('' when it is)."""
     if not reply.success:
         return f"refused: {reply.message}"
@@ -280,7 +281,7 @@ class LoadSpec:
         ]
 
 
-def _read_lines(proc: subprocess.Popen, lines: queue.Queue) -> None:
+def _read_lines(proc: Any, lines: queue.Queue) -> None:
     for line in proc.stdout:
         lines.put((proc, line.rstrip("\n")))
     lines.put((proc, None))
@@ -293,7 +294,7 @@ def run_load(env: dict[str, str], spec: LoadSpec, startup_timeout: float = 120.0
     """
     lines: queue.Queue = queue.Queue()
     with contextlib.ExitStack() as stack:
-        procs: dict[subprocess.Popen, object] = {}
+        procs: dict[Any, Any] = {}
         stack.callback(_kill_all, procs)
         for i in range(spec.clients):
             errors = stack.enter_context(tempfile.TemporaryFile("w+"))
@@ -329,7 +330,7 @@ def run_load(env: dict[str, str], spec: LoadSpec, startup_timeout: float = 120.0
         return LoadResult(sorted(reports.values(), key=lambda r: r.client), spec.batch)
 
 
-def _kill_all(procs: dict[subprocess.Popen, object], grace: float = 5.0) -> None:
+def _kill_all(procs: dict[subprocess.Popen, Any], grace: float = 5.0) -> None:
     """Let the clients exit for a few seconds, then kill those still shutting down."""
     deadline = time.monotonic() + grace
     for proc in procs:
@@ -340,14 +341,14 @@ def _kill_all(procs: dict[subprocess.Popen, object], grace: float = 5.0) -> None
             proc.wait()
 
 
-def _next_line(lines: queue.Queue, deadline: float, what: str) -> tuple[subprocess.Popen, object]:
+def _next_line(lines: queue.Queue, deadline: float, what: str) -> tuple[subprocess.Popen, Any]:
     try:
         return lines.get(timeout=max(0.0, deadline - time.monotonic()))
     except queue.Empty:
         raise RuntimeError(f"timed out waiting for the load clients {what}") from None
 
 
-def _failure(proc: subprocess.Popen, errors_file: object, what: str) -> str:
+def _failure(proc: Any, errors_file: Any, what: str) -> str:
     proc.wait()
     errors_file.seek(0)
     return f"load client {proc.args[3]} {what} (exit {proc.returncode}):\n{errors_file.read()}"

@@ -4,12 +4,15 @@ DDS). Domain ids are reserved as the launcher reserves its private graph's (``cl
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 from balancing_ros.cli.domains import (
     DOMAIN_RANGE,
@@ -26,6 +29,8 @@ __all__ = [
     "domain_is_empty",
     "free_domain",
     "isolated_env",
+    "node_factory",
+    "rclpy_context",
     "reserve_domain",
     "start_script",
     "stop",
@@ -86,3 +91,42 @@ def stop(proc: subprocess.Popen, timeout: float = 10.0) -> int:
             proc.kill()
             proc.wait()
     return proc.returncode
+
+
+@contextlib.contextmanager
+def rclpy_context(env: dict[str, str]) -> Iterator[object]:
+    """An initialised rclpy context on the domain of env."""
+    import rclpy
+    from rclpy.context import Context
+
+    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
+    os.environ.update({k: env[k] for k in saved})
+    context = Context()
+    rclpy.init(context=context, domain_id=int(env["ROS_DOMAIN_ID"]))
+    try:
+        yield context
+    finally:
+        context.try_shutdown()
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+@contextlib.contextmanager
+def node_factory(context: Any) -> Iterator[Callable[[str], Any]]:
+    import rclpy
+
+    nodes = []
+
+    def make(name: str) -> Any:
+        node = rclpy.create_node(name, context=context)
+        nodes.append(node)
+        return node
+
+    try:
+        yield make
+    finally:
+        for node in nodes:
+            node.destroy_node()

@@ -1,10 +1,10 @@
 """The suite's tiers: tests that start processes are marked, and the fast tier proves it.
 
 A test that uses a fixture giving it a ROS domain of its own (``ros_env`` and the fixtures
-built on it) is marked ``processes`` at collection; a module that starts processes some other
-way marks itself (``pytestmark = pytest.mark.processes``). ``make check`` runs
-``-m "not processes and not stress" --fast-tier``: there, a test that starts a process anyway fails,
-so a missing marker cannot hide a slow test in the fast tier.
+built on it) or ``commands`` is marked ``processes`` at collection; a module that starts
+processes some other way marks itself (``pytestmark = pytest.mark.processes``). ``make check``
+runs ``-m "not processes and not stress" --fast-tier``: there, a test that starts a process
+anyway fails, so a missing marker cannot hide a slow test in the fast tier.
 """
 
 from __future__ import annotations
@@ -14,7 +14,9 @@ from collections.abc import Iterator
 
 import pytest
 
-PROCESS_FIXTURES = frozenset({"ros_env", "module_ros_env", "processes", "module_processes"})
+PROCESS_FIXTURES = frozenset(
+    {"ros_env", "module_ros_env", "processes", "module_processes", "commands"}
+)
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:

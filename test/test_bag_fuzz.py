@@ -14,9 +14,10 @@ import tempfile
 from pathlib import Path
 
 import pytest
-from conftest import entry_point
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
+from balancing_dev.processes import entry_point
 
 GENERATION = "/balancing_optimizer/generation"
 RESULT = "/balancing_optimizer/result"

@@ -13,8 +13,8 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from conftest import entry_point, log_of
 
+from balancing_dev.processes import entry_point, log_of
 from balancing_ros.cli.campaign.bag_check import BAG_COMPLETE, missing_from_run
 from balancing_ros.cli.campaign.spec import SpecError, expand
 from balancing_ros.cli.campaign.table import summary
@@ -475,9 +475,9 @@ def test_goal_options_and_criterion_reach_the_run_and_bad_ones_are_refused(
     processes, make_node
 ) -> None:
     from balancing_interfaces.action import Optimize
-    from conftest import EVENT_TIMEOUT, spin_until
     from rclpy.action import ActionClient
 
+    from balancing_dev.waits import EVENT_TIMEOUT, spin_until
     from balancing_ros.models import get_model
     from balancing_ros.optimizers import minimize
 

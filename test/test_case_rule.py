@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import call, spin_until, wait_for_service
-from test_optimizer_faults import get_parameter, result_of, set_parameters, trigger
-from test_optimizer_node import optimizer_client_node, ros_args
 
+from balancing_dev.parameters import get_parameter, set_parameters
+from balancing_dev.runs import optimizer_client_node, result_of, ros_args, trigger
+from balancing_dev.waits import call, spin_until, wait_for_service
 from balancing_ros.models import ModelInputError, get_model
 from balancing_ros.service.model_service import ModelService, canonical_case
 from balancing_ros.service.runs import RunConfig

@@ -7,8 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from conftest import call, log_of, wait_for_service
-
+from balancing_dev.processes import log_of
+from balancing_dev.waits import call, wait_for_service
 from balancing_ros.models import get_model
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -8,8 +8,8 @@ import warnings
 from pathlib import Path
 
 import pytest
-from test_recorder import run_messages
 
+from balancing_dev.bags import run_messages
 from balancing_ros.bag import BagError, RunBag, read_bag, recover
 from balancing_ros.bag.reader import TruncatedBag
 from balancing_ros.cli import report

@@ -4,8 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_urdf_check import LOOP, NAN_MASS, SECOND_PARENT, UR5, UR5_DESIGNS, UR5_PARAMETERS, forearm
 
+from balancing_dev.urdf_texts import (
+    LOOP,
+    NAN_MASS,
+    SECOND_PARENT,
+    UR5,
+    UR5_DESIGNS,
+    UR5_PARAMETERS,
+    forearm,
+)
 from balancing_ros.models import ModelInputError, get_model
 from balancing_ros.models.urdf import settings_from_parameters
 from balancing_ros.service.model_service import ModelService, settings_from_flat

@@ -10,10 +10,10 @@ import math
 
 import numpy as np
 import pytest
-from conftest import call, wait_for_service
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from balancing_dev.waits import call, wait_for_service
 from balancing_ros.service.model_service import ModelService, ModelSettings
 
 MODEL_NAMES = st.sampled_from(

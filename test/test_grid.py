@@ -8,8 +8,8 @@ import time
 
 import numpy as np
 import pytest
-from test_urdf_model import puma_settings, ur5_model
 
+from balancing_dev.urdf_models import puma_settings, ur5_model
 from balancing_ros.models import ModelInputError, get_model
 from balancing_ros.models.grid import (
     MAX_GRID_VALUES,

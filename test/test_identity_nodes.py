@@ -5,15 +5,15 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from test_optimizer_faults import (
+
+from balancing_dev.parameters import set_parameters
+from balancing_dev.runs import (
     REMOTE_RUN,
     optimizer_starter,
     result_of,
-    set_parameters,
     trigger,
     wait_for_model_nodes,
 )
-
 from balancing_ros.service.model_identity import model_from_settings
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -59,8 +59,9 @@ def test_a_urdf_file_switched_during_a_remote_run_fails_it(processes, make_node,
     """The model node's urdf.file changes to a copy with a heavier link: "changed during the
     run", although the joints and their limits are the same."""
     from balancing_interfaces.msg import RunResult
-    from conftest import spin_until
-    from test_run_robustness import model_parameters_client, set_model_parameters
+
+    from balancing_dev.parameters import model_parameters_client, set_model_parameters
+    from balancing_dev.waits import spin_until
 
     heavier = tmp_path / "heavier.urdf"
     text = (ROOT / "config" / "puma560_two_link.urdf").read_text()

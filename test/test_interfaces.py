@@ -8,7 +8,8 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import call, wait_for_service
+
+from balancing_dev.waits import call, wait_for_service
 
 
 def test_interfaces_import_with_their_fields() -> None:

@@ -12,7 +12,8 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import EVENT_TIMEOUT
+
+from balancing_dev.waits import EVENT_TIMEOUT
 
 TEST_DIR = Path(__file__).resolve().parent
 

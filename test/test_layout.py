@@ -98,6 +98,65 @@ def test_test_support_is_not_in_the_package() -> None:
     assert (PACKAGE.parent / "balancing_dev" / "ros_env.py").exists()
 
 
+def python_files(*folders: str) -> list[Path]:
+    return sorted(p for folder in folders for p in (PACKAGE.parent / folder).rglob("*.py"))
+
+
+def imported_modules(source: str) -> list[str]:
+    """The modules a source imports anywhere (deferred imports too), absolute names only."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            found += [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            found.append(node.module)
+    return found
+
+
+def test_no_test_module_imports_conftest_or_another_test_module() -> None:
+    """Shared helpers live in balancing_dev; conftest keeps fixtures and hooks only."""
+    found = [
+        f"{path.relative_to(PACKAGE.parent)} imports {module}"
+        for path in python_files("test", "bench", "balancing_dev")
+        for module in imported_modules(path.read_text())
+        if module.split(".")[0] == "conftest" or module.split(".")[0].startswith("test_")
+    ]
+    assert not found, "\n".join(found)
+
+
+def path_changes(source: str) -> list[str]:
+    """Each use of ``sys.path`` (or ``site.addsitedir``) in a source, as written."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
+            if (node.value.id, node.attr) in {("sys", "path"), ("site", "addsitedir")}:
+                found.append(ast.unparse(node))
+        elif isinstance(node, ast.ImportFrom) and node.module in ("sys", "site"):
+            found += [
+                f"{node.module}.{a.name}" for a in node.names if a.name in ("path", "addsitedir")
+            ]
+    return found
+
+
+def test_no_file_in_test_or_bench_touches_the_import_path() -> None:
+    """test/ and bench/ import balancing_dev as an installed checkout does: no path tricks."""
+    found = [
+        f"{path.relative_to(PACKAGE.parent)}: {use}"
+        for path in python_files("test", "bench", "balancing_dev")
+        for use in path_changes(path.read_text())
+    ]
+    assert not found, "\n".join(found)
+    config = (PACKAGE.parent / "setup.cfg").read_text()
+    assert "pythonpath" not in config, "setup.cfg puts a folder on the tests' import path"
+
+
+def test_the_layout_checks_see_each_form() -> None:
+    source = "import sys, site\nsys.path.insert(0, 'x')\nfrom sys import path\n"
+    source += "site.addsitedir('y')\ndef f():\n    from test_x import a\n    import conftest\n"
+    assert sorted(path_changes(source)) == ["site.addsitedir", "sys.path", "sys.path"]
+    assert sorted(imported_modules(source)) == ["conftest", "site", "sys", "sys", "test_x"]
+
+
 def private_imports(source: str) -> list[str]:
     """``module name`` of each name with a leading underscore (not a dunder) that the source
     imports from a module of the package (``from m import _x``, ``import m._x``, relative)."""

@@ -8,16 +8,10 @@ import threading
 import time
 from collections.abc import Iterator
 
-from conftest import (
-    EVENT_TIMEOUT,
-    rclpy_context,
-    spin_until,
-    start_run,
-    subscriptions_matched,
-    wait_for_service,
-)
-
 from balancing_dev.load import LoadSpec, run_load
+from balancing_dev.ros_env import rclpy_context
+from balancing_dev.runs import start_run
+from balancing_dev.waits import EVENT_TIMEOUT, spin_until, subscriptions_matched, wait_for_service
 
 GENERATIONS = 100
 SLEEP = 0.2  # seconds the slow subscriber spends on each GenerationReport

@@ -7,26 +7,11 @@ import signal
 
 import numpy as np
 import pytest
-from conftest import call, wait_for_service
 
+from balancing_dev.model_clients import evaluate, model_client_node, random_designs
+from balancing_dev.parameters import get_parameter, set_parameter
+from balancing_dev.waits import call, wait_for_service
 from balancing_ros.models import get_model
-
-
-def model_client_node(make_node, name: str, server):
-    """A client node with clients of the model node's services (evaluate, describe, parameters),
-    once they are served."""
-    from balancing_interfaces.srv import DescribeModel, EvaluateDesigns
-    from rcl_interfaces.srv import GetParameters, SetParameters
-
-    node = make_node(name)
-    node.server = server
-    node.evaluate = node.create_client(EvaluateDesigns, "/balancing_model/evaluate")
-    node.describe = node.create_client(DescribeModel, "/balancing_model/describe")
-    node.set_params = node.create_client(SetParameters, "/balancing_model/set_parameters")
-    node.get_params = node.create_client(GetParameters, "/balancing_model/get_parameters")
-    wait_for_service(node.evaluate, server)
-    wait_for_service(node.set_params, server)
-    return node
 
 
 @pytest.fixture(scope="module")
@@ -41,25 +26,6 @@ def model_node(module_processes, module_make_node):
         "max_load_values:=100000",
     )
     return model_client_node(module_make_node, "model_test_client", server)
-
-
-def evaluate(node, model: str, case_id: int, designs, n_variables=None, loads=False):
-    from balancing_interfaces.srv import EvaluateDesigns
-
-    designs = np.asarray(designs, dtype=np.float64)
-    request = EvaluateDesigns.Request(
-        model=model,
-        case_id=case_id,
-        n_variables=designs.shape[-1] if n_variables is None else n_variables,
-        designs=designs.ravel().tolist(),
-        return_loads=loads,
-    )
-    return call(node, node.evaluate, request)
-
-
-def random_designs(model, n: int, seed: int = 0) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    return rng.uniform(model.lower_bounds, model.upper_bounds, size=(n, model.n_variables))
 
 
 def assert_serves_correctly(node) -> None:
@@ -170,22 +136,6 @@ def test_designs_outside_the_bounds_are_evaluated_with_a_violation(model_node) -
     assert reply.success
     assert reply.violations[1] > reply.violations[0]
     assert math.isfinite(reply.objectives[1])
-
-
-def set_parameter(node, name: str, value: object):
-    from rcl_interfaces.srv import SetParameters
-    from rclpy.parameter import Parameter
-
-    request = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
-    return call(node, node.set_params, request).results[0]
-
-
-def get_parameter(node, name: str) -> object:
-    from rcl_interfaces.srv import GetParameters
-    from rclpy.parameter import parameter_value_to_python
-
-    reply = call(node, node.get_params, GetParameters.Request(names=[name]))
-    return parameter_value_to_python(reply.values[0])
 
 
 @pytest.mark.parametrize(

@@ -7,24 +7,20 @@ import signal
 
 import numpy as np
 import pytest
-from conftest import EVENT_TIMEOUT, call, spin_until, subscriptions_matched, wait_for_service
-from test_optimizer_node import optimizer_client_node, ros_args
 
-
-def optimizer_starter(processes, make_node):
-    """start(*params): a running optimiser node and a client node with its services and
-    subscriptions."""
-
-    def start(*params: str):
-        server = processes.start("balancing-optimizer-node", *ros_args(*params))
-        node = optimizer_client_node(make_node, f"fault_client_{len(processes.started)}")
-        node.server = server
-        wait_for_service(node.start, server)
-        wait_for_service(node.set_params, server)
-        assert spin_until(node, lambda: subscriptions_matched(node), EVENT_TIMEOUT)
-        return node
-
-    return start
+from balancing_dev.parameters import get_parameter, set_parameters
+from balancing_dev.runs import (
+    REMOTE_RUN,
+    optimizer_starter,
+    result_of,
+    ros_args,
+    trigger,
+    wait_for_model_nodes,
+)
+from balancing_dev.waits import (
+    EVENT_TIMEOUT,
+    spin_until,
+)
 
 
 @pytest.fixture
@@ -32,49 +28,9 @@ def optimizer(processes, make_node):
     return optimizer_starter(processes, make_node)
 
 
-def trigger(node, client):
-    from std_srvs.srv import Trigger
-
-    return call(node, client, Trigger.Request())
-
-
-def set_parameters(node, **values):
-    from rcl_interfaces.srv import SetParameters
-    from rclpy.parameter import Parameter
-
-    request = SetParameters.Request(
-        parameters=[Parameter(n, value=v).to_parameter_msg() for n, v in values.items()]
-    )
-    return call(node, node.set_params, request).results
-
-
-def get_parameter(node, name):
-    from rcl_interfaces.srv import GetParameters
-    from rclpy.parameter import parameter_value_to_python
-
-    reply = call(node, node.get_params, GetParameters.Request(names=[name]))
-    return parameter_value_to_python(reply.values[0])
-
-
 def reports_of(node, run_id: str) -> list:
     """The reports of one run (the test ignores any other traffic)."""
     return [r for r in node.reports if r.run_id == run_id]
-
-
-def result_of(node, run_id: str, timeout: float = 300.0):
-    assert spin_until(node, lambda: any(r.run_id == run_id for r in node.results), timeout), (
-        f"no result for {run_id}"
-    )
-    result = next(r for r in node.results if r.run_id == run_id)
-    if result.reports_published:  # the topics arrive independently: wait for the last report
-        spin_until(
-            node,
-            lambda: any(
-                r.run_id == run_id and r.generation == result.generations for r in node.reports
-            ),
-            EVENT_TIMEOUT,
-        )
-    return result
 
 
 BAD_PARAMETERS = [
@@ -168,19 +124,6 @@ def test_bad_goals_are_refused_with_the_reason_in_the_result(optimizer) -> None:
     assert result.status == "succeeded"
     assert node.server.poll() is None
     client.destroy()
-
-
-def wait_for_model_nodes(node, servers: dict) -> None:
-    """Wait until the model nodes serve (a run gives them only remote_timeout to answer)."""
-    from balancing_interfaces.srv import EvaluateDesigns
-
-    for name, proc in servers.items():
-        wait_for_service(node.create_client(EvaluateDesigns, f"{name}/evaluate"), proc)
-
-
-# A killed model node is dropped after remote_timeout: long enough for a live one to answer on a
-# loaded machine.
-REMOTE_RUN = ("-p", "evaluator:=remote", "-p", "remote_timeout:=30.0", "-p", "population_size:=20")
 
 
 def test_a_killed_model_node_fails_the_run_clearly_and_the_next_start_is_served(

@@ -6,11 +6,12 @@ import itertools
 
 import numpy as np
 import pytest
-from conftest import (
+
+from balancing_dev.runs import optimizer_client_node, ros_args, run_complete, start_run
+from balancing_dev.waits import (
     EVENT_TIMEOUT,
     call,
     spin_until,
-    start_run,
     subscriptions_matched,
     wait_for_service,
 )
@@ -18,45 +19,9 @@ from conftest import (
 SMALL_RUN = ["-p", "population_size:=10", "-p", "generations:=8", "-p", "seed:=7"]
 
 
-def ros_args(*params: str) -> list[str]:
-    return ["--ros-args", *params]
-
-
-def optimizer_client_node(make_node, name: str):
-    """A client node subscribed to the optimiser's topics (reports, results), with clients of
-    its services (start, cancel, set_params, get_params)."""
-    from balancing_interfaces.msg import GenerationReport, RunResult
-    from rcl_interfaces.srv import GetParameters, SetParameters
-    from std_srvs.srv import Trigger
-
-    from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS
-
-    node = make_node(name)
-    node.reports, node.results = [], []
-    node.create_subscription(
-        GenerationReport, "/balancing_optimizer/generation", node.reports.append, GENERATION_QOS
-    )
-    node.create_subscription(
-        RunResult, "/balancing_optimizer/result", node.results.append, RESULT_QOS
-    )
-    node.start = node.create_client(Trigger, "/balancing_optimizer/start")
-    node.cancel = node.create_client(Trigger, "/balancing_optimizer/cancel")
-    node.set_params = node.create_client(SetParameters, "/balancing_optimizer/set_parameters")
-    node.get_params = node.create_client(GetParameters, "/balancing_optimizer/get_parameters")
-    return node
-
-
 @pytest.fixture
 def optimizer_client(make_node):
     return optimizer_client_node(make_node, "optimizer_test_client")
-
-
-def run_complete(node, run_id: str) -> bool:
-    """The run's result and its last generation report (the topics arrive independently)."""
-    result = next((r for r in node.results if r.run_id == run_id), None)
-    return result is not None and any(
-        r.run_id == run_id and r.generation == result.generations for r in node.reports
-    )
 
 
 def run_once(node, server, timeout: float = 300.0):

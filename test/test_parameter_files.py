@@ -12,8 +12,10 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import log_of, spin_until
-from test_optimizer_node import ros_args
+
+from balancing_dev.processes import log_of
+from balancing_dev.runs import ros_args
+from balancing_dev.waits import spin_until
 
 TIMEOUT = 60.0
 READ_ONLY_REFUSAL = "Trying to set a read-only parameter"
@@ -163,7 +165,8 @@ def test_the_recorders_dump_starts_a_recorder_with_the_same_parameters(
 @pytest.mark.parametrize("old", [".nan", "nan"], ids=["nan-double", "nan-string"])
 def test_the_older_nan_form_still_means_from_the_case(processes, make_node, tmp_path, old):
     from balancing_interfaces.srv import DescribeModel
-    from conftest import call
+
+    from balancing_dev.waits import call
 
     text = f"/balancing_model:\n  ros__parameters:\n    apr20:\n      params:\n        d: {old}\n"
     path = tmp_path / "old.yaml"

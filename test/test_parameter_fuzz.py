@@ -11,10 +11,12 @@ import math
 import time
 
 import pytest
-from conftest import call, log_of, spin_until, wait_for_service
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
-from test_optimizer_node import ros_args
+
+from balancing_dev.processes import log_of
+from balancing_dev.runs import ros_args
+from balancing_dev.waits import call, spin_until, wait_for_service
 
 NODES = {
     "balancing-model-node": "/balancing_model",

@@ -12,15 +12,16 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from conftest import log_of
-from test_recorder import (
+
+from balancing_dev.bags import (
     OptimiserStandIn,
     assert_bag_holds,
     bag_done,
     journal_count,
     run_messages,
-    wait_until,
 )
+from balancing_dev.processes import log_of
+from balancing_dev.waits import wait_until
 
 
 @pytest.fixture

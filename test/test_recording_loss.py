@@ -13,16 +13,11 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import (
-    EVENT_TIMEOUT,
-    call,
-    entry_point,
-    log_of,
-    spin_until,
-    start_run,
-    wait_for_service,
-)
-from test_recorder import bag_done, independently, journal_count, wait_until
+
+from balancing_dev.bags import bag_done, independently, journal_count
+from balancing_dev.processes import entry_point, log_of
+from balancing_dev.runs import start_run
+from balancing_dev.waits import EVENT_TIMEOUT, call, spin_until, wait_for_service, wait_until
 
 FULL_RATE = ["-p", "model:=apr20", "-p", "case_id:=1", "-p", "algorithm:=tlbo"]
 FULL_RATE += ["-p", "population_size:=4", "-p", "seed:=3", "-p", "max_evaluations:=0"]

@@ -8,27 +8,12 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import EVENT_TIMEOUT, entry_point, spin_until
-from test_recorder import GENERATION_TOPIC, RESULT_TOPIC, run_messages
+
+from balancing_dev.bags import GENERATION_TOPIC, RESULT_TOPIC, run_messages, write_bag
+from balancing_dev.processes import entry_point
+from balancing_dev.waits import EVENT_TIMEOUT, spin_until
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-
-
-def write_bag(folder: Path, messages, storage: str = "mcap", spacing: float = 0.01) -> Path:
-    """A bag as the recorder writes it, from (topic, message) pairs ``spacing`` seconds apart."""
-    from rclpy.serialization import serialize_message
-
-    from balancing_ros.bag import RunBag
-    from balancing_ros.nodes.qos import kind_of_topic
-    from balancing_ros.nodes.recorder_node import bag_qos
-
-    bag = RunBag(folder, messages[0][1].run_id, storage)
-    start = time.time_ns()
-    for index, (topic, msg) in enumerate(messages):
-        kind = kind_of_topic(topic)
-        stamp = start + int(index * spacing * 1e9)
-        bag.write(topic, kind.type_name, [bag_qos(kind.qos)], stamp, serialize_message(msg))
-    return bag.close()
 
 
 def foreign_bag(folder: Path) -> Path:
@@ -89,7 +74,7 @@ def replay(processes, bag: Path, *args: str) -> subprocess.Popen:
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
 def test_replay_delivers_the_same_messages_in_order(storage, processes, make_node, tmp_path):
-    from conftest import log_of
+    from balancing_dev.processes import log_of
 
     # More reports than the subscriber's keep-last depth (50): replay must not flood it. A
     # keep-last reader drops what it has not taken in time whatever the publisher does, so the
@@ -269,8 +254,9 @@ def test_report_output_folder_that_cannot_be_made(tmp_path, capsys) -> None:
 
 def test_a_replay_recorded_by_a_running_recorder_gives_the_same_messages(processes, tmp_path):
     from rclpy.serialization import deserialize_message
-    from test_recorder import assert_bag_holds, bag_done, wait_until
 
+    from balancing_dev.bags import assert_bag_holds, bag_done
+    from balancing_dev.waits import wait_until
     from balancing_ros.bag import check_bag, read_bag
     from balancing_ros.nodes.qos import kind_of_type
 
@@ -298,7 +284,7 @@ def test_a_replay_recorded_by_a_running_recorder_gives_the_same_messages(process
 
 
 def test_replay_waits_for_the_subscribers_it_is_told_about(processes, tmp_path, make_node):
-    from conftest import log_of
+    from balancing_dev.processes import log_of
 
     sent = run_messages("told", 3)
     bag = write_bag(tmp_path, sent)

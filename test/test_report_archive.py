@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from conftest import EVENT_TIMEOUT, call, wait_for_service
+from balancing_dev.waits import EVENT_TIMEOUT, call, wait_for_service
 
 
 def report(generation: int) -> object:

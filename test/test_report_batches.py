@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from conftest import EVENT_TIMEOUT, spin_until
+from balancing_dev.waits import EVENT_TIMEOUT, spin_until
 
 
 def report(run_id: str, generation: int, names: int = 4) -> object:

@@ -6,8 +6,8 @@ from __future__ import annotations
 import subprocess
 
 import pytest
-from conftest import entry_point
 
+from balancing_dev.processes import entry_point
 from balancing_ros.models import get_model
 from balancing_ros.optimizers import minimize
 
@@ -87,9 +87,11 @@ def test_a_busy_optimiser_refuses_the_command_by_its_code_and_keeps_its_run(
     goes on; the refusal is ERROR_BUSY naming that run."""
     from balancing_interfaces.action import Optimize
     from balancing_interfaces.msg import RunResult
-    from conftest import EVENT_TIMEOUT, call, spin_until, start_run, wait_for_service
     from rclpy.action import ActionClient
     from std_srvs.srv import Trigger
+
+    from balancing_dev.runs import start_run
+    from balancing_dev.waits import EVENT_TIMEOUT, call, spin_until, wait_for_service
 
     server = processes.start(
         "balancing-optimizer-node", "--ros-args", "-p", "generations:=10000000"

@@ -13,15 +13,16 @@ from pathlib import Path
 
 import pytest
 from balancing_interfaces.msg import RunResult
-from conftest import EVENT_TIMEOUT, spin_until
-from test_optimizer_faults import (
+
+from balancing_dev.parameters import model_parameters_client, set_model_parameters, set_parameters
+from balancing_dev.runs import (
     REMOTE_RUN,
     optimizer_starter,
     result_of,
-    set_parameters,
     trigger,
     wait_for_model_nodes,
 )
+from balancing_dev.waits import EVENT_TIMEOUT, spin_until
 
 # ERROR_MODEL_UNAVAILABLE: the model nodes cannot serve the run at its start; ERROR_RUN_FAILED:
 # the run failed after it started
@@ -161,24 +162,6 @@ def test_a_run_keeps_the_settings_it_was_accepted_with_and_reports_them(optimize
     later = result_of(node, after.message)
     assert json.loads(later.settings)["model_settings"]["n_points"] == 100
     assert later.settings_hash != result.settings_hash
-
-
-def model_parameters_client(node, name: str = "/balancing_model"):
-    from rcl_interfaces.srv import SetParameters
-
-    return node.create_client(SetParameters, f"{name}/set_parameters")
-
-
-def set_model_parameters(node, client, **values):
-    from conftest import call, wait_for_service
-    from rcl_interfaces.srv import SetParameters
-    from rclpy.parameter import Parameter
-
-    wait_for_service(client)
-    request = SetParameters.Request(
-        parameters=[Parameter(n, value=v).to_parameter_msg() for n, v in values.items()]
-    )
-    return call(node, client, request).results
 
 
 def test_a_remote_run_fails_clearly_when_the_model_node_settings_change(processes, optimizer):

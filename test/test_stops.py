@@ -20,12 +20,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from conftest import entry_point, marked_env
-from test_launch import LONG_RUN, commands, default_env, result_lines, wait_until_gone
 
+from balancing_dev.commands import LONG_RUN, default_env, result_lines, wait_until_gone
+from balancing_dev.processes import entry_point, marked_env
 from balancing_dev.ros_env import reserve_domain
-
-__all__ = ["commands"]  # the fixture, for the command tests below
 
 STOP_TIME = 2.0  # s: the README's stop time of an idle node
 STARTS = 30  # per node

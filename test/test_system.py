@@ -8,8 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import entry_point, spin_until, start_run, wait_for_service
-from test_optimizer_node import optimizer_client_node, ros_args, run_complete
+
+from balancing_dev.processes import entry_point
+from balancing_dev.runs import optimizer_client_node, ros_args, run_complete, start_run
+from balancing_dev.waits import spin_until, wait_for_service
 
 RUN = (
     *("-p", "population_size:=10", "-p", "generations:=12", "-p", "seed:=4"),

@@ -14,9 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import call, log_of, spin_until, start_run, wait_for_service
-from test_model_node import evaluate, get_parameter, model_client_node
-from test_urdf_check import (
+
+from balancing_dev.model_clients import evaluate, model_client_node
+from balancing_dev.parameters import get_parameter
+from balancing_dev.processes import log_of, publish_description
+from balancing_dev.runs import start_run
+from balancing_dev.urdf_texts import (
     LOOP,
     NAN_MASS,
     SECOND_PARENT,
@@ -26,8 +29,7 @@ from test_urdf_check import (
     example_robot_urdf,
     forearm,
 )
-from test_urdf_node import publish_description, until
-
+from balancing_dev.waits import call, spin_until, until, wait_for_service
 from balancing_ros.models import get_model
 from balancing_ros.models.urdf import settings_from_parameters
 
@@ -189,7 +191,7 @@ def test_a_bad_robot_description_keeps_the_last_good_one(processes, make_node, t
 def test_the_optimiser_refuses_bad_urdfs_and_huge_grids_and_keeps_running(
     processes, make_node, tmp_path, bad_files
 ) -> None:
-    from test_optimizer_node import optimizer_client_node
+    from balancing_dev.runs import optimizer_client_node
 
     params = params_file(tmp_path, file=str(UR5_FILE))
     optimizer = processes.start(

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
-import yaml
 
+from balancing_dev.urdf_models import example_robot_urdf, puma_settings, ur5_model
 from balancing_ros.models import ModelInputError, get_model
 from balancing_ros.models.grid import GridTooLarge
 from balancing_ros.models.urdf import (
@@ -24,40 +23,6 @@ from balancing_ros.service.refusals import ErrorCode
 
 ROOT = Path(__file__).resolve().parent.parent
 PUMA_URDF = ROOT / "config" / "puma560_two_link.urdf"
-
-
-def example_robot_urdf(name: str) -> str:
-    """Path of a URDF shipped by the example-robot-data wheel (e.g. "ur5_robot.urdf")."""
-    files = [f for f in metadata.files("example-robot-data") or () if f.name == name]
-    assert files, f"example-robot-data ships no {name}"
-    return str(files[0].locate())
-
-
-def puma_settings(step_deg: float) -> dict[str, object]:
-    """The urdf model's settings from config/urdf_puma560.yaml, with its file path resolved."""
-    document = yaml.safe_load((ROOT / "config" / "urdf_puma560.yaml").read_text())
-    flat = dict(document["/**"]["ros__parameters"]["urdf"])
-    flat["file"] = str(ROOT / flat["file"])
-    flat["step_deg"] = step_deg
-    return settings_from_parameters(flat)
-
-
-def ur5_model(**overrides: object) -> UrdfModel:
-    """UR5: shoulder lift and elbow balanced, counterweights behind both joints, 5 kg payload."""
-    settings: dict[str, object] = {
-        "file": example_robot_urdf("ur5_robot.urdf"),
-        "balanced_joints": ["shoulder_lift_joint", "elbow_joint"],
-        "counterweights": [
-            Counterweight("upper_arm_link", (0, 0, 0), (0, 0, -1), (0.0, 0.3), (0.0, 30.0), "ua"),
-            Counterweight("forearm_link", (0, 0, 0), (0, 0, -1), (0.0, 0.25), (0.0, 10.0), "fa"),
-        ],
-        "lower_deg": [-180.0, -180.0],
-        "upper_deg": [0.0, 180.0],
-        "step_deg": 15.0,
-        "payload_mass": 5.0,
-        "payload_frame": "tool0",
-    }
-    return UrdfModel(**(settings | overrides))
 
 
 def reference_loads(

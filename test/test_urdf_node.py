@@ -3,22 +3,16 @@
 from __future__ import annotations
 
 import subprocess
-import sys
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import call, entry_point, spin_until, start_run, wait_for_service
-from test_model_node import (
-    evaluate,
-    get_parameter,
-    model_client_node,
-    random_designs,
-    set_parameter,
-)
 
+from balancing_dev.model_clients import evaluate, model_client_node, random_designs
+from balancing_dev.parameters import get_parameter, set_parameter
+from balancing_dev.processes import entry_point, publish_description
+from balancing_dev.runs import start_run
+from balancing_dev.waits import call, spin_until, until, wait_for_service
 from balancing_ros.bag import read_runs
 from balancing_ros.models import get_model
 from balancing_ros.service.model_identity import model_from_settings
@@ -26,7 +20,6 @@ from balancing_ros.service.model_identity import model_from_settings
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = ROOT / "config" / "urdf_puma560.yaml"
 URDF = ROOT / "config" / "puma560_two_link.urdf"
-PUBLISHER = ROOT / "balancing_dev" / "description_publisher.py"
 
 
 @pytest.fixture(scope="module")
@@ -141,31 +134,6 @@ def test_an_unconfigured_urdf_model_fails_at_request_time_and_the_others_serve(
     assert server.poll() is None
 
 
-def until(answered: Callable[[], bool], timeout: float) -> bool:
-    """Ask again (each request waits for its reply) until the answer is yes or time is up."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if answered():
-            return True
-        time.sleep(0.1)  # pace the requests; each one waits for its reply
-    return False
-
-
-def publish_description(processes, text_file: Path, topic: str = "/robot_description"):
-    """Another process publishes a file's text on a topic, transient local, as
-    robot_state_publisher does, then keeps running."""
-    log = processes.logs / f"publisher-{len(processes.started)}.log"
-    proc = subprocess.Popen(
-        [sys.executable, str(PUBLISHER), str(text_file), topic],
-        env=processes.env,
-        stdout=log.open("w"),
-        stderr=subprocess.STDOUT,
-    )
-    proc.log_path = log  # type: ignore[attr-defined]
-    processes.started.append(proc)
-    return proc
-
-
 def yaml_without_file(tmp_path: Path) -> Path:
     """config/urdf_puma560.yaml with the URDF taken from /robot_description instead of a file."""
     text = PARAMS.read_text().replace(
@@ -206,7 +174,8 @@ def test_an_optimiser_runs_the_topic_fed_model_on_the_model_node(
     /robot_description; evaluator local is refused with the reason."""
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
-    from test_optimizer_node import optimizer_client_node
+
+    from balancing_dev.runs import optimizer_client_node
 
     params = yaml_without_file(tmp_path)
     publish_description(processes, URDF)
