@@ -13,8 +13,8 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from conftest import entry_point, log_of
 
+from balancing_dev.processes import entry_point, log_of
 from balancing_ros.cli.campaign.bag_check import BAG_COMPLETE, missing_from_run
 from balancing_ros.cli.campaign.spec import SpecError, expand
 from balancing_ros.cli.campaign.table import summary
@@ -372,15 +372,15 @@ def test_a_run_that_fails_is_a_row_with_its_reason(campaigns, tmp_path: Path) ->
 
 
 def bench_module(name: str):
-    """A benchmark script of bench/ as a module (its helpers import each other by name)."""
-    import importlib
+    """A benchmark script of bench/ as a module (its shared helpers come from balancing_dev)."""
+    import importlib.util
     import sys
 
-    sys.path.insert(0, str(ROOT / "bench"))
-    try:
-        return importlib.import_module(name)
-    finally:
-        sys.path.remove(str(ROOT / "bench"))
+    spec = importlib.util.spec_from_file_location(f"bench_{name}", ROOT / "bench" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
 
 
 @pytest.mark.processes
@@ -475,9 +475,9 @@ def test_goal_options_and_criterion_reach_the_run_and_bad_ones_are_refused(
     processes, make_node
 ) -> None:
     from balancing_interfaces.action import Optimize
-    from conftest import EVENT_TIMEOUT, spin_until
     from rclpy.action import ActionClient
 
+    from balancing_dev.waits import EVENT_TIMEOUT, spin_until
     from balancing_ros.models import get_model
     from balancing_ros.optimizers import minimize
 
