@@ -26,7 +26,7 @@ lint:
 	@tools/bootstrap.sh test
 	@$(BIN)/ruff check . && $(BIN)/ruff format --check .
 	@$(BIN)/mypy --strict --no-warn-return-any balancing_ros/models balancing_ros/optimizers balancing_ros/service
-	@$(BIN)/mypy balancing_ros
+	@$(BIN)/mypy balancing_ros balancing_dev
 
 format:
 	@tools/bootstrap.sh test

@@ -235,3 +235,61 @@ def test_balancing_run_launch_stops_within_the_stated_time_during_a_run(
     assert took <= RUN_STOP_TIME, f"{took:.1f} s\n{command}"
     assert wait_until_gone(nodes, timeout=1.0) == []
     assert result_lines(command.stdout)["status"].startswith("cancelled"), str(command)
+
+
+def catches(pid: int, number: int) -> bool:
+    """Whether a process has a handler of its own for a signal (its SigCgt mask)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    caught = next(line for line in status.splitlines() if line.startswith("SigCgt:"))
+    return bool(int(caught.split()[1], 16) >> (number - 1) & 1)
+
+
+def test_a_node_started_with_sigint_ignored_stops_on_a_sigint_during_its_start_up(
+    ros_env, tmp_path
+) -> None:
+    """A script's ``node &`` starts the node with SIGINT ignored. Once the package's first code
+    runs (the console script handles SIGINT: its SigCgt mask says so), a SIGINT while the node
+    still imports its modules or builds itself ends it as one after start-up does. (Before
+    that the kernel discards an ignored signal: README, "stopping".)"""
+    delays = (0.0, 0.2, 0.5, 1.0, 2.0)
+    procs = []
+    for script, extra in NODES.items():
+        for i, delay in enumerate(delays):
+            name = f"ignored_{script.split('-')[1]}_{i}"
+            args = ["--ros-args", "-r", f"__node:={name}", *extra]
+            if script == "balancing-recorder":
+                args += ["-p", f"output_dir:={tmp_path / name}"]
+            proc = subprocess.Popen(
+                [entry_point(script), *args],
+                env=ros_env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+            )
+            procs.append((f"{name} {delay} s after its handler", proc, delay))
+
+    def signal_once_caught(proc: subprocess.Popen, delay: float) -> None:
+        deadline = time.monotonic() + 120.0
+        while not catches(proc.pid, signal.SIGINT) and time.monotonic() < deadline:
+            time.sleep(0.005)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+
+    threads = [threading.Thread(target=signal_once_caught, args=(p, d)) for _, p, d in procs]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    late = []
+    for label, proc, _ in procs:
+        try:
+            proc.wait(10 * STOP_TIME)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+            late.append(label)
+    assert not late, f"still running after the SIGINT: {late}"
+    assert all(proc.returncode == 0 for _, proc, _ in procs), [p.returncode for _, p, _ in procs]

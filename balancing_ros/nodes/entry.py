@@ -17,13 +17,14 @@ from types import FrameType
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
-def _stop_now(number: int, frame: FrameType | None) -> None:
+def stop_now(number: int, frame: FrameType | None) -> None:
+    """End the process now (nothing is open yet)."""
     os._exit(0)
 
 
 def _start(module: str) -> int:
     for number in STOP_SIGNALS:
-        signal.signal(number, _stop_now)
+        signal.signal(number, stop_now)
     main = importlib.import_module(f"balancing_ros.nodes.{module}").main
     return int(main())
 
