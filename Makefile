@@ -25,8 +25,8 @@ check: lint
 lint:
 	@tools/bootstrap.sh test
 	@$(BIN)/ruff check . && $(BIN)/ruff format --check .
-	@$(BIN)/mypy --strict --no-warn-return-any balancing_ros/models balancing_ros/optimizers balancing_ros/service
-	@$(BIN)/mypy balancing_ros balancing_dev
+	@$(BIN)/mypy --cache-dir .mypy_cache/strict --strict --no-warn-return-any balancing_ros/models balancing_ros/optimizers balancing_ros/service
+	@$(BIN)/mypy --cache-dir .mypy_cache/all balancing_ros balancing_dev
 
 format:
 	@tools/bootstrap.sh test
