@@ -8,7 +8,7 @@ context still valid, and waits again, without a timeout, on a wait set that noth
 more: the node spins on, with its context shut down, until some unrelated event wakes it. A
 node started with SIGINT ignored (``node &`` in a script) has no Python SIGINT handler either,
 so no KeyboardInterrupt comes to end that wait. Here rclpy installs no handlers; ours only set a
-flag (and abort the node's construction when it is still being built), and the executor waits
+flag (and end the process when the node is still being built), and the executor waits
 at most SPIN_PERIOD at a time, so the flag is seen within that period whichever thread the
 signal reached.
 """
@@ -37,15 +37,11 @@ class StartupError(RuntimeError):
     """A node cannot start with the parameters it was given."""
 
 
-class StopDuringStartup(BaseException):
-    """Raised by the stop handler while the node is still being built."""
-
-
 class NodeStop:
-    """While entered, the stop signals set ``requested``; during start-up they also raise.
+    """While entered, the stop signals set ``requested``; during start-up they end the process.
 
-    ``starting`` is true until the node is built and added to its executor: a signal then
-    raises StopDuringStartup in the main thread, so that a slow construction is cut short.
+    ``starting`` is true until the node is built and added to its executor: a signal then ends
+    the process at once, so that a slow construction is cut short.
     """
 
     def __init__(self) -> None:
@@ -56,7 +52,13 @@ class NodeStop:
     def _handle(self, number: int, _: FrameType | None) -> None:
         self.requested.set()
         if self.starting:
-            raise StopDuringStartup(signal.Signals(number).name)
+            # An exception raised here could land between a lock's acquire and its release
+            # inside rclpy, and the stop would then wait on that lock for good. Nothing is owed
+            # yet (no run, no open bag; a recorder's recovery survives a kill by design), so
+            # the process ends at once, as the console script's own handler does.
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(0)
 
     def __enter__(self) -> NodeStop:
         for number in STOP_SIGNALS:
@@ -85,10 +87,7 @@ def run_node(
     ends right there (see ``end_process``); else the code is returned.
     """
     with NodeStop() as stop:
-        try:
-            code = _run(stop, make_node, args, executor_factory)
-        except StopDuringStartup:
-            code = 0
+        code = _run(stop, make_node, args, executor_factory)
     if exit_process:
         end_process(code)
     return code
@@ -118,9 +117,6 @@ def _run(
             args=list(args) if args is not None else sys.argv,
             signal_handler_options=SignalHandlerOptions.NO,
         )
-    except StopDuringStartup:
-        rclpy.try_shutdown()
-        raise
     except Exception as exc:  # arguments rcl cannot parse (e.g. a -p value): one line, exit 2
         print(f"error: invalid arguments: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
@@ -133,7 +129,7 @@ def _run(
         stop.starting = False
         while not stop.requested.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=SPIN_PERIOD)
-    except (StopDuringStartup, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     except StartupError as exc:
         print(f"error: {exc}", file=sys.stderr)
