@@ -16,12 +16,8 @@ signal reached.
 from __future__ import annotations
 
 import os
-import signal
 import sys
-import threading
 from collections.abc import Callable, Sequence
-from types import FrameType
-from typing import Any
 
 import rclpy
 from rclpy.exceptions import ParameterException
@@ -29,7 +25,8 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+from balancing_ros.cli.stop_signals import StopSignals
+
 SPIN_PERIOD = 0.25  # s: the longest the executor waits before it looks at the stop flag again
 
 
@@ -37,7 +34,7 @@ class StartupError(RuntimeError):
     """A node cannot start with the parameters it was given."""
 
 
-class NodeStop:
+class NodeStop(StopSignals):
     """While entered, the stop signals set ``requested``; during start-up they end the process.
 
     ``starting`` is true until the node is built and added to its executor: a signal then ends
@@ -45,12 +42,11 @@ class NodeStop:
     """
 
     def __init__(self) -> None:
-        self.requested = threading.Event()
+        super().__init__()
         self.starting = True
-        self._previous: dict[int, Any] = {}
 
-    def _handle(self, number: int, _: FrameType | None) -> None:
-        self.requested.set()
+    def _handle(self, number: int, frame: object) -> None:
+        super()._handle(number, frame)
         if self.starting:
             # An exception raised here could land between a lock's acquire and its release
             # inside rclpy, and the stop would then wait on that lock for good. Nothing is owed
@@ -59,16 +55,6 @@ class NodeStop:
             sys.stdout.flush()
             sys.stderr.flush()
             os._exit(0)
-
-    def __enter__(self) -> NodeStop:
-        for number in STOP_SIGNALS:
-            self._previous[number] = signal.signal(number, self._handle)
-        return self
-
-    def __exit__(self, *_: object) -> None:
-        for number, handler in self._previous.items():
-            signal.signal(number, handler)
-        self._previous.clear()
 
 
 def run_node(
@@ -86,7 +72,8 @@ def run_node(
     type) exit with 2 after printing the reason on one line. With ``exit_process`` the process
     ends right there (see ``end_process``); else the code is returned.
     """
-    with NodeStop() as stop:
+    stop = NodeStop()
+    with stop:
         code = _run(stop, make_node, args, executor_factory)
     if exit_process:
         end_process(code)
