@@ -160,18 +160,22 @@ class OptimizerSettings:
         return OptimizerSettings.from_values({**self.values, **values}, options)
 
 
+def json_object(text: str, what: str) -> dict[str, object]:
+    """A goal field's JSON object ('' for an empty one); Refused(INVALID_REQUEST) otherwise."""
+    try:
+        value = json.loads(text) if text.strip() else {}
+    except ValueError as exc:
+        raise Refused(ErrorCode.INVALID_REQUEST, f"{what} are not JSON: {exc}") from None
+    if not isinstance(value, dict):
+        raise Refused(ErrorCode.INVALID_REQUEST, f"{what} must be a JSON object, got {text!r}")
+    return value
+
+
 def goal_parameters(text: str) -> dict[str, object]:
     """A goal's ``parameters``: a JSON object of optimiser parameter names -> values ('' for
     none); raises Refused(INVALID_REQUEST) for malformed JSON, a name that is no parameter of
     the node, or a run parameter (those are the goal's own fields)."""
-    try:
-        parameters = json.loads(text) if text.strip() else {}
-    except ValueError as exc:
-        raise Refused(ErrorCode.INVALID_REQUEST, f"goal parameters are not JSON: {exc}") from None
-    if not isinstance(parameters, dict):
-        raise Refused(
-            ErrorCode.INVALID_REQUEST, f"goal parameters must be a JSON object, got {text!r}"
-        )
+    parameters = json_object(text, "goal parameters")
     run = sorted(set(parameters) & RUN_NAMES)
     if run:
         raise Refused(
@@ -190,12 +194,5 @@ def goal_parameters(text: str) -> dict[str, object]:
 
 def goal_options(text: str) -> dict[str, object]:
     """A goal's ``options`` (a JSON object of further minimize options; '' for none)."""
-    try:
-        options = json.loads(text) if text.strip() else {}
-    except ValueError as exc:
-        raise Refused(ErrorCode.INVALID_REQUEST, f"goal options are not JSON: {exc}") from None
-    if not isinstance(options, dict):
-        raise Refused(
-            ErrorCode.INVALID_REQUEST, f"goal options must be a JSON object, got {text!r}"
-        )
+    options = json_object(text, "goal options")
     return options
