@@ -14,6 +14,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/EvaluateDesigns.srv"
   "srv/DescribeModel.srv"
   "srv/GetReports.srv"
+  "srv/BalancedDescription.srv"
   "action/Optimize.action"
   DEPENDENCIES builtin_interfaces std_msgs action_msgs
 )

@@ -512,6 +512,7 @@ class APR20Model(BalancingModel):
     variable_names = VARIABLE_NAMES
     units = UNITS
     objective_names = ("fav",)
+    objective_units = ("N",)
     load_names = ("Fx", "Fy")
     lower_bounds = LOWER_BOUNDS
     upper_bounds = UPPER_BOUNDS

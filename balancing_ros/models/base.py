@@ -42,6 +42,7 @@ class BalancingModel(ABC):
     variable_names: tuple[str, ...]
     units: tuple[str, ...]
     objective_names: tuple[str, ...]
+    objective_units: tuple[str, ...]
     load_names: tuple[str, ...]
     lower_bounds: np.ndarray
     upper_bounds: np.ndarray

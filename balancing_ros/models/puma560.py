@@ -285,6 +285,7 @@ class PUMA560Model(BalancingModel):
         "f3_max_force_joint1_N",
         "f4_max_force_joint2_N",
     )
+    objective_units = ("N m", "N m", "N", "N")
     load_names = ("M1", "M2", "R1", "R2")
     lower_bounds = np.array([0.0, 0.0, 0.0, 0.0])
     upper_bounds = np.array([0.2, 0.2, 35.0, 15.0])

@@ -206,6 +206,7 @@ class UrdfModel(BalancingModel):
         self.objective_names = tuple(f"max_torque_{j}_Nm" for j in self.balanced_joints) + (
             tuple(f"max_force_{j}_N" for j in self.balanced_joints) if self.reaction_forces else ()
         )
+        self.objective_units = ("N m",) * n_b + (("N",) * n_b if self.reaction_forces else ())
         self.load_names = tuple(f"tau_{j}" for j in self.balanced_joints) + (
             tuple(f"R_{j}" for j in self.balanced_joints) if self.reaction_forces else ()
         )

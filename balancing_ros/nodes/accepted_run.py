@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 from balancing_ros.models import BalancingModel
+from balancing_ros.service.bounds import LowerBound
 from balancing_ros.service.model_identity import model_hash, model_record
 from balancing_ros.service.model_service import settings_hash
 from balancing_ros.service.optimizer_settings import OptimizerSettings
@@ -54,6 +55,7 @@ class AcceptedRun:
     feedback_period: float = 0.1
     cancel: threading.Event = field(default_factory=threading.Event)
     model_values: Mapping[str, object] | None = None
+    bound: LowerBound | None = None  # a proven lower bound of the run's fitness, if any
 
     @cached_property
     def settings(self) -> dict[str, object]:

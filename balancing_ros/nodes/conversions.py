@@ -10,6 +10,8 @@ import numpy as np
 from balancing_interfaces.msg import GenerationReport
 from builtin_interfaces.msg import Time
 
+from balancing_ros.service.bounds import bound_fields
+
 if TYPE_CHECKING:  # annotations only: the model node imports this module without the optimisers
     from balancing_ros.models import BalancingModel
     from balancing_ros.nodes.accepted_run import AcceptedRun
@@ -56,4 +58,6 @@ def generation_report(
     msg.parameter_names = list(model.variable_names)
     msg.best_objectives = float_array(info.objectives)
     msg.objective_names = list(model.objective_names)
+    for name, value in bound_fields(run.bound, msg.best_fitness).items():
+        setattr(msg, name, value)
     return msg

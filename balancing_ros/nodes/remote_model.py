@@ -181,6 +181,7 @@ class RemoteModel(BalancingModel):
         self.variable_names = tuple(reply.variable_names)
         self.units = tuple(reply.units)
         self.objective_names = tuple(reply.objective_names)
+        self.objective_units = tuple(reply.objective_units)
         self.load_names = tuple(reply.load_names)
         self.lower_bounds = np.asarray(reply.lower_bounds, dtype=np.float64)
         self.upper_bounds = np.asarray(reply.upper_bounds, dtype=np.float64)

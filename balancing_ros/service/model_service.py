@@ -76,6 +76,7 @@ class DescriptionReply:
     lower_bounds: list[float] = field(default_factory=list)
     upper_bounds: list[float] = field(default_factory=list)
     objective_names: list[str] = field(default_factory=list)
+    objective_units: list[str] = field(default_factory=list)
     load_names: list[str] = field(default_factory=list)
     n_points: int = 0
     fixed_parameter_names: list[str] = field(default_factory=list)
@@ -322,6 +323,7 @@ class ModelService:
             lower_bounds=[float(v) for v in model.lower_bounds],
             upper_bounds=[float(v) for v in model.upper_bounds],
             objective_names=list(model.objective_names),
+            objective_units=list(model.objective_units),
             load_names=list(model.load_names),
             n_points=int(model.n_points),
             fixed_parameter_names=list(fixed),

@@ -18,6 +18,7 @@ from balancing_ros.models import BalancingModel, ModelInputError
 from balancing_ros.models.registry import REGISTRY, model_spec
 from balancing_ros.optimizers import validate_options
 from balancing_ros.optimizers.memory import check_memory
+from balancing_ros.service.bounds import bound_fields
 from balancing_ros.service.model_service import (
     build_model,
     check_settings,
@@ -209,4 +210,5 @@ def refusal_fields(refused: Refused, label: Mapping[str, object]) -> dict[str, o
         "active_run_id": refused.active_run_id,
         "best_fitness": float("nan"),
         "best_violation": float("nan"),
+        **bound_fields(None, float("nan")),
     }

@@ -32,6 +32,7 @@ from balancing_ros.optimizers import (
 )
 from balancing_ros.optimizers.memory import check_run_memory
 from balancing_ros.optimizers.minmax import CRITERIA, check_weights
+from balancing_ros.service.bounds import bound_fields
 from balancing_ros.service.interruptible import InterruptibleModel, RunInterrupted
 from balancing_ros.service.model_service import ModelSettings, build_model, canonical_case
 from balancing_ros.service.refusals import ErrorCode, Refused
@@ -210,6 +211,10 @@ class RunOutcome:
             "evaluations": 0 if result is None else int(result.nfev),
             "generations": 0 if result is None else int(result.nit),
             **front_fields(None if result is None else result.get("front")),
+            **bound_fields(
+                None if result is None else result.get("bound"),
+                float("nan") if result is None else float(result.fun),
+            ),
         }
 
 

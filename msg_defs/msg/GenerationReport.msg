@@ -33,3 +33,8 @@ string[] objective_names
 string settings_hash
 # That configuration as JSON (run options, evaluator, model settings); in the first report only.
 string settings
+# Distance to the limit as in RunResult (lower_bound, gap, lower_bound_source); NaN, NaN and
+# empty while no bound is known (a run's bound is known from its first report or not at all).
+float64 lower_bound
+float64 gap
+string lower_bound_source

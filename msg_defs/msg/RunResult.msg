@@ -65,3 +65,11 @@ float64[] front_parameters
 float64[] front_objectives
 float64 front_hypervolume
 float64[] front_reference_point
+# Distance to the limit: a proven lower bound of the scalar fitness over the whole design space
+# (bounds and constraints included), NaN where none is known; gap = (best_fitness - lower_bound)
+# / max(|best_fitness|, 1e-12), 0 at a proven optimum, NaN without a bound. lower_bound_source
+# says what proved it ("lp": the exact optimum of a linear programme; "relaxation": a convex
+# relaxation; "zero": the fitness cannot be negative), empty without a bound.
+float64 lower_bound
+float64 gap
+string lower_bound_source
