@@ -6,6 +6,9 @@ environment (conftest's ``marked_env``; children inherit it, also in process gro
 own). On SIGTERM or SIGHUP this plugin signals every such process with SIGTERM, SIGKILLs those
 still running after STOP_GRACE seconds, then raises KeyboardInterrupt so that pytest unwinds and
 runs the fixtures' finalisers. Loaded by test/conftest.py (or ``-p balancing_dev.session_cleanup``).
+
+With pytest-xdist (``-n``), the workers mark their processes with the controlling pytest's pid
+(passed in SESSION_PREFIX_ENV), so a signal to that one pytest stops what every worker started.
 """
 
 from __future__ import annotations
@@ -21,15 +24,17 @@ from typing import Any
 import pytest
 
 SESSION_KEY = "BALANCING_TEST_ENV"
+SESSION_PREFIX_ENV = "BALANCING_TEST_SESSION"
 STOP_GRACE = 5.0  # s: the nodes stop within 2 s of SIGTERM when idle
 CLEANUP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
 
 _previous: dict[int, Any] = {}
+_prefix: list[str] = []  # set when the plugin is configured
 
 
 def session_prefix() -> str:
-    """The start of every marker of this run: pytest's pid."""
-    return f"{os.getpid()}-"
+    """The start of every marker of this run: the pid of the pytest that controls it."""
+    return _prefix[0] if _prefix else f"{os.getpid()}-"
 
 
 def marked_processes(prefix: str) -> list[int]:
@@ -74,6 +79,10 @@ def _on_signal(number: int, _: FrameType | None) -> None:
 
 
 def pytest_configure(config: pytest.Config) -> None:
+    inherited = os.environ.get(SESSION_PREFIX_ENV, "")
+    worker = hasattr(config, "workerinput")  # an xdist worker: its controller's prefix
+    _prefix[:] = [inherited if worker and inherited else f"{os.getpid()}-"]
+    os.environ[SESSION_PREFIX_ENV] = _prefix[0]  # the workers the controller starts inherit it
     for number in CLEANUP_SIGNALS:
         _previous[number] = signal.signal(number, _on_signal)
 
@@ -82,3 +91,4 @@ def pytest_unconfigure(config: pytest.Config) -> None:
     for number, handler in _previous.items():
         signal.signal(number, handler)
     _previous.clear()
+    _prefix.clear()

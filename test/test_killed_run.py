@@ -1,6 +1,6 @@
 """A test run that is killed cleans up: SIGTERM or SIGHUP to pytest stops every process its
 tests started (balancing_dev/session_cleanup.py), here a real model node of a pytest run in a
-subprocess."""
+subprocess, run by pytest itself or by one of its pytest-xdist workers."""
 
 from __future__ import annotations
 
@@ -42,9 +42,10 @@ def alive(pid: int) -> bool:
     return state != "Z"
 
 
+@pytest.mark.parametrize("workers", [0, 2], ids=["in-process", "xdist-workers"])
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP], ids=["SIGTERM", "SIGHUP"])
 def test_a_signalled_pytest_stops_the_processes_its_tests_started(
-    ros_env: dict[str, str], tmp_path: Path, sig: signal.Signals
+    ros_env: dict[str, str], tmp_path: Path, sig: signal.Signals, workers: int
 ) -> None:
     (tmp_path / "test_inner.py").write_text(INNER)
     pid_file = tmp_path / "node.pid"
@@ -52,6 +53,7 @@ def test_a_signalled_pytest_stops_the_processes_its_tests_started(
     env = dict(ros_env, NODE_PID_FILE=str(pid_file), PYTHONPATH=os.pathsep.join(paths))
     command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider"]
     command += ["-p", "balancing_dev.session_cleanup", "test_inner.py"]
+    command += ["-n", str(workers)] if workers else ["-p", "no:xdist"]
     with (tmp_path / "inner.log").open("w") as log:
         inner = subprocess.Popen(command, cwd=tmp_path, env=env, stdout=log, stderr=log)
     try:
