@@ -14,6 +14,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from balancing_dev import table1_runs as table1
+from balancing_dev import table2_runs as table2
 from balancing_dev.processes import entry_point, log_of
 from balancing_ros.cli.campaign.bag_check import BAG_COMPLETE, missing_from_run
 from balancing_ros.cli.campaign.spec import SpecError, expand
@@ -371,21 +373,8 @@ def test_a_run_that_fails_is_a_row_with_its_reason(campaigns, tmp_path: Path) ->
     assert "| r0001 | failed |" in (out / "summary.md").read_text()
 
 
-def bench_module(name: str):
-    """A benchmark script of bench/ as a module (its shared helpers come from balancing_dev)."""
-    import importlib.util
-    import sys
-
-    spec = importlib.util.spec_from_file_location(f"bench_{name}", ROOT / "bench" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.mark.processes
 def test_table2_through_ros_gives_the_in_process_numbers(tmp_path: Path) -> None:
-    table2 = bench_module("reproduce_table2")
     tasks = [(1, "tlbo", 0, 600), (2, "de", 1, 600), (3, "nm", 2, 600), (1, "hybrid", 3, 600)]
     runs, rows = table2.run_through_ros(tasks, 2, tmp_path)
     assert all(r["bag_check"] == BAG_COMPLETE for r in rows), [r["bag_check"] for r in rows]
@@ -399,7 +388,6 @@ def test_table2_through_ros_gives_the_in_process_numbers(tmp_path: Path) -> None
 
 @pytest.mark.processes
 def test_table1_through_ros_gives_the_in_process_designs(tmp_path: Path) -> None:
-    table1 = bench_module("reproduce_table1")
     budget = table1.Budget(
         hybrid_evaluations=300, hybrid_population=20, ga_population=20, ga_generations=3
     )
