@@ -13,13 +13,19 @@ run:
 	@tools/bootstrap.sh runtime
 	@$(BIN)/balancing-run --launch
 
+# Workers of the suite (pytest-xdist): most process tests wait on DDS and on their nodes, so a
+# worker more than the cores keeps both busy; a test module stays on one worker (its module
+# fixtures start once).
+TEST_WORKERS ?= 3
+CHECK_WORKERS ?= 2
+
 ## test: lint and type checks, then the whole test suite
 test: lint
-	@$(PY) -m pytest test
+	@$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile test
 
 ## check: the fast tier: lint, type checks and every test that starts no process
 check: lint
-	@$(PY) -m pytest -q -m "not processes and not stress" --fast-tier test
+	@$(PY) -m pytest -q -n $(CHECK_WORKERS) --dist loadfile -m "not processes and not stress" --fast-tier test
 
 ## lint: ruff, and mypy (the numerical core and the service strict, the rest checked)
 lint:
