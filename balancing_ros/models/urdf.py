@@ -41,6 +41,7 @@ import numpy as np
 import pinocchio as pin
 
 from balancing_ros.models.base import BalancingModel, Evaluation, floats, text_sha256
+from balancing_ros.models.counterweight_basis import CounterweightBasis, strided
 from balancing_ros.models.grid import (
     PROFILES,
     GridTooLarge,
@@ -614,3 +615,36 @@ class UrdfModel(BalancingModel):
                 [self._point_loads(q[i : i + step]) for i in range(0, len(q), step)]
             )
         return Evaluation(objectives, self.bounds_violation(designs), loads)
+
+    # --- the linear structure, read-only (exact optima and lower bounds) --------------------
+
+    def counterweight_basis(self, max_values: int = 20_000_000) -> CounterweightBasis:
+        """The loads as a ``CounterweightBasis``: points = root angles x grid points of the other
+        balanced joints x extreme states; components: the balanced joints' torques, then with
+        reaction_forces their joint forces (3 each). The root angles are thinned (complete
+        False) when the array would exceed ``max_values`` floats. Raises UrdfInputError for a
+        model with springs (their loads are not in the basis)."""
+        if getattr(self, "springs", ()):
+            raise UrdfInputError("the counterweight basis does not hold the springs' loads")
+        d, n_b = self._state_basis.shape[0], len(self._joint_ids)
+        n_rest, n_states = len(self.rest_deg), len(self.reduced_states)
+        kept = list(range(self._n_out if self.reaction_forces else n_b))
+        state = self._state_basis.reshape(d, self._n_out, n_rest, n_states)[:, kept]
+        gravity = self._gravity_basis.reshape(d, 2, self._n_out, n_rest)[:, :, kept]
+        per_angle = n_rest * n_states * len(kept) * d
+        keep = strided(len(self._root_angles), max(2, max_values // max(1, per_angle)))
+        angles = self._root_angles[keep][:, None, None, None, None]
+        g_c = gravity[:, 0].transpose(2, 1, 0)[None, :, None]
+        g_s = gravity[:, 1].transpose(2, 1, 0)[None, :, None]
+        loads = state.transpose(2, 3, 1, 0)[None] + np.cos(angles) * g_c + np.sin(angles) * g_s
+        groups = [(b,) for b in range(n_b)]
+        if self.reaction_forces:
+            groups += [tuple(range(n_b + 3 * b, n_b + 3 * b + 3)) for b in range(n_b)]
+        return CounterweightBasis(
+            loads=loads.reshape(-1, len(kept), d),
+            groups=tuple(groups),
+            position_bounds=np.array([w.position_bounds for w in self.counterweights]),
+            mass_bounds=np.array([w.mass_bounds for w in self.counterweights]),
+            static=not (np.any(self.max_speed > 0) or np.any(self.max_acceleration > 0)),
+            complete=len(keep) == len(self._root_angles),
+        )

@@ -23,6 +23,9 @@ from balancing_ros.optimizers.settings import RunSettings, as_int
 SCALARISATION_OPTIONS = ("weights", "criterion", "ideal")
 
 _IDEAL_CACHE: weakref.WeakKeyDictionary[BalancingModel, np.ndarray] = weakref.WeakKeyDictionary()
+_OWN_IDEAL_CACHE: weakref.WeakKeyDictionary[BalancingModel, dict[str, np.ndarray]] = (
+    weakref.WeakKeyDictionary()
+)
 
 
 def validate_options(
@@ -93,6 +96,8 @@ def _settings(
     method_options = {**spec.options, **options}
     if spec.check_options is not None:
         method_options = spec.check_options(method_options, model, population_size)
+    if spec.check_problem is not None:
+        spec.check_problem(model, scalarisation)
     return RunSettings(
         method=method,
         seed=seed,
@@ -139,7 +144,7 @@ def minimize(
     s = settings.scalarisation
     if not s:
         return _run(model, settings, Scalarisation(objective_index=0), callback, {})
-    ideal, ideal_nfev = resolve_ideal(model, s["ideal"])
+    ideal, ideal_nfev = resolve_ideal(model, s["ideal"], method)
     scalarisation = Scalarisation(weights=s["weights"], criterion=s["criterion"], ideal=ideal)
     extra = {
         "weights": s["weights"],
@@ -213,15 +218,26 @@ def ideal_vector(
     return values
 
 
-def resolve_ideal(model: BalancingModel, ideal: str | np.ndarray) -> tuple[np.ndarray, int]:
+def resolve_ideal(
+    model: BalancingModel, ideal: str | np.ndarray, method: str | None = None
+) -> tuple[np.ndarray, int]:
     """The ideal vector for ``ideal`` ("model", a published name or numbers) and its cost.
 
-    The cost (evaluations) is non-zero only the first time "model" is resolved for a model object.
+    "model" is ``ideal_vector``'s, or the method's own (``MethodSpec.ideal``, e.g. exact
+    minima) when it declares one. The cost (evaluations) is non-zero only the first time
+    "model" is resolved for a model object.
     """
     if isinstance(ideal, np.ndarray):
         return ideal, 0
     if ideal != MODEL_IDEAL:
         return named_ideal(ideal), 0
+    own = None if method is None else REGISTRY[method].ideal
+    if own is not None:
+        assert method is not None
+        cached = _OWN_IDEAL_CACHE.setdefault(model, {})
+        if method not in cached:
+            cached[method] = np.asarray(own(model), dtype=np.float64)
+        return cached[method].copy(), 0
     if model in _IDEAL_CACHE:
         return _IDEAL_CACHE[model].copy(), 0
     values, cost = ideal_vector(model, return_nfev=True)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from balancing_ros.optimizers import (
     de,
+    exact,
     hybrid,
     minmax_ga,
     nsga2,
@@ -24,4 +25,5 @@ REGISTRY: dict[str, MethodSpec] = {
     "minmax_ga": minmax_ga.SPEC,
     "hybrid": hybrid.SPEC,
     "pareto": pareto.SPEC,
+    "exact": exact.SPEC,
 }

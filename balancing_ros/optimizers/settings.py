@@ -8,6 +8,8 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from balancing_ros.models.base import BalancingModel
     from balancing_ros.optimizers.problem import Problem
     from balancing_ros.optimizers.progress import Progress
@@ -67,7 +69,11 @@ class MethodSpec:
     default_population(n_variables) and default_generations apply when not given;
     memory(shape) -> {part: bytes}: what the method allocates beyond the population arrays
     and the model's evaluation work that every run has (``memory.estimate_run_memory``);
-    every registered method declares it (a test checks it is an upper bound).
+    every registered method declares it (a test checks it is an upper bound);
+    general: the method runs on every model (False: only on the problems ``check_problem``
+    accepts); check_problem(model, scalarisation) raises ValueError for a problem the method
+    cannot solve (scalarisation: weights, criterion, ideal; empty for one objective);
+    ideal(model): the method's own "model" ideal vector (k,) (None: ``ideal_vector``'s runs).
     """
 
     run: Callable[[Problem, RunSettings, Progress], OptimizeResult]
@@ -77,6 +83,9 @@ class MethodSpec:
     default_generations: int
     check_options: Callable[[dict[str, Any], BalancingModel, int], dict[str, Any]] | None = None
     memory: Callable[[RunShape], dict[str, int]] | None = None
+    general: bool = True
+    check_problem: Callable[[BalancingModel, Mapping[str, Any]], None] | None = None
+    ideal: Callable[[BalancingModel], np.ndarray] | None = None
 
 
 def as_int(name: str, value: object, minimum: int) -> int:
