@@ -9,15 +9,18 @@ import numpy as np
 import pytest
 
 from balancing_ros.models import get_model
-from balancing_ros.optimizers import METHODS, minimize
+from balancing_ros.optimizers import METHODS, REGISTRY, minimize
 from balancing_ros.optimizers.memory import check_memory, estimate_run_memory, gib
 from balancing_ros.service.interruptible import InterruptibleModel, RunInterrupted
 from balancing_ros.service.model_service import ModelSettings
 from balancing_ros.service.runs import RunConfig, check_config, execute_run
 
+GENERAL_METHODS = [m for m in METHODS if REGISTRY[m].general]
+"""The methods that run on every model (``exact`` takes static counterweight problems only)."""
+
 
 @pytest.mark.parametrize("model", ["apr20", "puma560"])
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", GENERAL_METHODS)
 def test_cancel_ends_every_method_with_the_best_of_its_last_generation(model, method) -> None:
     config = RunConfig(model=model, algorithm=method, population_size=0, generations=1000, seed=1)
     built = check_config(config, ModelSettings())

@@ -21,6 +21,9 @@ from balancing_ros.service.model_service import ModelSettings
 from balancing_ros.service.refusals import ErrorCode, Refused
 from balancing_ros.service.runs import RunConfig, check_config
 
+GENERAL_METHODS = [m for m in METHODS if REGISTRY[m].general]
+"""The methods that run on every model (``exact`` takes static counterweight problems only)."""
+
 MODEL_CASES = [("apr20", 1), ("puma560", 0)]
 """A one-objective model with 4 points and a four-objective one with 3360 points."""
 
@@ -54,7 +57,7 @@ def test_every_method_declares_what_it_allocates() -> None:
     assert [m for m in METHODS if REGISTRY[m].memory is None] == []
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", GENERAL_METHODS)
 @pytest.mark.parametrize("model_name", [name for name, _ in MODEL_CASES])
 def test_a_run_above_the_memory_available_is_refused_before_it_allocates(
     method: str, model_name: str, models: dict[str, object]
@@ -88,7 +91,7 @@ def test_pareto_at_a_million_designs_is_refused_with_its_front_and_distances() -
     assert parts["archive"] > 0 and parts["front picks"] > 0
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", GENERAL_METHODS)
 @pytest.mark.parametrize(("model_name", "population"), [("apr20", 600), ("puma560", 150)])
 def test_the_estimate_bounds_what_a_small_run_allocates(
     method: str, model_name: str, population: int, models: dict[str, object]

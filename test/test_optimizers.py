@@ -20,6 +20,9 @@ from balancing_ros.optimizers.nsga2 import pareto_front
 from balancing_ros.optimizers.problem import BudgetExhausted, Problem
 from balancing_ros.optimizers.scalarisation import Scalarisation
 
+GENERAL_METHODS = [m for m in METHODS if REGISTRY[m].general]
+"""The methods that run on every model (``exact`` takes static counterweight problems only)."""
+
 POPULATION = {"tlbo": 10, "ga": 10, "nsga2": 10, "minmax_ga": 10, "de": 10, "nm": 3, "cg": 3}
 EXACT_BUDGET = {"tlbo", "ga", "nsga2", "minmax_ga", "de", "nm"}
 
@@ -34,7 +37,7 @@ def test_methods_are_registered_in_one_place() -> None:
     assert set(METHODS) >= {"tlbo", "nm", "cg", "ga", "nsga2", "de", "minmax_ga"}
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", GENERAL_METHODS)
 def test_odd_budget_is_never_exceeded_and_counted_exactly(method: str) -> None:
     model = constrained_sphere()
     result = run(method, model, seed=3, max_evaluations=301)
@@ -46,7 +49,7 @@ def test_odd_budget_is_never_exceeded_and_counted_exactly(method: str) -> None:
     assert result.history.nfev[-1] == result.nfev
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", GENERAL_METHODS)
 def test_same_seed_same_result_bit_for_bit(method: str) -> None:
     a = run(method, seed=11, max_evaluations=400)
     b = run(method, seed=11, max_evaluations=400)
@@ -72,7 +75,7 @@ def test_methods_find_the_constrained_optimum(method: str, tolerance: float) -> 
     assert 0.5 <= result.fun <= 0.5 + tolerance
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", GENERAL_METHODS)
 def test_callback_sees_every_generation_and_can_stop_the_run(method: str) -> None:
     seen: list[GenerationInfo] = []
 
@@ -93,7 +96,7 @@ def test_callback_sees_every_generation_and_can_stop_the_run(method: str) -> Non
     assert seen[-1].objectives.shape == (1,)
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", GENERAL_METHODS)
 def test_best_fitness_history_never_gets_worse(method: str) -> None:
     result = run(method, seed=5, max_evaluations=800)
     feasible = result.history.violation == 0

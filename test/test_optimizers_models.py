@@ -6,9 +6,12 @@ import numpy as np
 import pytest
 
 from balancing_ros.models import get_model
-from balancing_ros.optimizers import METHODS, minimize
+from balancing_ros.optimizers import METHODS, REGISTRY, minimize
 from balancing_ros.optimizers.minmax import TABLE1_IDEAL, ga_criterion, weighted_minmax
 from balancing_ros.optimizers.nsga2 import REFERENCE_POINTS, table1_weights
+
+GENERAL_METHODS = [m for m in METHODS if REGISTRY[m].general]
+"""The methods that run on every model (``exact`` takes static counterweight problems only)."""
 
 BUDGET = 251
 POPULATION = {"nm": 2, "cg": 2}
@@ -29,7 +32,7 @@ def run(model: object, method: str, seed: int, **kwargs: object) -> object:
     return minimize(model, method, seed=seed, max_evaluations=BUDGET, **kwargs)
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", GENERAL_METHODS)
 def test_every_method_runs_on_apr20_within_budget_and_reproducibly(apr20, method: str) -> None:
     a = run(apr20, method, seed=7)
     b = run(apr20, method, seed=7)
@@ -43,7 +46,7 @@ def test_every_method_runs_on_apr20_within_budget_and_reproducibly(apr20, method
     assert np.all(a.x >= apr20.lower_bounds) and np.all(a.x <= apr20.upper_bounds)
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", GENERAL_METHODS)
 def test_every_method_runs_on_puma560_within_budget_and_reproducibly(puma560, method: str) -> None:
     weights = (0.1, 0.1, 0.4, 0.4)
     a = run(puma560, method, seed=7, weights=weights)

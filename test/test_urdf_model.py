@@ -18,8 +18,11 @@ from balancing_ros.models.urdf import (
     UrdfModel,
     settings_from_parameters,
 )
-from balancing_ros.optimizers import METHODS, minimize
+from balancing_ros.optimizers import METHODS, REGISTRY, minimize
 from balancing_ros.service.refusals import ErrorCode
+
+GENERAL_METHODS = [m for m in METHODS if REGISTRY[m].general]
+"""The methods that run on every model (``exact`` takes static counterweight problems only)."""
 
 ROOT = Path(__file__).resolve().parent.parent
 PUMA_URDF = ROOT / "config" / "puma560_two_link.urdf"
@@ -99,7 +102,7 @@ def test_puma560_urdf_per_point_loads_equal_the_builtin_ones():
     np.testing.assert_allclose(ours, theirs, rtol=1e-9, atol=1e-9 * np.abs(theirs).max())
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", GENERAL_METHODS)
 def test_every_method_optimises_the_urdf_model(method):
     urdf = get_model("urdf", **puma_settings(20.0))
     builtin = get_model("puma560", step_deg=20.0)

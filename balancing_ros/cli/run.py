@@ -138,6 +138,12 @@ def format_result(result: Any, bag: Path | None) -> str:
         f"budget     {get('evaluations', 0)} evaluations, {get('generations', 0)} generations, "
         f"{_number(get('wall_time', math.nan), '.3f')} s",
     ]
+    source = str(get("lower_bound_source", "") or "")
+    if source:
+        lines.append(
+            f"bound      {_number(get('lower_bound', math.nan), '.6g')} ({source}), gap "
+            f"{_number(get('gap', math.nan), '.3g')}"
+        )
     objectives = _pairs(get("objective_names", ()), get("best_objectives", ()), "objective")
     if len(objectives) > 1:
         lines.append("objectives " + ", ".join(f"{n} = {_number(v, '.6g')}" for n, v in objectives))
@@ -254,6 +260,7 @@ def params_file_config(path: Path) -> dict[str, Any]:
 
 def run_in_process(args: argparse.Namespace, stop: StopSignals) -> int:
     from balancing_ros.service.model_service import settings_from_flat
+    from balancing_ros.service.run_bounds import run_bound
     from balancing_ros.service.runs import (
         RunConfig,
         check_config,
@@ -278,6 +285,7 @@ def run_in_process(args: argparse.Namespace, stop: StopSignals) -> int:
         run_id=new_run_id(config, seed),
         on_generation=lambda i: progress.update(i.generation, i.nfev, i.fun),
         cancel=stop.requested,
+        bound=run_bound(model, config),
     )
     progress.finish()
     say(format_result(SimpleNamespace(**outcome.summary()), None))

@@ -513,6 +513,7 @@ class APR20Model(BalancingModel):
     units = UNITS
     objective_names = ("fav",)
     objective_units = ("N",)
+    objectives_nonnegative = True  # fav is a mean of force magnitudes
     load_names = ("Fx", "Fy")
     lower_bounds = LOWER_BOUNDS
     upper_bounds = UPPER_BOUNDS

@@ -46,6 +46,8 @@ class BalancingModel(ABC):
     load_names: tuple[str, ...]
     lower_bounds: np.ndarray
     upper_bounds: np.ndarray
+    objectives_nonnegative: bool = False
+    """True when no design has a negative objective (so 0 is a proven lower bound)."""
 
     @property
     def n_variables(self) -> int:

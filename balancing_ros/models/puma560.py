@@ -51,6 +51,7 @@ from balancing_ros.models.base import (
     check_parameters,
     parameters_as_dict,
 )
+from balancing_ros.models.counterweight_basis import CounterweightBasis, strided
 from balancing_ros.models.grid import (
     ANGLE_TOL,
     PROFILES,
@@ -466,6 +467,39 @@ class PUMA560Model(BalancingModel):
         )
         loads = self._loads(q) if return_loads else None
         return Evaluation(objectives, self.bounds_violation(designs), loads)
+
+    # --- the linear structure, read-only (lower bounds) ----------------------------------------
+
+    def counterweight_basis(self, max_values: int = 8_000_000) -> CounterweightBasis:
+        """The loads as a ``CounterweightBasis``: points = theta1 x theta2 grid x the reduced
+        states, components (tau1, tau2, F1x, F1y, F2x, F2y), z = (1, x3, x3 x1, x3 x1^2, x4,
+        x4 x2, x4 x2^2); theta1 thinned (complete False) above ``max_values`` floats."""
+        p, states = self.params, self.reduced_states
+        per_angle = len(self.theta2_deg) * len(states) * 6 * 7
+        keep = strided(len(self.theta1_deg), max(2, max_values // per_angle))
+        t1, t2, st = np.meshgrid(
+            np.radians(self.theta1_deg[keep]),
+            np.radians(self.theta2_deg),
+            np.arange(len(states)),
+            indexing="ij",
+        )
+        rates = states[st.ravel()]
+        basis = load_basis(t1.ravel(), t2.ravel(), rates[:, :2], rates[:, 2:], p)
+        s0 = p.m2 * p.e2 + p.m3 * p.l2
+        to_q = np.zeros((7, 7))  # q = to_q @ z
+        to_q[:, 0] = design_quantities(np.zeros((1, 4)), p, self.variant)[0]
+        to_q[0, 3], to_q[1, 2], to_q[2, 1] = 1.0, -1.0, 1.0
+        to_q[3, 6], to_q[4, 5], to_q[5, 4] = 1.0, -1.0, 1.0
+        to_q[6, 5] = -1.0 if self.variant == "exact" else 1.0
+        to_q[6, 0] = s0
+        return CounterweightBasis(
+            loads=basis @ to_q,
+            groups=((0,), (1,), (2, 3), (4, 5)),
+            position_bounds=np.stack([self.lower_bounds[:2], self.upper_bounds[:2]], axis=1),
+            mass_bounds=np.stack([self.lower_bounds[2:], self.upper_bounds[2:]], axis=1),
+            static=False,
+            complete=len(keep) == len(self.theta1_deg),
+        )
 
 
 def _build(case: int, values: Values) -> PUMA560Model:

@@ -22,6 +22,7 @@ from balancing_ros.service.model_identity import model_hash, model_record
 from balancing_ros.service.model_service import settings_hash
 from balancing_ros.service.optimizer_settings import OptimizerSettings
 from balancing_ros.service.refusals import ErrorCode, Refused
+from balancing_ros.service.run_bounds import run_bound
 from balancing_ros.service.run_request import checked_model
 from balancing_ros.service.runs import RunConfig, new_run_id, resolve_seed
 
@@ -156,4 +157,5 @@ def accept(settings: OptimizerSettings, goal_id: bytes | None = None) -> Accepte
         goal_id=goal_id,
         feedback_period=node.feedback_period,
         model_values=None if model is None else settings.models.of(settings.run.model),
+        bound=None if model is None else run_bound(model, settings.run),
     )

@@ -224,6 +224,7 @@ class OptimizerNode(Node):
                 run_id=run.run_id,
                 on_generation=on_generation,
                 cancel=run.cancel,
+                bound=run.bound,
             )
         finally:
             if remote is not None:

@@ -32,7 +32,7 @@ from balancing_ros.optimizers import (
 )
 from balancing_ros.optimizers.memory import check_run_memory
 from balancing_ros.optimizers.minmax import CRITERIA, check_weights
-from balancing_ros.service.bounds import bound_fields
+from balancing_ros.service.bounds import LowerBound, bound_fields
 from balancing_ros.service.interruptible import InterruptibleModel, RunInterrupted
 from balancing_ros.service.model_service import ModelSettings, build_model, canonical_case
 from balancing_ros.service.refusals import ErrorCode, Refused
@@ -293,8 +293,12 @@ def execute_run(
     run_id: str,
     on_generation: Callable[[GenerationInfo], None] | None = None,
     cancel: threading.Event | None = None,
+    bound: LowerBound | None = None,
 ) -> RunOutcome:
     """Run ``minimize`` on a checked config; never raises (a failing run has status failed).
+
+    ``bound``: a proven lower bound of the run's fitness (``run_bounds.run_bound``), reported
+    in the result unless the method proves its own.
 
     ``cancel`` and the config's wall-time limit are checked between evaluation chunks, so
     either ends the run within one chunk; the run then reports the best design of its last
@@ -336,6 +340,8 @@ def execute_run(
     except RunInterrupted as stop:
         outcome.wall_time = time.perf_counter() - start
         _interrupted(outcome, stop.reason, last, guarded.evaluations)
+        if bound is not None and outcome.result is not None:
+            outcome.result.setdefault("bound", bound)
         return outcome
     except Exception as exc:  # any failure ends the run with its reason, never the process
         outcome.wall_time = time.perf_counter() - start
@@ -343,6 +349,8 @@ def execute_run(
         outcome.error_code = exc.code if isinstance(exc, Refused) else ErrorCode.RUN_FAILED
         return outcome
     outcome.wall_time = time.perf_counter() - start
+    if bound is not None:
+        result.setdefault("bound", bound)
     outcome.result = result
     outcome.status = STATUS_SUCCEEDED
     outcome.message = str(result.message)
