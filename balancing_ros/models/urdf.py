@@ -637,7 +637,7 @@ class UrdfModel(BalancingModel):
         g_c = gravity[:, 0].transpose(2, 1, 0)[None, :, None]
         g_s = gravity[:, 1].transpose(2, 1, 0)[None, :, None]
         loads = state.transpose(2, 3, 1, 0)[None] + np.cos(angles) * g_c + np.sin(angles) * g_s
-        groups = [(b,) for b in range(n_b)]
+        groups: list[tuple[int, ...]] = [(b,) for b in range(n_b)]
         if self.reaction_forces:
             groups += [tuple(range(n_b + 3 * b, n_b + 3 * b + 3)) for b in range(n_b)]
         return CounterweightBasis(

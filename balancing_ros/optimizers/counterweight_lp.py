@@ -21,6 +21,7 @@ problem; the reported bound is HiGHS's dual objective of the last programme.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.optimize import linprog
@@ -117,7 +118,10 @@ def solve(
     else:
         assert fitness.weights is not None and fitness.ideal is not None
         cost[e0 + np.arange(k)] = fitness.weights / fitness.ideal
-    bounds = [tuple(b) for b in basis.mass_bounds] + [(None, None)] * c
+    bounds: list[tuple[float | None, float | None]] = [
+        (float(lo), float(hi)) for lo, hi in basis.mass_bounds
+    ]
+    bounds += [(None, None)] * c
     bounds += [(0.0, None)] * k + [(0.0, None)] + [(0.0, None)] * k
     for rounds in range(1, max_rounds + 1):
         rows, rhs = [fixed_rows], [fixed_b]
@@ -216,12 +220,14 @@ def _design(basis: CounterweightBasis, u: np.ndarray, v: np.ndarray) -> np.ndarr
     return np.concatenate([np.clip(s, low, high), m])
 
 
-def _dual_objective(result: object, b_ub: np.ndarray, bounds: list[tuple[object, ...]]) -> float:
+def _dual_objective(
+    result: Any, b_ub: np.ndarray, bounds: list[tuple[float | None, float | None]]
+) -> float:
     """b_ub . y + lower . mu_l + upper . mu_u from HiGHS's marginals (finite bounds only)."""
-    value = float(np.dot(b_ub, result.ineqlin.marginals))  # type: ignore[attr-defined]
+    value = float(np.dot(b_ub, result.ineqlin.marginals))
     for j, (low, high) in enumerate(bounds):
         if low is not None:
-            value += float(low) * float(result.lower.marginals[j])  # type: ignore[attr-defined]
+            value += low * float(result.lower.marginals[j])
         if high is not None:
-            value += float(high) * float(result.upper.marginals[j])  # type: ignore[attr-defined]
+            value += high * float(result.upper.marginals[j])
     return value

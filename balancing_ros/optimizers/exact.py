@@ -76,13 +76,16 @@ def check_problem(model: BalancingModel, scalarisation: Mapping[str, Any]) -> No
 
 
 def exact_ideal(model: BalancingModel) -> np.ndarray:
-    """Each objective's exact minimum (max |torque| of its optimal design), (k,)."""
+    """Each objective's exact minimum (max |torque| of its optimal design), (k,); NotExact when
+    one is 0 (to the programme's tolerance of the unbalanced torque)."""
     basis = static_basis(model)
     values = np.array(
         [_solve(basis, Fitness(objective=i)).objectives[i] for i in range(len(basis.groups))]
     )
-    if np.any(values <= 0):
-        zero = [model.objective_names[i] for i in np.flatnonzero(values <= 0)]
+    unbalanced = np.abs(basis.loads[:, [g[0] for g in basis.groups], 0]).max(axis=0)
+    zero = values <= counterweight_lp.TOL * np.maximum(unbalanced, 1.0)
+    if np.any(zero):
+        zero = [model.objective_names[i] for i in np.flatnonzero(zero)]
         raise NotExact(
             f"{', '.join(zero)} can be balanced exactly (minimum 0), so the relative "
             "criterion has no ideal; give the ideal as numbers"

@@ -29,12 +29,15 @@ from balancing_ros.optimizers.counterweight_lp import (
 
 MAX_ROUNDS = 40
 TOL = 1e-6
+MARGIN = 1e-6
+"""Relative safety margin taken off the solver's objective (its gap and feasibility tolerances
+are 1e-8); every fitness here is >= 0, so the bound is at least 0."""
 
 
 @dataclass(frozen=True)
 class Relaxation:
     """bound: a lower bound of the fitness (the smaller of clarabel's primal and dual
-    objectives of the last programme); status: clarabel's; converged: no point of the basis
+    objectives of the last programme, less ``MARGIN``, at least 0); status: clarabel's; converged: no point of the basis
     violated beyond tolerance; rounds, points: programmes solved, points in the last one;
     z (1 + 3 C,): the relaxed design quantities."""
 
@@ -77,6 +80,7 @@ def solve(
     chosen = {i: set(strided(n_points, INITIAL_POINTS).tolist()) for i in active}
     settings = clarabel.DefaultSettings()
     settings.verbose = False
+    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-9
     for rounds in range(1, max_rounds + 1):
         rows, rhs, point_cones = [], [], []
         point_rows, point_b = [], []
@@ -119,8 +123,9 @@ def solve(
                 chosen[i].update(over[np.argsort(excess[over, i])[::-1][:ADDED_POINTS]].tolist())
         if done or rounds == max_rounds:
             break
+    value = min(float(solution.obj_val), float(solution.obj_val_dual))
     return Relaxation(
-        bound=min(float(solution.obj_val), float(solution.obj_val_dual)),
+        bound=max(0.0, value - MARGIN * (abs(value) + 1e-3)),
         status=status,
         converged=bool(done),
         rounds=rounds,
