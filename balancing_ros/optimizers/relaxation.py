@@ -37,9 +37,9 @@ are 1e-8); every fitness here is >= 0, so the bound is at least 0."""
 @dataclass(frozen=True)
 class Relaxation:
     """bound: a lower bound of the fitness (the smaller of clarabel's primal and dual
-    objectives of the last programme, less ``MARGIN``, at least 0); status: clarabel's; converged: no point of the basis
-    violated beyond tolerance; rounds, points: programmes solved, points in the last one;
-    z (1 + 3 C,): the relaxed design quantities."""
+    objectives of the last programme, less ``MARGIN``, at least 0); status: clarabel's;
+    converged: no point of the basis violated beyond tolerance; rounds, points: programmes
+    solved, points in the last one; z (1 + 3 C,): the relaxed design quantities."""
 
     bound: float
     status: str
