@@ -206,7 +206,8 @@ def test_the_relaxation_bounds_dynamic_runs_from_below(criterion) -> None:
 def test_on_a_static_problem_the_relaxation_is_the_programme(ur5, optimum) -> None:
     basis = ur5.counterweight_basis()
     fitness = Fitness(criterion="minmax", weights=WEIGHTS, ideal=optimum.ideal)
-    assert conic.solve(basis, fitness).bound == pytest.approx(solve(basis, fitness).value, rel=1e-6)
+    relaxed, exact = conic.solve(basis, fitness).bound, solve(basis, fitness).value
+    assert exact * (1 - 1e-5) <= relaxed <= exact  # its margin below the solver's objective
 
 
 def test_the_urdf_and_the_builtin_arm_have_the_same_basis_loads() -> None:

@@ -53,13 +53,16 @@ def strided(count: int, most: int) -> np.ndarray:
     return np.unique(np.linspace(0, count - 1, most).round().astype(np.intp))
 
 
-def basis_of(model: object) -> CounterweightBasis | None:
+def basis_of(model: object, max_values: int | None = None) -> CounterweightBasis | None:
     """The ``counterweight_basis()`` of a model (looking through wrappers that expose the
-    wrapped model as ``inner``), or None for a model without one."""
+    wrapped model as ``inner``; ``max_values``: its size limit, None: the model's default),
+    or None for a model without one."""
     while not hasattr(model, "counterweight_basis") and hasattr(model, "inner"):
         model = model.inner
     build = getattr(model, "counterweight_basis", None)
-    return None if build is None else build()
+    if build is None:
+        return None
+    return build() if max_values is None else build(max_values=max_values)
 
 
 def has_springs(model: object) -> bool:

@@ -18,12 +18,13 @@ springs, or one whose programme fails, has no bound (None).
 from __future__ import annotations
 
 import threading
+import weakref
 from collections import OrderedDict
 
 import numpy as np
 
 from balancing_ros.models import BalancingModel
-from balancing_ros.models.counterweight_basis import basis_of, has_springs
+from balancing_ros.models.counterweight_basis import CounterweightBasis, basis_of, has_springs
 from balancing_ros.optimizers import counterweight_lp, relaxation, validate_options
 from balancing_ros.optimizers.api import resolve_ideal
 from balancing_ros.optimizers.counterweight_lp import Fitness
@@ -32,9 +33,14 @@ from balancing_ros.service.model_identity import model_hash
 from balancing_ros.service.runs import OBJECTIVE_OPTION, RunConfig
 
 BOUND_CACHE_SIZE = 64
+BASIS_VALUES = 4_000_000
+"""Largest basis (floats) a bound is computed from; a larger grid is thinned (weaker bound)."""
 MASS_CAP_OPTION = "max_added_mass"
 
 _cache: OrderedDict[tuple[object, ...], LowerBound | None] = OrderedDict()
+_bases: weakref.WeakKeyDictionary[BalancingModel, CounterweightBasis | None] = (
+    weakref.WeakKeyDictionary()
+)
 _lock = threading.Lock()
 
 
@@ -79,11 +85,22 @@ def run_bound(model: BalancingModel, config: RunConfig) -> LowerBound | None:
     return bound
 
 
+def _basis(model: BalancingModel) -> CounterweightBasis | None:
+    """The model's basis, built once per model object."""
+    with _lock:
+        if model in _bases:
+            return _bases[model]
+    basis = basis_of(model, BASIS_VALUES)
+    with _lock:
+        _bases[model] = basis
+    return basis
+
+
 def _compute(model: BalancingModel, fitness: Fitness, cap: float | None) -> LowerBound | None:
     if has_springs(model):
         return None
     try:
-        basis = basis_of(model)
+        basis = _basis(model)
     except ValueError:
         return None
     if basis is None:
