@@ -219,3 +219,16 @@ def test_the_urdf_and_the_builtin_arm_have_the_same_basis_loads() -> None:
         assert basis.complete and not basis.static
         values = np.array([basis.objectives(z).max(axis=0) for z in basis.quantities(designs)])
         np.testing.assert_allclose(values, model.evaluate(designs).objectives, rtol=1e-12)
+
+
+def test_a_dynamic_urdf_run_gets_the_relaxation_of_the_builtin_arm() -> None:
+    urdf = get_model("urdf", **puma_settings(20.0))
+    builtin = get_model("puma560", step_deg=20.0)
+    config = RunConfig(model="urdf", algorithm="tlbo", weights=(0.25,) * 4, criterion="minmax",
+                       options={"ideal": [92.03, 29.59, 374.8, 195.19]})  # fmt: skip
+    same = RunConfig(model="puma560", algorithm="tlbo", weights=(0.25,) * 4, criterion="minmax",
+                     options={"ideal": [92.03, 29.59, 374.8, 195.19]})  # fmt: skip
+    ours, theirs = run_bound(urdf, config), run_bound(builtin, same)
+    assert ours is not None and theirs is not None and ours.source == "relaxation"
+    assert ours.value == pytest.approx(theirs.value, rel=1e-5)
+    assert ours.value > 0

@@ -30,14 +30,16 @@ from balancing_ros.optimizers.counterweight_lp import (
 MAX_ROUNDS = 40
 TOL = 1e-6
 MARGIN = 1e-6
-"""Relative safety margin taken off the solver's objective (its gap and feasibility tolerances
-are 1e-8); every fitness here is >= 0, so the bound is at least 0."""
+LOAD_MARGIN = 1e-7
+"""Safety margins taken off the solver's objective: MARGIN of it, and LOAD_MARGIN of the
+unbalanced loads carried into the criterion (the solver's gap and feasibility tolerances are
+1e-9); every fitness here is >= 0, so the bound is at least 0."""
 
 
 @dataclass(frozen=True)
 class Relaxation:
     """bound: a lower bound of the fitness (the smaller of clarabel's primal and dual
-    objectives of the last programme, less ``MARGIN``, at least 0); status: clarabel's;
+    objectives of the last programme, less the margins, at least 0); status: clarabel's;
     converged: no point of the basis violated beyond tolerance; rounds, points: programmes
     solved, points in the last one; z (1 + 3 C,): the relaxed design quantities."""
 
@@ -124,8 +126,12 @@ def solve(
         if done or rounds == max_rounds:
             break
     value = min(float(solution.obj_val), float(solution.obj_val_dual))
+    gain = 1.0  # fitness per unit of load
+    if fitness.objective is None:
+        assert fitness.weights is not None and fitness.ideal is not None
+        gain = float(np.max(fitness.weights / fitness.ideal))
     return Relaxation(
-        bound=max(0.0, value - MARGIN * (abs(value) + 1e-3)),
+        bound=max(0.0, value - MARGIN * abs(value) - LOAD_MARGIN * scale * gain),
         status=status,
         converged=bool(done),
         rounds=rounds,
