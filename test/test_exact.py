@@ -232,3 +232,24 @@ def test_a_dynamic_urdf_run_gets_the_relaxation_of_the_builtin_arm() -> None:
     assert ours is not None and theirs is not None and ours.source == "relaxation"
     assert ours.value == pytest.approx(theirs.value, rel=1e-5)
     assert ours.value > 0
+
+
+def test_the_memory_estimate_bounds_what_an_exact_run_allocates() -> None:
+    import threading
+    import tracemalloc
+
+    from balancing_ros.optimizers import validate_options
+    from balancing_ros.optimizers.memory import estimate_for
+    from balancing_ros.service.interruptible import InterruptibleModel
+
+    model = ur5_model(step_deg=5.0)
+    options = {"weights": WEIGHTS, "criterion": "minmax", "ideal": [1e-3, 1e-3]}
+    estimate = estimate_for(validate_options(model, "exact", **options), model)
+    guarded = InterruptibleModel(model, threading.Event())
+    tracemalloc.start()
+    try:
+        minimize(guarded, "exact", seed=0, **options)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak <= estimate.need, (peak, estimate.parts)
