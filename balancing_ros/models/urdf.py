@@ -60,6 +60,13 @@ from balancing_ros.models.urdf_inputs import (
     triple,
     vector,
 )
+from balancing_ros.models.urdf_spring_inputs import (
+    QUANTITIES,
+    Spring,
+    checked_springs,
+    spring_record,
+)
+from balancing_ros.models.urdf_spring_loads import SpringLoads
 
 _CHUNK_BYTES = 4e6
 _MAX_REST_POINTS = 2_000  # regressor set-up: one RNEA per term and point
@@ -67,7 +74,7 @@ _MAX_BASIS_VALUES = 40_000_000
 _MIN_DIRECTION = 1e-9
 _FULL_TURN_TOL = 1e-9
 
-__all__ = ["Counterweight", "UrdfInputError", "UrdfModel", "settings_from_parameters"]
+__all__ = ["Counterweight", "Spring", "UrdfInputError", "UrdfModel", "settings_from_parameters"]
 
 
 def point_mass_parameters(origin: np.ndarray, direction: np.ndarray) -> np.ndarray:
@@ -124,6 +131,7 @@ class UrdfModel(BalancingModel):
         description: str | None = None,
         balanced_joints: Sequence[str] = (),
         counterweights: Sequence[Counterweight] = (),
+        springs: Sequence[Spring] = (),
         held: Mapping[str, float] | None = None,
         payload_mass: float = 0.0,
         payload_frame: str = "",
@@ -160,6 +168,7 @@ class UrdfModel(BalancingModel):
         self.balanced_joints = tuple(str(j) for j in balanced_joints)
         self._joint_ids = self._balanced_ids(model, joint_types)
         n_b = len(self._joint_ids)
+        self.springs = checked_springs(springs)
         self.counterweights = self._checked_counterweights(model, counterweights)
         self.reaction_forces = reaction_forces
         self.payload_mass = number("payload_mass", payload_mass)
@@ -212,6 +221,13 @@ class UrdfModel(BalancingModel):
         )
         self._n_out = 4 * n_b
         self._build_bases()
+        self._spring_loads = SpringLoads(self, self.springs, 2 * c) if self.springs else None
+        if self._spring_loads is not None:
+            spring_set = self._spring_loads.set
+            self.variable_names += spring_set.variable_names
+            self.units += spring_set.units
+            self.lower_bounds = np.concatenate([self.lower_bounds, spring_set.lower_bounds])
+            self.upper_bounds = np.concatenate([self.upper_bounds, spring_set.upper_bounds])
 
     # --- input checks ---------------------------------------------------------------------
 
@@ -238,8 +254,8 @@ class UrdfModel(BalancingModel):
     def _checked_counterweights(
         self, model: pin.Model, counterweights: Sequence[Counterweight]
     ) -> tuple[Counterweight, ...]:
-        if not counterweights:
-            raise UrdfInputError("no counterweights: give at least one")
+        if not counterweights and not self.springs:
+            raise UrdfInputError("no counterweights and no springs: give at least one")
         out = []
         for c, w in enumerate(counterweights):
             if not isinstance(w, Counterweight):
@@ -486,6 +502,9 @@ class UrdfModel(BalancingModel):
             out[f"{joint}.max_speed"] = float(self.max_speed[k])
             out[f"{joint}.max_acceleration"] = float(self.max_acceleration[k])
         out |= {f"{joint}.held": value for joint, value in self.held.items()}
+        for spring in self.springs:
+            for quantity in (q for q in QUANTITIES if q not in spring.free()):
+                out[f"{spring.name}.{quantity}"] = spring.bounds(quantity)[0]
         return out
 
     def fingerprint(self) -> dict[str, object]:
@@ -516,12 +535,34 @@ class UrdfModel(BalancingModel):
             "max_acceleration": floats(self.max_acceleration),
             "profile": self.profile,
             "reaction_forces": bool(self.reaction_forces),
-        }
+        } | ({"springs": [spring_record(s) for s in self.springs]} if self.springs else {})
+
+    def spring_values(self, design: object) -> list[dict[str, object]]:
+        """Each spring's stiffness (N/m), free_length (m), initial_tension (N) and its ends
+        (link_a, xyz_a, link_b, xyz_b: link names, points in the links' frames, m) for one design
+        (n_variables,)."""
+        if self._spring_loads is None:
+            return []
+        return self._spring_loads.set.spring_values(self.validate(design)[0])
+
+    def counterweight_values(self, design: object) -> list[dict[str, object]]:
+        """Each counterweight's name, link, xyz (its point in the link's frame, m) and mass
+        (kg) for one design (n_variables,)."""
+        x, c = self.validate(design)[0], len(self.counterweights)
+        return [
+            {
+                "name": w.name,
+                "link": w.link,
+                "xyz": floats(np.array(w.origin) + x[k] * np.array(w.direction)),
+                "mass": float(x[c + k]),
+            }
+            for k, w in enumerate(self.counterweights)
+        ]
 
     def design_quantities(self, designs: np.ndarray) -> np.ndarray:
         """(n, 1 + 3 C): 1, then m_c, m_c s_c, m_c s_c^2 per counterweight (kg, kg m, kg m^2)."""
         c = len(self.counterweights)
-        s, m = designs[:, :c], designs[:, c:]
+        s, m = designs[:, :c], designs[:, c : 2 * c]
         columns = np.stack([m, m * s, m * s * s], axis=2).reshape(len(designs), 3 * c)
         return np.hstack([np.ones((len(designs), 1)), columns])
 
@@ -546,6 +587,8 @@ class UrdfModel(BalancingModel):
             basis = k0 + g_c * math.cos(root[p]) + g_s * math.sin(root[p])
             basis = basis + np.tensordot(weights[p], terms, axes=1)
             out[:, p] = q @ basis
+        if self._spring_loads is not None:
+            out += self._spring_loads.joint_loads(self.validate(designs), angles)
         return out
 
     def _objectives(self, q: np.ndarray) -> np.ndarray:
@@ -600,6 +643,8 @@ class UrdfModel(BalancingModel):
         return out.reshape(n, -1, self.n_objectives)
 
     def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
+        if self._spring_loads is not None:
+            return self._spring_loads.evaluate(designs, return_loads)
         q = self.design_quantities(designs)
         per_design = 8 * (self._state_basis.shape[1] * 3 + self._gravity_basis.shape[1] * 4)
         chunk = max(1, int(_CHUNK_BYTES // per_design))

@@ -41,10 +41,15 @@ def settings_from_parameters(params: Mapping[str, Any]) -> dict[str, Any]:
     Counterweight c is given by the c-th entry of ``counterweight_links`` (and of
     ``counterweight_names``, optional) and entries 3c..3c+2 of ``counterweight_origins`` and
     ``counterweight_directions``, 2c..2c+1 of ``counterweight_position_bounds`` and
-    ``counterweight_mass_bounds``; ``held_joints`` pairs with ``held_positions``. Other keys are
+    ``counterweight_mass_bounds``; the ``spring_*`` lists give ``springs``
+    (``urdf_spring_inputs.springs_from_parameters``); ``held_joints`` pairs with
+    ``held_positions``. Other keys are
     passed on unchanged; empty lists mean "not given".
     """
+    from balancing_ros.models.urdf_spring_inputs import springs_from_parameters
+
     rest: dict[str, Any] = dict(params)
+    rest["springs"] = springs_from_parameters(rest)
     links = list(rest.pop("counterweight_links", None) or [])
     names = list(rest.pop("counterweight_names", None) or [])
     flat = {
