@@ -1,4 +1,4 @@
-"""URDF models the tests share: the PUMA-560 config and the UR5 with counterweights."""
+"""URDF models the tests share: the PUMA-560 config, the UR5 with counterweights or springs."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import yaml
 
 from balancing_ros.models.urdf import (
     Counterweight,
+    Spring,
     UrdfModel,
     settings_from_parameters,
 )
@@ -49,3 +50,15 @@ def ur5_model(**overrides: Any) -> UrdfModel:
         "payload_frame": "tool0",
     }
     return UrdfModel(**(settings | overrides))
+
+
+def ur5_springs(free_stiffness: bool = True) -> list[Spring]:
+    """Two springs on the UR5: shoulder to upper arm (loads the shoulder lift) and upper arm to
+    forearm (the elbow), both ends free along a line of their links."""
+    k = (0.0, 5000.0) if free_stiffness else (2000.0, 2000.0)
+    return [
+        Spring("shoulder_link", "upper_arm_link", k, (0.0, 0.0, 0.05), (0, 0, 1), (0.0, 0.15),
+               (0.0, 0.0, 0.0), (0, 0, 1), (0.05, 0.35), name="sh"),
+        Spring("upper_arm_link", "forearm_link", k, (0.0, 0.0, 0.1), (0, 0, 1), (0.0, 0.2),
+               (0.0, 0.0, 0.0), (0, 0, 1), (0.05, 0.3), name="el"),
+    ]  # fmt: skip
