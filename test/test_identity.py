@@ -82,6 +82,34 @@ def ur5_values() -> dict[str, object]:
     }
 
 
+def pendulum_spring_values() -> dict[str, object]:
+    """The urdf settings of config/urdf_pendulum_spring.yaml (springs only), the path absolute."""
+    document = yaml.safe_load((ROOT / "config" / "urdf_pendulum_spring.yaml").read_text())
+    values = dict(document["/**"]["ros__parameters"]["urdf"])
+    values["file"] = str(ROOT / values["file"])
+    return values
+
+
+def ur5_spring_values() -> dict[str, object]:
+    """The UR5 base with two springs beside its counterweights, every spring list given."""
+    return ur5_values() | {
+        "spring_names": ["sh", "el"],
+        "spring_links_a": ["shoulder_link", "upper_arm_link"],
+        "spring_links_b": ["upper_arm_link", "forearm_link"],
+        "spring_origins_a": [0.0, 0.0, 0.05, 0.0, 0.0, 0.1],
+        "spring_directions_a": [0.0, 0.0, 1.0, 0.0, 0.0, 1.0],
+        "spring_position_bounds_a": [0.0, 0.15, 0.0, 0.2],
+        "spring_origins_b": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        "spring_directions_b": [0.0, 0.0, 1.0, 0.0, 0.0, 1.0],
+        "spring_position_bounds_b": [0.05, 0.35, 0.05, 0.3],
+        "spring_stiffness_bounds": [0.0, 5000.0, 100.0, 2000.0],
+        "spring_free_length_bounds": [0.0, 0.05, 0.02, 0.02],
+        "spring_initial_tension_bounds": [0.0, 20.0, 5.0, 5.0],
+        "spring_length_limits": [0.05, 0.6, 0.02, 0.5],
+        "spring_max_force": [500.0, 0.0],
+    }
+
+
 @dataclass(frozen=True)
 class Base:
     """A model configuration to vary: setting values, case and the text its topic delivered."""
@@ -104,6 +132,8 @@ def bases(spec: ModelSpec) -> list[Base]:
         Base("urdf_puma560.yaml, the URDF as text", 0, described),
         Base("urdf_puma560.yaml, the URDF from a topic", 0, topic, fed=text),
         Base("UR5 with held joints", 0, ur5_values()),
+        Base("urdf_pendulum_spring.yaml", 0, pendulum_spring_values()),
+        Base("UR5 with counterweights and springs", 0, ur5_spring_values()),
     ]
 
 

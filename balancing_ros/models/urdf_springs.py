@@ -135,23 +135,23 @@ class SpringSet:
         # per end: P0, D (G, 3) and their derivatives (G, n_b, 3), world frame
         p0 = np.empty((n_s, 2, g, 3))
         d = np.empty((n_s, 2, g, 3))
-        dp0 = np.zeros((n_s, 2, g, n_b, 3))
-        dd = np.zeros((n_s, 2, g, n_b, 3))
+        linear, angular = np.empty((g, n_b, 3)), np.empty((g, n_b, 3))
         rotations = np.empty((g, n_b, 3, 3))
         for p, q in enumerate(qs):
             pin.computeJointJacobians(model, data, q)
             twists = np.asarray(data.J).reshape(6, -1)[:, idx_v]  # world: linear (at 0), angular
-            linear, angular = twists[:3].T, twists[3:].T
+            linear[p], angular[p] = twists[:3].T, twists[3:].T
             for k, j in enumerate(self._joint_ids):
                 rotations[p, k] = data.oMi[j].rotation
             for i, ends in enumerate(self._ends):
-                for e, (joint, origin, direction, carried) in enumerate(ends):
+                for e, (joint, origin, direction, _) in enumerate(ends):
                     placement = data.oMi[joint]
-                    point = placement.act(origin)
-                    axis = placement.rotation @ direction
-                    p0[i, e, p], d[i, e, p] = point, axis
-                    dp0[i, e, p] = carried[:, None] * (linear + np.cross(angular, point))
-                    dd[i, e, p] = carried[:, None] * np.cross(angular, axis)
+                    p0[i, e, p] = placement.act(origin)
+                    d[i, e, p] = placement.rotation @ direction
+        carried = np.array([[end[3] for end in ends] for ends in self._ends])  # (n_s, 2, n_b)
+        carried = carried[:, :, None, :, None]
+        dp0 = carried * (linear + np.cross(angular, p0[:, :, :, None, :]))
+        dd = carried * np.cross(angular, d[:, :, :, None, :])
         c0 = p0[:, 1] - p0[:, 0]  # (n_s, G, 3)
         da, db = d[:, 0], d[:, 1]
         f0 = dp0[:, 1] - dp0[:, 0]  # (n_s, G, n_b, 3)
