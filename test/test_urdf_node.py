@@ -283,3 +283,28 @@ def test_balancing_run_optimises_the_urdf_config_end_to_end(tmp_path, ros_env, m
     for report in (run.generations[0], run.generations[-1]):
         objectives = rebuilt.evaluate(np.array(report.best_parameters)).objectives[0]
         np.testing.assert_allclose(objectives, report.best_objectives, rtol=1e-12, atol=0.0)
+
+
+def test_balancing_run_balances_the_spring_pendulum_and_records_a_complete_bag(
+    tmp_path, ros_env
+) -> None:
+    """balancing-run --launch --params-file config/urdf_pendulum_spring.yaml: the optimiser
+    finds k a b = m g r within the spring's deflection limits; the bag holds the whole run."""
+    from balancing_ros.bag import check_bag
+
+    done = subprocess.run(
+        [entry_point("balancing-run"), "--launch", "--params-file",
+         "config/urdf_pendulum_spring.yaml", "--output-dir", str(tmp_path / "bags")],
+        cwd=ROOT, env=ros_env, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stdout + done.stderr
+    lines = dict(line.split(None, 1) for line in done.stdout.splitlines() if " " in line.strip())
+    bag = Path(lines["bag"].strip())
+    check = check_bag(bag)
+    assert check.complete, check.describe()
+    (run,) = read_runs(bag)
+    assert run.result.status == "succeeded" and run.result.algorithm == "cg"
+    assert list(run.result.parameter_names) == ["s1_stiffness", "s1_end_a", "s1_end_b"]
+    assert run.result.best_fitness < 1e-6 and run.result.best_violation == 0.0
+    k, a, b = run.result.best_parameters
+    assert abs(k * a * b - 2.0 * 9.81 * 0.3) < 1e-6

@@ -426,3 +426,40 @@ def test_flat_lists_left_out_take_their_defaults():
     assert only.free_length_bounds == (0.0, 0.0) and only.length_limits is None
     model = pendulum(springs=[only])
     assert model.variable_names == ("s1_stiffness",)
+
+
+# --- through the model service (the nodes' layer, no DDS) -----------------------------------
+
+
+def flat_pendulum_settings(**changes: object) -> dict[str, object]:
+    document = yaml.safe_load(PENDULUM.read_text())
+    values = dict(document["/**"]["ros__parameters"]["urdf"]) | changes
+    values["file"] = str(ROOT / values["file"])
+    return {f"urdf.{k}": v for k, v in values.items()}
+
+
+def test_the_model_service_describes_every_spring_variable_and_refuses_bad_lists():
+    from balancing_ros.models import ModelInputError
+    from balancing_ros.service.model_service import ModelService, settings_from_flat
+
+    service = ModelService()
+    service.configure(settings_from_flat(flat_pendulum_settings()))
+    described = service.describe("urdf", 0)
+    assert described.success, described.message
+    assert described.variable_names == ["s1_stiffness", "s1_end_a", "s1_end_b"]
+    assert described.units == ["N/m", "m", "m"]
+    assert described.lower_bounds == [50.0, 0.05, 0.05]
+    assert described.upper_bounds == [500.0, 0.3, 0.4]
+    assert described.objective_units == ["N m"]
+    assert '"springs"' in described.settings
+    before = described.settings_hash
+    for bad, reason in (
+        ({"spring_links_b": ["pendulum", "base_link"]}, "spring_links_b has 2 entries"),
+        ({"spring_length_limits": [0.6, 0.02]}, "length_limits upside down"),
+        ({"spring_stiffness_bounds": [-1.0, 5.0]}, "stiffness_bounds must be >= 0"),
+    ):
+        with pytest.raises(ModelInputError, match=reason):
+            service.configure(settings_from_flat(flat_pendulum_settings(**bad)))
+        assert service.describe("urdf", 0).settings_hash == before
+    reply = service.evaluate("urdf", 0, 3, np.array([M_G_R / 0.03, 0.2, 0.15]))
+    assert reply.success and reply.objectives[0] < 1e-9
