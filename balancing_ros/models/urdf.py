@@ -221,7 +221,11 @@ class UrdfModel(BalancingModel):
         )
         self._n_out = 4 * n_b
         self._build_bases()
-        self._spring_loads = SpringLoads(self, self.springs, 2 * c) if self.springs else None
+        self._spring_loads = (
+            SpringLoads(self, self.springs, 2 * c, term_weights(self.states))
+            if self.springs
+            else None
+        )
         if self._spring_loads is not None:
             spring_set = self._spring_loads.set
             self.variable_names += spring_set.variable_names

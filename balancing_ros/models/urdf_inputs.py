@@ -5,18 +5,32 @@ No ROS: ``settings_from_parameters`` takes the flat ``urdf.*`` names of a params
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
+from balancing_ros.models.urdf_spring_inputs import springs_from_parameters
+from balancing_ros.models.urdf_values import (
+    UrdfInputError,
+    number,
+    numbers,
+    pair,
+    positive_number,
+    triple,
+    vector,
+)
 
-from balancing_ros.models.base import ModelInputError
-
-
-class UrdfInputError(ModelInputError):
-    """A URDF or a setting of the ``urdf`` model that cannot be used (says what and where)."""
+__all__ = [
+    "Counterweight",
+    "UrdfInputError",
+    "number",
+    "numbers",
+    "pair",
+    "positive_number",
+    "settings_from_parameters",
+    "triple",
+    "vector",
+]
 
 
 @dataclass(frozen=True)
@@ -46,8 +60,6 @@ def settings_from_parameters(params: Mapping[str, Any]) -> dict[str, Any]:
     ``held_positions``. Other keys are
     passed on unchanged; empty lists mean "not given".
     """
-    from balancing_ros.models.urdf_spring_inputs import springs_from_parameters
-
     rest: dict[str, Any] = dict(params)
     rest["springs"] = springs_from_parameters(rest)
     links = list(rest.pop("counterweight_links", None) or [])
@@ -89,53 +101,3 @@ def settings_from_parameters(params: Mapping[str, Any]) -> dict[str, Any]:
         if key in rest and not rest[key]:
             rest[key] = None
     return rest
-
-
-def triple(values: Any) -> tuple[float, float, float]:
-    """Three values as a tuple of floats."""
-    a, b, c = values
-    return (float(a), float(b), float(c))
-
-
-def pair(values: Any) -> tuple[float, float]:
-    """Two values as a tuple of floats."""
-    a, b = values
-    return (float(a), float(b))
-
-
-def numbers(name: str, values: Any) -> list[float]:
-    """values as a list of finite floats, or UrdfInputError naming ``name``."""
-    try:
-        out = [float(v) for v in values]
-    except (TypeError, ValueError):
-        raise UrdfInputError(f"{name} must be a list of numbers, got {values!r}") from None
-    if not all(math.isfinite(v) for v in out):
-        raise UrdfInputError(f"{name} must be finite, got {out}")
-    return out
-
-
-def vector(name: str, values: object, length: int) -> np.ndarray:
-    """values as a float array of shape (length,), or UrdfInputError naming ``name``."""
-    out = np.array(numbers(name, values))
-    if out.shape != (length,):
-        raise UrdfInputError(f"{name} must be {length} numbers, got {len(out)}")
-    return out
-
-
-def number(name: str, value: object) -> float:
-    """value as a finite float, or UrdfInputError naming ``name``."""
-    try:
-        out = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise UrdfInputError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(out):
-        raise UrdfInputError(f"{name} must be finite, got {value!r}")
-    return out
-
-
-def positive_number(name: str, value: object) -> float:
-    """value as a finite float > 0, or UrdfInputError naming ``name``."""
-    out = number(name, value)
-    if out <= 0:
-        raise UrdfInputError(f"{name} must be a finite positive number, got {value!r}")
-    return out

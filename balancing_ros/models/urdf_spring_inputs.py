@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from balancing_ros.models.urdf_inputs import UrdfInputError, numbers, pair, triple, vector
+from balancing_ros.models.urdf_values import UrdfInputError, numbers, pair, triple, vector
 
 QUANTITIES = ("stiffness", "free_length", "initial_tension", "end_a", "end_b")
 """A spring's quantities in the order its design variables take them."""

@@ -29,8 +29,17 @@ _CHUNK_BYTES = 4e6
 class SpringLoads:
     """The spring evaluation of one ``UrdfModel`` (built after the model's bases)."""
 
-    def __init__(self, model: UrdfModel, springs: tuple[Spring, ...], offset: int) -> None:
+    def __init__(
+        self,
+        model: UrdfModel,
+        springs: tuple[Spring, ...],
+        offset: int,
+        state_weights: np.ndarray,
+    ) -> None:
+        """offset: the springs' first design variable; state_weights: (S, n_terms), the
+        weights of the model's inertial terms at each of its states (``urdf.term_weights``)."""
         self.model = model
+        self._state_weights = state_weights
         pin_model = model._model
         self.set = SpringSet(pin_model, springs, model._joint_ids, model.balanced_joints, offset)
         n_b, root = len(model._joint_ids), model._root
@@ -93,12 +102,10 @@ class SpringLoads:
     def point_loads(self, designs: np.ndarray) -> np.ndarray:
         """(n, n_points, n_objectives): torques (N m) and |joint forces| (N) of every grid
         point and state, in the order of the model's ``points``."""
-        from balancing_ros.models.urdf import term_weights
-
         model, (n_rest, n_angles) = self.model, self._shape
         n, n_b = len(designs), len(model._joint_ids)
         q = model.design_quantities(designs)
-        full = np.einsum("st,rtdo->rsdo", term_weights(model.states), model._terms)
+        full = np.einsum("st,rtdo->rsdo", self._state_weights, model._terms)
         full += model._k0[:, None]
         inertial = np.einsum("nd,rsdo->nrso", q, full)  # (n, R, S, out)
         g_c = np.einsum("nd,rdo->nro", q, model._gc)[:, :, None]

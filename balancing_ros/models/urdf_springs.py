@@ -21,8 +21,8 @@ import numpy as np
 import pinocchio as pin
 
 from balancing_ros.models.grid import GridTooLarge
-from balancing_ros.models.urdf_inputs import UrdfInputError
 from balancing_ros.models.urdf_spring_inputs import QUANTITIES, UNITS, Spring
+from balancing_ros.models.urdf_values import UrdfInputError
 
 MAX_SPRING_VALUES = 40_000_000
 """Most coefficients the springs of one model keep over its grid."""
