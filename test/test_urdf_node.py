@@ -82,6 +82,8 @@ BAD_SETTINGS = [
     ("urdf.description", "<robot name='x'>", "give only one of urdf.file"),
     ("urdf.profile", "sinusoidal", "unknown profile"),
     ("urdf.gravity", ["down"], "urdf.gravity"),
+    ("urdf.spring_links_a", ["base_link"], "spring_links_b has 0 entries"),
+    ("urdf.spring_stiffness_bounds", [0.0, float("nan")], "spring_stiffness_bounds"),
 ]
 
 
