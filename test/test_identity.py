@@ -91,7 +91,8 @@ def pendulum_spring_values() -> dict[str, object]:
 
 
 def ur5_spring_values() -> dict[str, object]:
-    """The UR5 base with two springs beside its counterweights, every spring list given."""
+    """The UR5 base with two springs beside its counterweights, every spring list given, and a
+    payload range."""
     return ur5_values() | {
         "spring_names": ["sh", "el"],
         "spring_links_a": ["shoulder_link", "upper_arm_link"],
@@ -107,6 +108,8 @@ def ur5_spring_values() -> dict[str, object]:
         "spring_initial_tension_bounds": [0.0, 20.0, 5.0, 5.0],
         "spring_length_limits": [0.05, 0.6, 0.02, 0.5],
         "spring_max_force": [500.0, 0.0],
+        "payload_mass": 0.0,
+        "payload_mass_range": [1.0, 5.0],
     }
 
 

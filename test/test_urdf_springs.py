@@ -463,3 +463,40 @@ def test_the_model_service_describes_every_spring_variable_and_refuses_bad_lists
         assert service.describe("urdf", 0).settings_hash == before
     reply = service.evaluate("urdf", 0, 3, np.array([M_G_R / 0.03, 0.2, 0.15]))
     assert reply.success and reply.objectives[0] < 1e-9
+
+
+# --- a payload range -------------------------------------------------------------------------
+
+
+def test_a_payload_range_is_the_worst_case_of_a_dense_sweep_of_payloads():
+    """Loads are affine in the payload mass: the worst case over [0, 6] kg is at an end."""
+    settings = {
+        "springs": ur5_springs(),
+        "payload_mass": 0.0,
+        "payload_mass_range": [0.0, 6.0],
+        "max_speed": [1.0, 1.5],
+        "max_acceleration": [3.0, 3.0],
+        "reaction_forces": True,
+        "step_deg": 30.0,
+    }
+    ranged = ur5_model(**settings)
+    x = random_designs(ranged, 40, seed=12)
+    evaluation = ranged.evaluate(x, return_loads=True)
+    fixed = {k: v for k, v in settings.items() if k != "payload_mass_range"}
+    sweep = np.stack(
+        [ur5_model(**(fixed | {"payload_mass": p})).evaluate(x).objectives
+         for p in np.linspace(0.0, 6.0, 13)]
+    )  # fmt: skip
+    np.testing.assert_allclose(evaluation.objectives, sweep.max(axis=0), rtol=1e-12)
+    # neither end alone is the worst case of every design and objective
+    assert np.any(sweep[0] > sweep[-1]) and np.any(sweep[-1] > sweep[0])
+    np.testing.assert_allclose(
+        evaluation.objectives, np.abs(evaluation.loads).max(axis=1), rtol=1e-12
+    )
+    assert ranged.fingerprint()["payload_mass_range"] == [0.0, 6.0]
+    with pytest.raises(UrdfInputError, match="give one of them"):
+        ur5_model(**(settings | {"payload_mass": 2.0}))
+    with pytest.raises(UrdfInputError, match="0 <= min <= max"):
+        ur5_model(**(settings | {"payload_mass_range": [3.0, 1.0]}))
+    with pytest.raises(UrdfInputError, match="unknown payload_frame"):
+        ur5_model(**(settings | {"payload_frame": "hand"}))

@@ -34,6 +34,7 @@ the second seed's profile generalised in ``models/puma560.py``.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Mapping, Sequence
 
@@ -60,6 +61,7 @@ from balancing_ros.models.urdf_inputs import (
     triple,
     vector,
 )
+from balancing_ros.models.urdf_payload import PayloadEnds, checked_range
 from balancing_ros.models.urdf_spring_inputs import (
     QUANTITIES,
     Spring,
@@ -144,7 +146,9 @@ class UrdfModel(BalancingModel):
         reaction_forces: bool = False,
         gravity: Sequence[float] = (0.0, 0.0, -9.81),
         max_file_bytes: int = DEFAULT_MAX_FILE_BYTES,
+        payload_mass_range: Sequence[float] | None = None,
     ) -> None:
+        arguments = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
         xml = read_urdf(file, description, max_file_bytes)
         joint_types = check_urdf(xml).joint_types  # Pinocchio is handed only a checked tree
         self.description = xml
@@ -172,6 +176,10 @@ class UrdfModel(BalancingModel):
         self.counterweights = self._checked_counterweights(model, counterweights)
         self.reaction_forces = reaction_forces
         self.payload_mass = number("payload_mass", payload_mass)
+        self.payload_mass_range = checked_range(payload_mass_range, self.payload_mass)
+        if self.payload_mass_range is not None:
+            self.payload_mass = self.payload_mass_range[0]
+            self._add_payload(model.copy(), payload_frame, self.payload_mass_range[1])
         self.payload_frame = payload_frame
         self.held = self._checked_held(model, joint_types, held or {})
         self._add_payload(model, payload_frame)
@@ -232,6 +240,11 @@ class UrdfModel(BalancingModel):
             self.units += spring_set.units
             self.lower_bounds = np.concatenate([self.lower_bounds, spring_set.lower_bounds])
             self.upper_bounds = np.concatenate([self.upper_bounds, spring_set.upper_bounds])
+        self._payload_ends: PayloadEnds | None = None
+        if self.payload_mass_range is not None:
+            heavy = {"payload_mass": self.payload_mass_range[1], "payload_mass_range": None}
+            light = copy.copy(self)
+            self._payload_ends = PayloadEnds(light, UrdfModel(**(arguments | heavy)))
 
     # --- input checks ---------------------------------------------------------------------
 
@@ -315,15 +328,16 @@ class UrdfModel(BalancingModel):
             out[joint] = vector(f"held position of {joint!r}", [value], 1)[0]
         return out
 
-    def _add_payload(self, model: pin.Model, frame: str) -> None:
-        if not math.isfinite(self.payload_mass) or self.payload_mass < 0:
-            raise UrdfInputError(f"payload_mass must be >= 0 kg, got {self.payload_mass}")
-        if self.payload_mass == 0:
+    def _add_payload(self, model: pin.Model, frame: str, mass: float | None = None) -> None:
+        mass = self.payload_mass if mass is None else mass
+        if not math.isfinite(mass) or mass < 0:
+            raise UrdfInputError(f"payload_mass must be >= 0 kg, got {mass}")
+        if mass == 0:
             return
         if not model.existFrame(frame):
             raise UrdfInputError(f"unknown payload_frame {frame!r}")
         f = model.frames[model.getFrameId(frame)]
-        point = pin.Inertia(self.payload_mass, f.placement.translation, np.zeros((3, 3)))
+        point = pin.Inertia(mass, f.placement.translation, np.zeros((3, 3)))
         model.inertias[f.parentJoint] = model.inertias[f.parentJoint] + point
 
     def _limits(
@@ -499,6 +513,8 @@ class UrdfModel(BalancingModel):
 
     def fixed_parameters(self) -> dict[str, float]:
         out = {"step_deg": self.step_deg, "payload_mass": self.payload_mass}
+        if self.payload_mass_range is not None:
+            out["payload_mass_max"] = self.payload_mass_range[1]
         out |= {f"gravity_{axis}": float(g) for axis, g in zip("xyz", self.gravity, strict=True)}
         for k, joint in enumerate(self.balanced_joints):
             out[f"{joint}.lower_deg"] = float(self.lower_deg[k])
@@ -514,32 +530,43 @@ class UrdfModel(BalancingModel):
     def fingerprint(self) -> dict[str, object]:
         """The URDF text's SHA-256 and every setting as the model applies it: joints,
         counterweights (direction normalised), payload, gravity, grid, profile, reaction forces."""
-        return {
-            "urdf_sha256": text_sha256(self.description),
-            "balanced_joints": list(self.balanced_joints),
-            "held": {joint: float(value) for joint, value in sorted(self.held.items())},
-            "counterweights": [
+        return (
+            {
+                "urdf_sha256": text_sha256(self.description),
+                "balanced_joints": list(self.balanced_joints),
+                "held": {joint: float(value) for joint, value in sorted(self.held.items())},
+                "counterweights": [
+                    {
+                        "name": w.name,
+                        "link": w.link,
+                        "origin": floats(w.origin),
+                        "direction": floats(w.direction),
+                        "position_bounds": floats(w.position_bounds),
+                        "mass_bounds": floats(w.mass_bounds),
+                    }
+                    for w in self.counterweights
+                ],
+                "payload_mass": float(self.payload_mass),
+                "payload_frame": self.payload_frame if self.payload_mass else "",
+                "gravity": floats(self.gravity),
+                "step_deg": float(self.step_deg),
+                "lower_deg": floats(self.lower_deg),
+                "upper_deg": floats(self.upper_deg),
+                "max_speed": floats(self.max_speed),
+                "max_acceleration": floats(self.max_acceleration),
+                "profile": self.profile,
+                "reaction_forces": bool(self.reaction_forces),
+            }
+            | ({"springs": [spring_record(s) for s in self.springs]} if self.springs else {})
+            | (
                 {
-                    "name": w.name,
-                    "link": w.link,
-                    "origin": floats(w.origin),
-                    "direction": floats(w.direction),
-                    "position_bounds": floats(w.position_bounds),
-                    "mass_bounds": floats(w.mass_bounds),
+                    "payload_mass_range": floats(self.payload_mass_range),
+                    "payload_frame": self.payload_frame,
                 }
-                for w in self.counterweights
-            ],
-            "payload_mass": float(self.payload_mass),
-            "payload_frame": self.payload_frame if self.payload_mass else "",
-            "gravity": floats(self.gravity),
-            "step_deg": float(self.step_deg),
-            "lower_deg": floats(self.lower_deg),
-            "upper_deg": floats(self.upper_deg),
-            "max_speed": floats(self.max_speed),
-            "max_acceleration": floats(self.max_acceleration),
-            "profile": self.profile,
-            "reaction_forces": bool(self.reaction_forces),
-        } | ({"springs": [spring_record(s) for s in self.springs]} if self.springs else {})
+                if self.payload_mass_range is not None
+                else {}
+            )
+        )
 
     def spring_values(self, design: object) -> list[dict[str, object]]:
         """Each spring's stiffness (N/m), free_length (m), initial_tension (N) and its ends
@@ -647,6 +674,8 @@ class UrdfModel(BalancingModel):
         return out.reshape(n, -1, self.n_objectives)
 
     def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
+        if self._payload_ends is not None:
+            return self._payload_ends.evaluate(designs, return_loads)
         if self._spring_loads is not None:
             return self._spring_loads.evaluate(designs, return_loads)
         q = self.design_quantities(designs)

@@ -107,6 +107,11 @@ SPEC = ModelSpec(
         _doubles("spring_max_force", "1 per spring: F_max, N (0 or empty: none)"),
         Setting("payload_mass", "double", 0.0, "payload point mass at payload_frame, kg", low=0.0),
         Setting("payload_frame", "string", "", "frame of the payload"),
+        _doubles(
+            "payload_mass_range",
+            "min, max payload at payload_frame, kg: the worst of both ends (payload_mass 0; "
+            "empty: payload_mass alone)",
+        ),
         Setting(
             "step_deg",
             "double",
