@@ -91,8 +91,8 @@ def pendulum_spring_values() -> dict[str, object]:
 
 
 def ur5_spring_values() -> dict[str, object]:
-    """The UR5 base with two springs beside its counterweights, every spring list given, and a
-    payload range."""
+    """The UR5 base with two springs beside its counterweights, every spring list given, a
+    payload range and chosen objectives."""
     return ur5_values() | {
         "spring_names": ["sh", "el"],
         "spring_links_a": ["shoulder_link", "upper_arm_link"],
@@ -110,6 +110,7 @@ def ur5_spring_values() -> dict[str, object]:
         "spring_max_force": [500.0, 0.0],
         "payload_mass": 0.0,
         "payload_mass_range": [1.0, 5.0],
+        "objectives": ["torque", "added_mass", "spring_force"],
     }
 
 

@@ -500,3 +500,96 @@ def test_a_payload_range_is_the_worst_case_of_a_dense_sweep_of_payloads():
         ur5_model(**(settings | {"payload_mass_range": [3.0, 1.0]}))
     with pytest.raises(UrdfInputError, match="unknown payload_frame"):
         ur5_model(**(settings | {"payload_frame": "hand"}))
+
+
+# --- what an engineer weighs -----------------------------------------------------------------
+
+
+def grid_angles(model: UrdfModel) -> np.ndarray:
+    grids = np.meshgrid(*model.grids_deg, indexing="ij")
+    return np.stack([g.ravel() for g in grids], axis=1)
+
+
+def test_chosen_objectives_are_the_added_mass_inertia_spring_force_and_effort_fraction():
+    import xml.etree.ElementTree as ElementTree
+
+    chosen = ["added_inertia", "torque", "added_mass", "spring_force", "effort_fraction"]
+    model = ur5_model(springs=ur5_springs(), objectives=chosen, step_deg=30.0)
+    joints = model.balanced_joints
+    assert model.objective_names == (
+        *(f"added_inertia_{j}_kgm2" for j in joints), *(f"max_torque_{j}_Nm" for j in joints),
+        "added_mass_kg", "max_spring_force_N", *(f"effort_fraction_{j}" for j in joints),
+    )  # fmt: skip
+    assert model.objective_units == ("kg m^2",) * 2 + ("N m",) * 2 + ("kg", "N", "1", "1")
+    x = random_designs(model, 5, seed=21)
+    objectives = model.evaluate(x).objectives
+    plain = ur5_model(springs=ur5_springs(), step_deg=30.0).evaluate(x)
+    np.testing.assert_array_equal(objectives[:, 2:4], plain.objectives)
+    np.testing.assert_allclose(objectives[:, 4], x[:, 2] + x[:, 3], rtol=1e-15)
+    root = ElementTree.fromstring(model.description)
+    effort = [float(root.find(f"joint[@name='{j}']/limit").get("effort")) for j in joints]
+    np.testing.assert_allclose(objectives[:, 6:], plain.objectives / effort, rtol=1e-15)
+    angles = grid_angles(model)
+    for i, design in enumerate(x):
+        with_masses, bare = Reference(model, design), Reference(model, design * 0.0)
+        ids = with_masses.ids
+        added, tension = [], 0.0
+        for a in angles:
+            q = with_masses.configuration(a)
+            heavy = pin.crba(with_masses.robot, with_masses.data, q)
+            light = pin.crba(bare.robot, bare.data, q)
+            diagonal = [bare.robot.idx_vs[j] for j in ids]
+            added.append(heavy[diagonal, diagonal] - light[diagonal, diagonal])
+            for spring in with_masses.springs:
+                ends = with_masses.ends(q, spring)
+                pull = with_masses.tension(float(np.linalg.norm(ends[1] - ends[0])), spring)
+                tension = max(tension, pull)
+        np.testing.assert_allclose(objectives[i, :2], np.max(added, axis=0), rtol=1e-9)
+        assert objectives[i, 5] == pytest.approx(tension, rel=1e-12)
+
+
+def test_limits_on_mass_inertia_and_effort_are_violations():
+    x = np.array([[0.2, 0.1, 20.0, 5.0]])
+    free = ur5_model(step_deg=30.0, objectives=["torque", "added_mass", "added_inertia"])
+    mass, inertia = free.evaluate(x).objectives[0, 2], free.evaluate(x).objectives[0, 3:]
+    torque = free.evaluate(x).objectives[0, :2]
+    assert free.evaluate(x).violations[0] == 0.0
+    limited = ur5_model(
+        step_deg=30.0,
+        max_added_mass=20.0,
+        max_added_inertia=[inertia[0] - 0.5, inertia[1] + 1.0],
+        max_effort_fraction=torque[1] / 150.0 * 0.5,
+    )
+    assert limited.objective_names == free.objective_names[:2]
+    fraction = torque / 150.0 - torque[1] / 150.0 * 0.5
+    expected = (mass - 20.0) + 0.5 + np.maximum(fraction, 0.0).sum()
+    assert limited.evaluate(x).violations[0] == pytest.approx(expected, rel=1e-12)
+
+
+def test_a_front_of_torque_against_added_mass():
+    """NSGA-II's front over torques and added mass (an ideal given: the added mass's own
+    minimum is 0, which the relative criteria cannot divide by)."""
+    model = ur5_model(step_deg=30.0, objectives=["torque", "added_mass"], payload_mass=0.0)
+    result = minimize(
+        model, "nsga2", seed=1, population_size=20, generations=10, ideal=[1.0, 1.0, 1.0]
+    )
+    front = result.front.objectives
+    assert front.shape[1] == 3 and len(front) >= 3
+    assert np.ptp(front[:, 2]) > 1.0  # the front spans added mass
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"objectives": ["torque", "mass"]}, "out of torque, force"),
+        ({"objectives": ["torque", "torque"]}, "each at most once"),
+        ({"objectives": ["force"]}, "needs reaction_forces true"),
+        ({"objectives": ["spring_force"]}, "needs at least one spring"),
+        ({"max_added_inertia": [1.0]}, "one number per balanced joint"),
+        ({"max_added_mass": -1.0}, "max_added_mass must be >= 0"),
+        ({"max_effort_fraction": float("nan")}, "must be finite"),
+    ],
+)
+def test_bad_choices_are_refused_with_the_reason(changes, message):
+    with pytest.raises(UrdfInputError, match=message):
+        ur5_model(step_deg=30.0, **changes)

@@ -51,6 +51,7 @@ from balancing_ros.models.grid import (
     profile_states,
 )
 from balancing_ros.models.urdf_check import DEFAULT_MAX_FILE_BYTES, check_urdf, read_urdf
+from balancing_ros.models.urdf_criteria import Criteria
 from balancing_ros.models.urdf_inputs import (
     Counterweight,
     UrdfInputError,
@@ -147,6 +148,10 @@ class UrdfModel(BalancingModel):
         gravity: Sequence[float] = (0.0, 0.0, -9.81),
         max_file_bytes: int = DEFAULT_MAX_FILE_BYTES,
         payload_mass_range: Sequence[float] | None = None,
+        objectives: Sequence[str] = (),
+        max_added_mass: float = 0.0,
+        max_added_inertia: Sequence[float] = (),
+        max_effort_fraction: float = 0.0,
     ) -> None:
         arguments = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
         xml = read_urdf(file, description, max_file_bytes)
@@ -241,10 +246,19 @@ class UrdfModel(BalancingModel):
             self.lower_bounds = np.concatenate([self.lower_bounds, spring_set.lower_bounds])
             self.upper_bounds = np.concatenate([self.upper_bounds, spring_set.upper_bounds])
         self._payload_ends: PayloadEnds | None = None
+        self._criteria: Criteria | None = None
         if self.payload_mass_range is not None:
-            heavy = {"payload_mass": self.payload_mass_range[1], "payload_mass_range": None}
+            heavy: dict[str, object] = {"payload_mass": self.payload_mass_range[1]}
+            heavy |= {"payload_mass_range": None, "objectives": (), "max_added_mass": 0.0}
+            heavy |= {"max_added_inertia": (), "max_effort_fraction": 0.0}
             light = copy.copy(self)
             self._payload_ends = PayloadEnds(light, UrdfModel(**(arguments | heavy)))
+        if objectives or max_added_mass or max_added_inertia or max_effort_fraction:
+            self._criteria = Criteria(
+                copy.copy(self), objectives, max_added_mass, max_added_inertia, max_effort_fraction
+            )
+            self.objective_names = self._criteria.names
+            self.objective_units = self._criteria.units
 
     # --- input checks ---------------------------------------------------------------------
 
@@ -566,6 +580,7 @@ class UrdfModel(BalancingModel):
                 if self.payload_mass_range is not None
                 else {}
             )
+            | ({"criteria": self._criteria.record()} if self._criteria is not None else {})
         )
 
     def spring_values(self, design: object) -> list[dict[str, object]]:
@@ -674,6 +689,8 @@ class UrdfModel(BalancingModel):
         return out.reshape(n, -1, self.n_objectives)
 
     def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
+        if self._criteria is not None:
+            return self._criteria.evaluate(designs, return_loads)
         if self._payload_ends is not None:
             return self._payload_ends.evaluate(designs, return_loads)
         if self._spring_loads is not None:

@@ -126,6 +126,22 @@ SPEC = ModelSpec(
         _doubles("max_acceleration", "per balanced joint, rad/s^2 (empty: 0, statics)"),
         Setting("profile", "string", "trapezoidal", "'trapezoidal' or 'trapezoidal_phases'"),
         Setting("reaction_forces", "bool", False, "also minimise max |joint force| per joint"),
+        _strings(
+            "objectives",
+            "objectives, each at most once, of torque, force, added_mass, added_inertia, "
+            "spring_force, effort_fraction (empty: torque, and force with reaction_forces)",
+        ),
+        Setting(
+            "max_added_mass", "double", 0.0, "counterweights' total mass, kg (0: none)", low=0.0
+        ),
+        _doubles("max_added_inertia", "per balanced joint: added M_kk, kg m^2 (empty: none)"),
+        Setting(
+            "max_effort_fraction",
+            "double",
+            0.0,
+            "max |torque| / URDF effort limit per joint (0: none)",
+            low=0.0,
+        ),
         _doubles("gravity", "m/s^2 in the URDF's root frame", [0.0, 0.0, -9.81]),
     ),
 )

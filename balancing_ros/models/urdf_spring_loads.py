@@ -40,6 +40,7 @@ class SpringLoads:
         weights of the model's inertial terms at each of its states (``urdf.term_weights``)."""
         self.model = model
         self._state_weights = state_weights
+        self.n_objectives = len(model._joint_ids) * (2 if model.reaction_forces else 1)
         pin_model = model._model
         self.set = SpringSet(pin_model, springs, model._joint_ids, model.balanced_joints, offset)
         n_b, root = len(model._joint_ids), model._root
@@ -66,7 +67,7 @@ class SpringLoads:
         n_states = len(model.reduced_states)
         per_design = 8 * (n_b * n_rest * (n_states + 2) + (6 + 4 * n_b) * n_rest * n_angles)
         chunk = max(1, int(_CHUNK_BYTES // per_design))
-        objectives = np.empty((len(designs), model.n_objectives))
+        objectives = np.empty((len(designs), self.n_objectives))
         violations = model.bounds_violation(designs)
         for start in range(0, len(designs), chunk):
             part = slice(start, start + chunk)
@@ -74,7 +75,7 @@ class SpringLoads:
             objectives[part, :n_b] = torques
         loads = None
         if return_loads or model.reaction_forces:
-            per_point = 8 * model.n_points * (model._n_out + model.n_objectives) * 2
+            per_point = 8 * model.n_points * (model._n_out + self.n_objectives) * 2
             step = max(1, int(_CHUNK_BYTES // per_point))
             blocks = [self.point_loads(designs[i : i + step]) for i in range(0, len(designs), step)]
             all_loads = np.concatenate(blocks)
@@ -118,7 +119,7 @@ class SpringLoads:
             moved = forces.reshape(n, 3 * n_b, n_rest, n_angles).transpose(0, 2, 3, 1)
             static[..., n_b:] += moved
         total = inertial[:, :, None] + static[:, :, :, None]  # (n, R, A, S, out)
-        out = np.empty((*total.shape[:-1], model.n_objectives))
+        out = np.empty((*total.shape[:-1], self.n_objectives))
         out[..., :n_b] = total[..., :n_b]
         if model.reaction_forces:
             vectors = total[..., n_b:].reshape(*total.shape[:-1], n_b, 3)
@@ -126,7 +127,7 @@ class SpringLoads:
         rest_shape = [len(g) for k, g in enumerate(model.grids_deg) if k != model._root]
         out = out.reshape(n, *rest_shape, n_angles, *out.shape[3:])
         out = np.moveaxis(out, 1 + len(rest_shape), 1 + model._root)
-        return out.reshape(n, -1, model.n_objectives)
+        return out.reshape(n, -1, self.n_objectives)
 
     def joint_loads(self, designs: np.ndarray, angles_deg: np.ndarray) -> np.ndarray:
         """The springs' part of ``UrdfModel.joint_loads``: (n, m, 4 n_b) at configurations
