@@ -112,7 +112,7 @@ def term_weights(states: np.ndarray) -> np.ndarray:
 
 
 class UrdfModel(BalancingModel):
-    """Counterweight balancing of an arm given as URDF (``file`` path or ``description`` XML).
+    """Counterweight and spring balancing of an arm given as URDF (``file`` path or ``description`` XML).
 
     balanced_joints: revolute joint names (objective order); held: other joints' values (rad or
     m, default 0); counterweights: ``Counterweight``s (design variables: their positions, then
@@ -122,6 +122,10 @@ class UrdfModel(BalancingModel):
     profile: "trapezoidal" or "trapezoidal_phases"; reaction_forces: add max |joint force|
     objectives; gravity: (3,) in the URDF's root frame, m/s^2; max_file_bytes: the largest URDF
     accepted (bytes). The URDF must pass ``urdf_check.check_urdf`` (a tree, physical inertials).
+    springs: ``Spring``s (``urdf_springs``; their free quantities are design variables after the
+    counterweights'); payload_mass_range: (min, max) kg, the worst of both ends
+    (``urdf_payload``); objectives, max_added_mass, max_added_inertia, max_effort_fraction: the
+    chosen objectives and limits (``urdf_criteria``). At least one counterweight or spring.
     Loads, when asked: (n, n_points, n_b or 2 n_b) = torques (N m, signed), then |force| (N),
     point-major in the order of ``points``.
     """
