@@ -112,7 +112,7 @@ def term_weights(states: np.ndarray) -> np.ndarray:
 
 
 class UrdfModel(BalancingModel):
-    """Counterweight and spring balancing of an arm given as URDF (``file`` path or ``description`` XML).
+    """Counterweight and spring balancing of an arm given as URDF (``file`` or ``description``).
 
     balanced_joints: revolute joint names (objective order); held: other joints' values (rad or
     m, default 0); counterweights: ``Counterweight``s (design variables: their positions, then
