@@ -204,18 +204,25 @@ class SpringSet:
         for i in range(len(self.springs)):
             sa, sb = values["end_a"][:, i : i + 1], values["end_b"][:, i : i + 1]
             monomials = np.hstack([np.ones_like(sa), sa, sb, sa * sa, sb * sb, sa * sb])
-            length = np.sqrt(np.maximum(monomials @ grid.squared[i], 0.0))
+            length = lengths[:, i]
+            np.matmul(monomials, grid.squared[i], out=length)
+            np.maximum(length, 0.0, out=length)
+            np.sqrt(length, out=length)
             k, l0 = values["stiffness"][:, i : i + 1], values["free_length"][:, i : i + 1]
-            f0 = values["initial_tension"][:, i : i + 1]
-            stretch = length - l0
-            tension = np.where(stretch >= 0.0, f0 + k * stretch, 0.0)
+            tension = tensions[:, i]
+            np.subtract(length, l0, out=tension)
+            slack = tension < 0.0
+            tension *= k
+            tension += values["initial_tension"][:, i : i + 1]
+            tension[slack] = 0.0
             ratio = np.divide(tension, length, out=np.zeros_like(length), where=length > 0)
             rate = (monomials @ grid.rate[i]).reshape(n, n_b, g)
-            torques += (rate * ratio[:, None, :]).reshape(n, -1)
+            rate *= ratio[:, None, :]
+            torques += rate.reshape(n, -1)
             if forces is not None and grid.local is not None:
                 linear = (monomials[:, :3] @ grid.local[i]).reshape(n, n_b * 3, g)
-                forces += (linear * ratio[:, None, :]).reshape(n, -1)
-            lengths[:, i], tensions[:, i] = length, tension
+                linear *= ratio[:, None, :]
+                forces += linear.reshape(n, -1)
         return (
             torques.reshape(n, n_b, g),
             None if forces is None else forces.reshape(n, n_b, 3, g),
