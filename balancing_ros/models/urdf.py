@@ -547,45 +547,42 @@ class UrdfModel(BalancingModel):
 
     def fingerprint(self) -> dict[str, object]:
         """The URDF text's SHA-256 and every setting as the model applies it: joints,
-        counterweights (direction normalised), payload, gravity, grid, profile, reaction forces."""
-        return (
-            {
-                "urdf_sha256": text_sha256(self.description),
-                "balanced_joints": list(self.balanced_joints),
-                "held": {joint: float(value) for joint, value in sorted(self.held.items())},
-                "counterweights": [
-                    {
-                        "name": w.name,
-                        "link": w.link,
-                        "origin": floats(w.origin),
-                        "direction": floats(w.direction),
-                        "position_bounds": floats(w.position_bounds),
-                        "mass_bounds": floats(w.mass_bounds),
-                    }
-                    for w in self.counterweights
-                ],
-                "payload_mass": float(self.payload_mass),
-                "payload_frame": self.payload_frame if self.payload_mass else "",
-                "gravity": floats(self.gravity),
-                "step_deg": float(self.step_deg),
-                "lower_deg": floats(self.lower_deg),
-                "upper_deg": floats(self.upper_deg),
-                "max_speed": floats(self.max_speed),
-                "max_acceleration": floats(self.max_acceleration),
-                "profile": self.profile,
-                "reaction_forces": bool(self.reaction_forces),
-            }
-            | ({"springs": [spring_record(s) for s in self.springs]} if self.springs else {})
-            | (
+        counterweights (direction normalised), payload, gravity, grid, profile, reaction forces;
+        springs, a payload range and chosen objectives and limits when there are any."""
+        out: dict[str, object] = {
+            "urdf_sha256": text_sha256(self.description),
+            "balanced_joints": list(self.balanced_joints),
+            "held": {joint: float(value) for joint, value in sorted(self.held.items())},
+            "counterweights": [
                 {
-                    "payload_mass_range": floats(self.payload_mass_range),
-                    "payload_frame": self.payload_frame,
+                    "name": w.name,
+                    "link": w.link,
+                    "origin": floats(w.origin),
+                    "direction": floats(w.direction),
+                    "position_bounds": floats(w.position_bounds),
+                    "mass_bounds": floats(w.mass_bounds),
                 }
-                if self.payload_mass_range is not None
-                else {}
-            )
-            | ({"criteria": self._criteria.record()} if self._criteria is not None else {})
-        )
+                for w in self.counterweights
+            ],
+            "payload_mass": float(self.payload_mass),
+            "payload_frame": self.payload_frame if self.payload_mass else "",
+            "gravity": floats(self.gravity),
+            "step_deg": float(self.step_deg),
+            "lower_deg": floats(self.lower_deg),
+            "upper_deg": floats(self.upper_deg),
+            "max_speed": floats(self.max_speed),
+            "max_acceleration": floats(self.max_acceleration),
+            "profile": self.profile,
+            "reaction_forces": bool(self.reaction_forces),
+        }
+        if self.springs:
+            out["springs"] = [spring_record(s) for s in self.springs]
+        if self.payload_mass_range is not None:
+            out["payload_mass_range"] = floats(self.payload_mass_range)
+            out["payload_frame"] = self.payload_frame
+        if self._criteria is not None:
+            out["criteria"] = self._criteria.record()
+        return out
 
     def spring_values(self, design: object) -> list[dict[str, object]]:
         """Each spring's stiffness (N/m), free_length (m), initial_tension (N) and its ends
