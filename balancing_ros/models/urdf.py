@@ -34,6 +34,7 @@ the second seed's profile generalised in ``models/puma560.py``.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Mapping, Sequence
 
@@ -51,6 +52,7 @@ from balancing_ros.models.grid import (
     profile_states,
 )
 from balancing_ros.models.urdf_check import DEFAULT_MAX_FILE_BYTES, check_urdf, read_urdf
+from balancing_ros.models.urdf_criteria import Criteria
 from balancing_ros.models.urdf_inputs import (
     Counterweight,
     UrdfInputError,
@@ -61,6 +63,14 @@ from balancing_ros.models.urdf_inputs import (
     triple,
     vector,
 )
+from balancing_ros.models.urdf_payload import PayloadEnds, checked_range
+from balancing_ros.models.urdf_spring_inputs import (
+    QUANTITIES,
+    Spring,
+    checked_springs,
+    spring_record,
+)
+from balancing_ros.models.urdf_spring_loads import SpringLoads
 
 _CHUNK_BYTES = 4e6
 _MAX_REST_POINTS = 2_000  # regressor set-up: one RNEA per term and point
@@ -68,7 +78,7 @@ _MAX_BASIS_VALUES = 40_000_000
 _MIN_DIRECTION = 1e-9
 _FULL_TURN_TOL = 1e-9
 
-__all__ = ["Counterweight", "UrdfInputError", "UrdfModel", "settings_from_parameters"]
+__all__ = ["Counterweight", "Spring", "UrdfInputError", "UrdfModel", "settings_from_parameters"]
 
 
 def point_mass_parameters(origin: np.ndarray, direction: np.ndarray) -> np.ndarray:
@@ -103,7 +113,7 @@ def term_weights(states: np.ndarray) -> np.ndarray:
 
 
 class UrdfModel(BalancingModel):
-    """Counterweight balancing of an arm given as URDF (``file`` path or ``description`` XML).
+    """Counterweight and spring balancing of an arm given as URDF (``file`` or ``description``).
 
     balanced_joints: revolute joint names (objective order); held: other joints' values (rad or
     m, default 0); counterweights: ``Counterweight``s (design variables: their positions, then
@@ -113,6 +123,10 @@ class UrdfModel(BalancingModel):
     profile: "trapezoidal" or "trapezoidal_phases"; reaction_forces: add max |joint force|
     objectives; gravity: (3,) in the URDF's root frame, m/s^2; max_file_bytes: the largest URDF
     accepted (bytes). The URDF must pass ``urdf_check.check_urdf`` (a tree, physical inertials).
+    springs: ``Spring``s (``urdf_springs``; their free quantities are design variables after the
+    counterweights'); payload_mass_range: (min, max) kg, the worst of both ends
+    (``urdf_payload``); objectives, max_added_mass, max_added_inertia, max_effort_fraction: the
+    chosen objectives and limits (``urdf_criteria``). At least one counterweight or spring.
     Loads, when asked: (n, n_points, n_b or 2 n_b) = torques (N m, signed), then |force| (N),
     point-major in the order of ``points``.
     """
@@ -125,6 +139,7 @@ class UrdfModel(BalancingModel):
         description: str | None = None,
         balanced_joints: Sequence[str] = (),
         counterweights: Sequence[Counterweight] = (),
+        springs: Sequence[Spring] = (),
         held: Mapping[str, float] | None = None,
         payload_mass: float = 0.0,
         payload_frame: str = "",
@@ -137,7 +152,13 @@ class UrdfModel(BalancingModel):
         reaction_forces: bool = False,
         gravity: Sequence[float] = (0.0, 0.0, -9.81),
         max_file_bytes: int = DEFAULT_MAX_FILE_BYTES,
+        payload_mass_range: Sequence[float] | None = None,
+        objectives: Sequence[str] = (),
+        max_added_mass: float = 0.0,
+        max_added_inertia: Sequence[float] = (),
+        max_effort_fraction: float = 0.0,
     ) -> None:
+        arguments = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
         xml = read_urdf(file, description, max_file_bytes)
         joint_types = check_urdf(xml).joint_types  # Pinocchio is handed only a checked tree
         self.description = xml
@@ -161,9 +182,14 @@ class UrdfModel(BalancingModel):
         self.balanced_joints = tuple(str(j) for j in balanced_joints)
         self._joint_ids = self._balanced_ids(model, joint_types)
         n_b = len(self._joint_ids)
+        self.springs = checked_springs(springs)
         self.counterweights = self._checked_counterweights(model, counterweights)
         self.reaction_forces = reaction_forces
         self.payload_mass = number("payload_mass", payload_mass)
+        self.payload_mass_range = checked_range(payload_mass_range, self.payload_mass)
+        if self.payload_mass_range is not None:
+            self.payload_mass = self.payload_mass_range[0]
+            self._add_payload(model.copy(), payload_frame, self.payload_mass_range[1])
         self.payload_frame = payload_frame
         self.held = self._checked_held(model, joint_types, held or {})
         self._add_payload(model, payload_frame)
@@ -213,6 +239,31 @@ class UrdfModel(BalancingModel):
         )
         self._n_out = 4 * n_b
         self._build_bases()
+        self._spring_loads = (
+            SpringLoads(self, self.springs, 2 * c, term_weights(self.states))
+            if self.springs
+            else None
+        )
+        if self._spring_loads is not None:
+            spring_set = self._spring_loads.set
+            self.variable_names += spring_set.variable_names
+            self.units += spring_set.units
+            self.lower_bounds = np.concatenate([self.lower_bounds, spring_set.lower_bounds])
+            self.upper_bounds = np.concatenate([self.upper_bounds, spring_set.upper_bounds])
+        self._payload_ends: PayloadEnds | None = None
+        self._criteria: Criteria | None = None
+        if self.payload_mass_range is not None:
+            heavy: dict[str, object] = {"payload_mass": self.payload_mass_range[1]}
+            heavy |= {"payload_mass_range": None, "objectives": (), "max_added_mass": 0.0}
+            heavy |= {"max_added_inertia": (), "max_effort_fraction": 0.0}
+            light = copy.copy(self)
+            self._payload_ends = PayloadEnds(light, UrdfModel(**(arguments | heavy)))
+        if objectives or max_added_mass or max_added_inertia or max_effort_fraction:
+            self._criteria = Criteria(
+                copy.copy(self), objectives, max_added_mass, max_added_inertia, max_effort_fraction
+            )
+            self.objective_names = self._criteria.names
+            self.objective_units = self._criteria.units
 
     # --- input checks ---------------------------------------------------------------------
 
@@ -239,8 +290,8 @@ class UrdfModel(BalancingModel):
     def _checked_counterweights(
         self, model: pin.Model, counterweights: Sequence[Counterweight]
     ) -> tuple[Counterweight, ...]:
-        if not counterweights:
-            raise UrdfInputError("no counterweights: give at least one")
+        if not counterweights and not self.springs:
+            raise UrdfInputError("no counterweights and no springs: give at least one")
         out = []
         for c, w in enumerate(counterweights):
             if not isinstance(w, Counterweight):
@@ -296,15 +347,16 @@ class UrdfModel(BalancingModel):
             out[joint] = vector(f"held position of {joint!r}", [value], 1)[0]
         return out
 
-    def _add_payload(self, model: pin.Model, frame: str) -> None:
-        if not math.isfinite(self.payload_mass) or self.payload_mass < 0:
-            raise UrdfInputError(f"payload_mass must be >= 0 kg, got {self.payload_mass}")
-        if self.payload_mass == 0:
+    def _add_payload(self, model: pin.Model, frame: str, mass: float | None = None) -> None:
+        mass = self.payload_mass if mass is None else mass
+        if not math.isfinite(mass) or mass < 0:
+            raise UrdfInputError(f"payload_mass must be >= 0 kg, got {mass}")
+        if mass == 0:
             return
         if not model.existFrame(frame):
             raise UrdfInputError(f"unknown payload_frame {frame!r}")
         f = model.frames[model.getFrameId(frame)]
-        point = pin.Inertia(self.payload_mass, f.placement.translation, np.zeros((3, 3)))
+        point = pin.Inertia(mass, f.placement.translation, np.zeros((3, 3)))
         model.inertias[f.parentJoint] = model.inertias[f.parentJoint] + point
 
     def _limits(
@@ -480,6 +532,8 @@ class UrdfModel(BalancingModel):
 
     def fixed_parameters(self) -> dict[str, float]:
         out = {"step_deg": self.step_deg, "payload_mass": self.payload_mass}
+        if self.payload_mass_range is not None:
+            out["payload_mass_max"] = self.payload_mass_range[1]
         out |= {f"gravity_{axis}": float(g) for axis, g in zip("xyz", self.gravity, strict=True)}
         for k, joint in enumerate(self.balanced_joints):
             out[f"{joint}.lower_deg"] = float(self.lower_deg[k])
@@ -487,12 +541,16 @@ class UrdfModel(BalancingModel):
             out[f"{joint}.max_speed"] = float(self.max_speed[k])
             out[f"{joint}.max_acceleration"] = float(self.max_acceleration[k])
         out |= {f"{joint}.held": value for joint, value in self.held.items()}
+        for spring in self.springs:
+            for quantity in (q for q in QUANTITIES if q not in spring.free()):
+                out[f"{spring.name}.{quantity}"] = spring.bounds(quantity)[0]
         return out
 
     def fingerprint(self) -> dict[str, object]:
         """The URDF text's SHA-256 and every setting as the model applies it: joints,
-        counterweights (direction normalised), payload, gravity, grid, profile, reaction forces."""
-        return {
+        counterweights (direction normalised), payload, gravity, grid, profile, reaction forces;
+        springs, a payload range and chosen objectives and limits when there are any."""
+        out: dict[str, object] = {
             "urdf_sha256": text_sha256(self.description),
             "balanced_joints": list(self.balanced_joints),
             "held": {joint: float(value) for joint, value in sorted(self.held.items())},
@@ -518,11 +576,41 @@ class UrdfModel(BalancingModel):
             "profile": self.profile,
             "reaction_forces": bool(self.reaction_forces),
         }
+        if self.springs:
+            out["springs"] = [spring_record(s) for s in self.springs]
+        if self.payload_mass_range is not None:
+            out["payload_mass_range"] = floats(self.payload_mass_range)
+            out["payload_frame"] = self.payload_frame
+        if self._criteria is not None:
+            out["criteria"] = self._criteria.record()
+        return out
+
+    def spring_values(self, design: object) -> list[dict[str, object]]:
+        """Each spring's stiffness (N/m), free_length (m), initial_tension (N) and its ends
+        (link_a, xyz_a, link_b, xyz_b: link names, points in the links' frames, m) for one design
+        (n_variables,)."""
+        if self._spring_loads is None:
+            return []
+        return self._spring_loads.set.spring_values(self.validate(design)[0])
+
+    def counterweight_values(self, design: object) -> list[dict[str, object]]:
+        """Each counterweight's name, link, xyz (its point in the link's frame, m) and mass
+        (kg) for one design (n_variables,)."""
+        x, c = self.validate(design)[0], len(self.counterweights)
+        return [
+            {
+                "name": w.name,
+                "link": w.link,
+                "xyz": floats(np.array(w.origin) + x[k] * np.array(w.direction)),
+                "mass": float(x[c + k]),
+            }
+            for k, w in enumerate(self.counterweights)
+        ]
 
     def design_quantities(self, designs: np.ndarray) -> np.ndarray:
         """(n, 1 + 3 C): 1, then m_c, m_c s_c, m_c s_c^2 per counterweight (kg, kg m, kg m^2)."""
         c = len(self.counterweights)
-        s, m = designs[:, :c], designs[:, c:]
+        s, m = designs[:, :c], designs[:, c : 2 * c]
         columns = np.stack([m, m * s, m * s * s], axis=2).reshape(len(designs), 3 * c)
         return np.hstack([np.ones((len(designs), 1)), columns])
 
@@ -547,6 +635,8 @@ class UrdfModel(BalancingModel):
             basis = k0 + g_c * math.cos(root[p]) + g_s * math.sin(root[p])
             basis = basis + np.tensordot(weights[p], terms, axes=1)
             out[:, p] = q @ basis
+        if self._spring_loads is not None:
+            out += self._spring_loads.joint_loads(self.validate(designs), angles)
         return out
 
     def _objectives(self, q: np.ndarray) -> np.ndarray:
@@ -601,6 +691,12 @@ class UrdfModel(BalancingModel):
         return out.reshape(n, -1, self.n_objectives)
 
     def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
+        if self._criteria is not None:
+            return self._criteria.evaluate(designs, return_loads)
+        if self._payload_ends is not None:
+            return self._payload_ends.evaluate(designs, return_loads)
+        if self._spring_loads is not None:
+            return self._spring_loads.evaluate(designs, return_loads)
         q = self.design_quantities(designs)
         per_design = 8 * (self._state_basis.shape[1] * 3 + self._gravity_basis.shape[1] * 4)
         chunk = max(1, int(_CHUNK_BYTES // per_design))

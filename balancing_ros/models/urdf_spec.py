@@ -58,7 +58,7 @@ def _doubles(name: str, description: str, default: list[float] | None = None) ->
 
 SPEC = ModelSpec(
     name="urdf",
-    summary="counterweight balancing of any serial arm given as URDF (Pinocchio regressors)",
+    summary="counterweight and spring balancing of any serial arm given as URDF (Pinocchio)",
     construct=_construct,
     build=_build,
     cases=(0,),
@@ -91,8 +91,27 @@ SPEC = ModelSpec(
         _doubles("counterweight_directions", "3 per counterweight: its line's direction"),
         _doubles("counterweight_position_bounds", "2 per counterweight: min, max along it, m"),
         _doubles("counterweight_mass_bounds", "2 per counterweight: min >= 0, max mass, kg"),
+        _strings("spring_names", "one name per spring (default s1, s2, ...)"),
+        _strings("spring_links_a", "link of each spring's end A (the root link: the fixed base)"),
+        _strings("spring_links_b", "link of each spring's end B"),
+        _doubles("spring_origins_a", "3 per spring: end A's line origin, m, link A's frame"),
+        _doubles("spring_directions_a", "3 per spring: end A's line direction (empty: x axis)"),
+        _doubles("spring_position_bounds_a", "2 per spring: min, max of end A along it, m"),
+        _doubles("spring_origins_b", "3 per spring: end B's line origin, m, link B's frame"),
+        _doubles("spring_directions_b", "3 per spring: end B's line direction (empty: x axis)"),
+        _doubles("spring_position_bounds_b", "2 per spring: min, max of end B along it, m"),
+        _doubles("spring_stiffness_bounds", "2 per spring: min >= 0, max stiffness k, N/m"),
+        _doubles("spring_free_length_bounds", "2 per spring: free length l0, m (empty: 0)"),
+        _doubles("spring_initial_tension_bounds", "2 per spring: initial tension F0, N (0)"),
+        _doubles("spring_length_limits", "2 per spring: L_min, L_max over the grid, m (none)"),
+        _doubles("spring_max_force", "1 per spring: F_max, N (0 or empty: none)"),
         Setting("payload_mass", "double", 0.0, "payload point mass at payload_frame, kg", low=0.0),
         Setting("payload_frame", "string", "", "frame of the payload"),
+        _doubles(
+            "payload_mass_range",
+            "min, max payload at payload_frame, kg: the worst of both ends (payload_mass 0; "
+            "empty: payload_mass alone)",
+        ),
         Setting(
             "step_deg",
             "double",
@@ -107,6 +126,22 @@ SPEC = ModelSpec(
         _doubles("max_acceleration", "per balanced joint, rad/s^2 (empty: 0, statics)"),
         Setting("profile", "string", "trapezoidal", "'trapezoidal' or 'trapezoidal_phases'"),
         Setting("reaction_forces", "bool", False, "also minimise max |joint force| per joint"),
+        _strings(
+            "objectives",
+            "objectives, each at most once, of torque, force, added_mass, added_inertia, "
+            "spring_force, effort_fraction (empty: torque, and force with reaction_forces)",
+        ),
+        Setting(
+            "max_added_mass", "double", 0.0, "counterweights' total mass, kg (0: none)", low=0.0
+        ),
+        _doubles("max_added_inertia", "per balanced joint: added M_kk, kg m^2 (empty: none)"),
+        Setting(
+            "max_effort_fraction",
+            "double",
+            0.0,
+            "max |torque| / URDF effort limit per joint (0: none)",
+            low=0.0,
+        ),
         _doubles("gravity", "m/s^2 in the URDF's root frame", [0.0, 0.0, -9.81]),
     ),
 )
