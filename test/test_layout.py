@@ -49,10 +49,16 @@ def imports(path: Path, known: set[str]) -> set[str]:
     return out
 
 
+FORMATS = ("urdf",)
+"""Model names that are also the name of a file format: outside models/ only their quoted
+form (naming the model in code) counts; the format (a balanced URDF written out) may be named."""
+
+
 def test_no_file_outside_models_names_a_robot() -> None:
     """A new robot is a module in models/ plus one registry line: nothing else names one."""
-    names = "|".join(re.escape(n) for n in REGISTRY)
-    robot = re.compile(rf"({names}|apr[ _-]?20|puma[ _-]?560)", re.IGNORECASE)
+    names = "|".join(re.escape(n) for n in REGISTRY if n not in FORMATS)
+    quoted = "|".join(rf"[\"']{re.escape(n)}[\"']" for n in REGISTRY if n in FORMATS)
+    robot = re.compile(rf"({names}|{quoted}|apr[ _-]?20|puma[ _-]?560)", re.IGNORECASE)
     found = []
     for name, path in modules().items():
         if name.startswith("balancing_ros.models"):

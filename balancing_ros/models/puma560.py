@@ -457,6 +457,13 @@ class PUMA560Model(BalancingModel):
             out[:, start : start + len(chunk)] = load_magnitudes(loads)
         return out
 
+    def urdf_equivalent(self) -> BalancingModel:
+        """The ``urdf`` model on config/puma560_two_link.urdf with this model's designs and loads
+        (``models/puma560_urdf.py``); raises ModelInputError when no URDF gives them."""
+        from balancing_ros.models.puma560_urdf import urdf_model
+
+        return urdf_model(self)
+
     def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
         q = design_quantities(designs, self.params, self.variant)
         per_design = 8 * 10 * self._basis.shape[1]

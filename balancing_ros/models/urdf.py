@@ -614,3 +614,26 @@ class UrdfModel(BalancingModel):
                 [self._point_loads(q[i : i + step]) for i in range(0, len(q), step)]
             )
         return Evaluation(objectives, self.bounds_violation(designs), loads)
+
+    # --- export -----------------------------------------------------------------------------
+
+    def counterweight_values(self, design: object) -> list[dict[str, object]]:
+        """Each counterweight of one design: name, link, xyz (m, in the link's frame: origin +
+        position * direction) and mass (kg), in the counterweights' order."""
+        x = self.validate(design)
+        if len(x) != 1:
+            raise UrdfInputError(f"counterweight_values takes one design, got {len(x)}")
+        c = len(self.counterweights)
+        return [
+            {
+                "name": w.name,
+                "link": w.link,
+                "xyz": floats(np.array(w.origin) + x[0, k] * np.array(w.direction)),
+                "mass": float(x[0, c + k]),
+            }
+            for k, w in enumerate(self.counterweights)
+        ]
+
+    def urdf_equivalent(self) -> UrdfModel:
+        """The ``urdf`` model that evaluates this one's designs: itself."""
+        return self
