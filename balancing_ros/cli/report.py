@@ -14,6 +14,15 @@ The summary says whether the bag holds every report the run published ("incomple
 shown from the messages before the cut, with a warning that says how many were read; a folder
 without ``metadata.yaml`` exits 2 saying how to get it back (``balancing-recorder --recover``
 for a journal beside it, or the folder's ``.mcap`` file given instead).
+
+For a run whose model has a URDF (rebuilt from the run's settings) the summary goes on with the
+balance (``report_balance``: per balanced joint max |torque| before and after, the reduction,
+the fraction of the URDF's effort limit, the added mass and inertia, the spring forces) and
+``<name>-torques.png`` draws each balanced joint's torque against its angle, before and after;
+for other runs these parts are left out. ``--urdf OUT.urdf`` writes the run's URDF with its
+best design (or ``--design``) built in, and with springs ``OUT.springs.yaml`` beside it
+(``export.runs.write_balanced``); when that cannot be done (another model, a failed run, an
+unwritable path, a design of the wrong length) it exits 2 with the reason and writes nothing.
 """
 
 from __future__ import annotations
@@ -34,6 +43,9 @@ from balancing_ros.bag import BagError, Completeness, Run, read_runs, safe_name
 from balancing_ros.bag.completeness import completeness
 from balancing_ros.bag.reader import TruncatedBag
 from balancing_ros.bag.writer import custom_data
+from balancing_ros.cli.report_balance import balance, torque_figure
+from balancing_ros.export.balanced_urdf import STEEL_DENSITY, ExportError, NoDescription
+from balancing_ros.export.runs import run_export, write_balanced
 
 PLOTTABLE = 1e300
 """Largest magnitude plotted: beyond it matplotlib cannot place ticks."""
@@ -182,21 +194,37 @@ def objectives_figure(run: Run) -> Figure | None:
     return fig
 
 
-def write_report(bag: Path, output: Path | None = None) -> tuple[list[Run], list[Path]]:
-    """Read a bag, write its figures; returns the runs and the files written."""
+def balance_part(run: Run, density: float = STEEL_DENSITY) -> tuple[list[str], Figure | None]:
+    """The balance lines and the torque figure of a run whose model has a URDF; ([], None) for
+    another model, a reason line for a run whose balance cannot be shown."""
+    try:
+        part = balance(run_export(run), density)
+    except NoDescription:
+        return [], None
+    except ExportError as exc:
+        return [f"balance      not shown: {' '.join(str(exc).split())}"], None
+    return part.lines, torque_figure(part.torques, _title(run))
+
+
+def write_report(
+    bag: Path, output: Path | None = None, density: float = STEEL_DENSITY
+) -> tuple[list[Run], list[Path], dict[str, list[str]]]:
+    """Read a bag, write its figures; returns the runs, the files written and each run's
+    balance lines (by run id)."""
     runs = [run for run in read_runs(bag) if run.last is not None]
     if not runs:
         raise BagError(f"{bag}: no run in the bag")
     folder = output or (bag if bag.is_dir() else bag.parent)
     folder.mkdir(parents=True, exist_ok=True)
     base = bag.name if bag.is_dir() else bag.stem
-    written = []
+    written, balances = [], {}
     for run in runs:
         stem = base if len(runs) == 1 else f"{base}-{figure_name(run.run_id)}"
         try:
             summary(run)
             figures = {"convergence": convergence_figure(run) if run.generations else None}
             figures["objectives"] = objectives_figure(run)
+            balances[run.run_id], figures["torques"] = balance_part(run, density)
             rendered = {}
             for kind, fig in figures.items():
                 if fig is not None:
@@ -209,7 +237,7 @@ def write_report(bag: Path, output: Path | None = None) -> tuple[list[Run], list
             path = folder / f"{stem}-{kind}.png"
             fig.savefig(path, dpi=110)
             written.append(path)
-    return runs, written
+    return runs, written, balances
 
 
 def main(args: list[str] | None = None) -> int:
@@ -221,11 +249,42 @@ def main(args: list[str] | None = None) -> int:
     parser.add_argument(
         "--strict", action="store_true", help="exit 1 when a run's bag lacks reports or its result"
     )
+    parser.add_argument(
+        "--urdf",
+        type=Path,
+        metavar="OUT",
+        help="write the run's URDF with its design built in (and OUT.springs.yaml with springs)",
+    )
+    parser.add_argument(
+        "--design",
+        type=float,
+        nargs="+",
+        metavar="X",
+        help="the design to write with --urdf (default: the run's best), in the run's variables",
+    )
+    parser.add_argument(
+        "--density",
+        type=float,
+        default=STEEL_DENSITY,
+        help="kg/m^3 of the counterweights' spheres in the URDF (default: steel, 7850)",
+    )
+    parser.add_argument("--run", metavar="RUN_ID", help="with --urdf: the run of a bag of several")
     options = parser.parse_args(args)  # args: after the program name; None: sys.argv
+    if options.design is not None and options.urdf is None:
+        parser.error("--design needs --urdf")
+    exported: list[Path] = []
+    if options.urdf is not None:
+        try:
+            exported = write_balanced(
+                options.bag, options.urdf, options.design, options.density, options.run
+            )
+        except ExportError as exc:
+            print("error: " + " ".join(str(exc).split()), file=sys.stderr)
+            return 2
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", TruncatedBag)
-            runs, written = write_report(options.bag, options.output)
+            runs, written, balances = write_report(options.bag, options.output, options.density)
     except (BagError, ReportError) as exc:
         print("error: " + " ".join(str(exc).split()), file=sys.stderr)
         return 2
@@ -241,9 +300,16 @@ def main(args: list[str] | None = None) -> int:
             )
     metadata = custom_data(options.bag) if options.bag.is_dir() else {}
     checks = [completeness(run, options.bag, metadata) for run in runs]
-    print("\n\n".join(summary(r, options.bag, c) for r, c in zip(runs, checks, strict=True)))
+    print(
+        "\n\n".join(
+            "\n".join([summary(r, options.bag, c), *balances.get(r.run_id, [])])
+            for r, c in zip(runs, checks, strict=True)
+        )
+    )
     for path in written:
         print(f"figure      {path}")
+    for path in exported:
+        print(f"written     {path}")
     incomplete = [check for check in checks if not check.complete]
     for check in incomplete:
         print(f"warning: run {check.run_id}: {check.describe()}", file=sys.stderr)

@@ -40,6 +40,8 @@ from balancing_ros.service.refusals import ErrorCode
 STEEL_DENSITY = 7850.0
 """kg/m^3: the default density of the counterweights' spheres."""
 SPRINGS_SUFFIX = ".springs.yaml"
+EQUIVALENT = "urdf_equivalent"
+"""The method of a model with a URDF: the ``urdf`` model with the same designs and loads."""
 _CLOSING = re.compile(r"</robot\s*>")
 _COMMENT = re.compile(r"<!--.*?-->|<!\[CDATA\[.*?\]\]>", re.S)
 
@@ -50,6 +52,10 @@ class ExportError(Exception):
     def __init__(self, message: str, code: ErrorCode = ErrorCode.INVALID_REQUEST) -> None:
         super().__init__(message)
         self.code = ErrorCode(code)
+
+
+class NoDescription(ExportError):
+    """The model has no URDF to write a design into (a model of equations, not of a file)."""
 
 
 @dataclass(frozen=True)
@@ -328,9 +334,9 @@ def springs_yaml(springs: Sequence[SpringEnds], root_link: str = "") -> str:
 def export_model(model: BalancingModel) -> UrdfModel:
     """The ``urdf`` model whose URDF a design of ``model`` is written into (its
     ``urdf_equivalent``, with the same designs and loads); ExportError for a model without one."""
-    equivalent = getattr(model, "urdf_equivalent", None)
+    equivalent = getattr(model, EQUIVALENT, None)
     if equivalent is None:
-        raise ExportError(f"model {model.name!r} has no URDF to write a design into")
+        raise NoDescription(f"model {model.name!r} has no URDF to write a design into")
     try:
         out = equivalent()
     except ModelInputError as exc:
