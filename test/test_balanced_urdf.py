@@ -283,3 +283,24 @@ def test_an_unwritable_path_leaves_nothing_behind(tmp_path: Path) -> None:
     left = sorted(p.name for p in tmp_path.rglob("*"))
     assert left == ["arm.urdf", "file"], left
     assert springs_path(tmp_path / "arm.urdf").name == "arm.springs.yaml"
+
+
+def test_the_model_service_reply_of_a_balanced_description() -> None:
+    from balancing_ros.export.description import balanced_reply
+    from balancing_ros.service.model_service import ModelService, settings_from_flat
+
+    service = ModelService(settings_from_flat({}, counterweight_density=2700.0))
+    reply = balanced_reply(service, "puma560", 0, PUMA_DESIGN.tolist())
+    assert reply.success, reply.message
+    assert reply.urdf == describe_design(PUMA560Model(), PUMA_DESIGN, density=2700.0).urdf
+    assert reply.settings_hash == service.settings_hash("puma560", 0)
+    assert reply.springs_yaml == ""
+    for model, design, code, words in (
+        ("puma560", [0.1], ErrorCode.INVALID_REQUEST, "1 values; model 'puma560' has 4"),
+        ("apr20", [0.0] * 4, ErrorCode.INVALID_REQUEST, "has no URDF"),
+        ("nope", [0.0], ErrorCode.INVALID_REQUEST, "nope"),
+        ("urdf", [0.0], ErrorCode.MODEL_UNAVAILABLE, "not configured"),
+    ):
+        refused = balanced_reply(service, model, 1 if model == "apr20" else 0, design)
+        assert (refused.success, refused.error_code, refused.urdf) == (False, code, "")
+        assert words in refused.message

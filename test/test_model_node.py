@@ -192,6 +192,31 @@ def test_the_puma560_engine_is_a_parameter_and_chooses_the_kernel(model_node) ->
         set_parameter(model_node, "puma560.engine", "auto")
 
 
+def test_balanced_description_builds_a_design_into_the_robot(model_node) -> None:
+    from balancing_interfaces.srv import BalancedDescription
+
+    from balancing_ros.export.balanced_urdf import describe_design
+
+    client = model_node.create_client(BalancedDescription, "/balancing_model/balanced_description")
+    wait_for_service(client, model_node.server)
+    design = [0.1, 0.12, 18.0, 5.0]
+    assert set_parameter(model_node, "counterweight_density", 2700.0).successful
+    try:
+        reply = call(
+            model_node, client, BalancedDescription.Request(model="puma560", design=design)
+        )
+    finally:
+        set_parameter(model_node, "counterweight_density", 7850.0)
+    assert reply.success, reply.message
+    assert reply.urdf == describe_design(get_model("puma560"), design, density=2700.0).urdf
+    assert reply.springs_yaml == "" and reply.settings_hash
+    wrong = BalancedDescription.Request(model="puma560", design=design[:3])
+    refused = call(model_node, client, wrong)
+    assert (refused.success, refused.error_code, refused.urdf) == (False, 1, "")
+    assert "3 values" in refused.message
+    assert_serves_correctly(model_node)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_signals_shut_the_model_node_down_cleanly(processes, make_node, sig) -> None:
     from balancing_interfaces.srv import EvaluateDesigns

@@ -32,13 +32,12 @@ from typing import Any
 import numpy as np
 import yaml
 
+from balancing_ros.export import STEEL_DENSITY
 from balancing_ros.models import BalancingModel, ModelInputError
 from balancing_ros.models.urdf import UrdfModel
 from balancing_ros.models.urdf_check import check_urdf, parse_without_dtd
 from balancing_ros.service.refusals import ErrorCode
 
-STEEL_DENSITY = 7850.0
-"""kg/m^3: the default density of the counterweights' spheres."""
 SPRINGS_SUFFIX = ".springs.yaml"
 EQUIVALENT = "urdf_equivalent"
 """The method of a model with a URDF: the ``urdf`` model with the same designs and loads."""

@@ -1,15 +1,16 @@
 """Model node: answers batched force/torque evaluations for every registered model.
 
-Services: ``~/evaluate`` (balancing_interfaces/srv/EvaluateDesigns) and ``~/describe``
-(DescribeModel); a reply that is not a success carries its ``error_code`` (the service's
-ErrorCode). Parameters set the models' settings and fixed parameters: an update is checked in
-the on-set callback (the models it lets build must build; one that a model does not accept is
-refused with the reason, and the old value stays) and applied in the post-set callback. A
-model whose input comes from a topic its settings name (such as a robot description on
-``/robot_description``, transient local, from robot_state_publisher) is rebuilt on every
-message; a message it cannot use is an error in the log, and the model keeps the last message
-it could use (with none, its requests fail with the reason) while the other models keep
-serving.
+Services: ``~/evaluate`` (balancing_interfaces/srv/EvaluateDesigns), ``~/describe``
+(DescribeModel) and ``~/balanced_description`` (BalancedDescription: the model's robot
+description with a design built in, ``export.description``); a reply that is not a success
+carries its ``error_code`` (the service's ErrorCode). Parameters set the models' settings and
+fixed parameters: an update is checked in the on-set callback (the models it lets build must
+build; one that a model does not accept is refused with the reason, and the old value stays)
+and applied in the post-set callback. A model whose input comes from a topic its settings name
+(such as a robot description on ``/robot_description``, transient local, from
+robot_state_publisher) is rebuilt on every message; a message it cannot use is an error in the
+log, and the model keeps the last message it could use (with none, its requests fail with the
+reason) while the other models keep serving.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import dataclasses
 import functools
 import sys
 
-from balancing_interfaces.srv import DescribeModel, EvaluateDesigns
+from balancing_interfaces.srv import BalancedDescription, DescribeModel, EvaluateDesigns
 from rcl_interfaces.msg import ParameterType, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -69,7 +70,13 @@ class ModelNode(Node):
             EvaluateDesigns, "~/evaluate", self._on_evaluate, qos_profile=SERVICE_QOS
         )
         self.create_service(DescribeModel, "~/describe", self._on_describe, qos_profile=SERVICE_QOS)
-        self.get_logger().info("serving ~/evaluate and ~/describe")
+        self.create_service(
+            BalancedDescription,
+            "~/balanced_description",
+            self._on_balanced_description,
+            qos_profile=SERVICE_QOS,
+        )
+        self.get_logger().info("serving ~/evaluate, ~/describe and ~/balanced_description")
 
     # Settings ---------------------------------------------------------------------------------
 
@@ -168,6 +175,24 @@ class ModelNode(Node):
             reply = self._service.describe(request.model, request.case_id)
         except Exception as exc:  # the node keeps serving whatever a request holds
             reply = DescriptionReply(
+                False, f"internal error: {type(exc).__name__}: {exc}", error_code=UNAVAILABLE
+            )
+        for name, value in dataclasses.asdict(reply).items():
+            setattr(response, name, value)
+        return response
+
+    def _on_balanced_description(
+        self, request: BalancedDescription.Request, response: BalancedDescription.Response
+    ) -> BalancedDescription.Response:
+        # imported on first use: the node starts without Pinocchio
+        from balancing_ros.export.description import BalancedReply, balanced_reply
+
+        try:
+            reply = balanced_reply(
+                self._service, request.model, request.case_id, list(request.design)
+            )
+        except Exception as exc:  # the node keeps serving whatever a request holds
+            reply = BalancedReply(
                 False, f"internal error: {type(exc).__name__}: {exc}", error_code=UNAVAILABLE
             )
         for name, value in dataclasses.asdict(reply).items():

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from balancing_ros.export import STEEL_DENSITY
 from balancing_ros.models import BalancingModel, ModelInputError
 from balancing_ros.models.registry import REGISTRY, model_spec
 from balancing_ros.models.spec import Values
@@ -35,12 +36,14 @@ class ModelSettings:
     ``params.<field>``; missing ones take their defaults), e.g.
     ``{model: {"step_deg": 1.0}}``. max_designs: largest batch
     accepted; max_load_values: largest number of per-point load values (designs x points x
-    components) returned in one reply.
+    components) returned in one reply; counterweight_density: kg/m^3 of the spheres of a
+    balanced description.
     """
 
     values: Mapping[str, Values] = field(default_factory=dict)
     max_designs: int = DEFAULT_MAX_DESIGNS
     max_load_values: int = DEFAULT_MAX_LOAD_VALUES
+    counterweight_density: float = STEEL_DENSITY
 
     def of(self, model_name: str) -> dict[str, object]:
         """Every setting of a model: its defaults with these values applied."""
@@ -264,6 +267,11 @@ class ModelService:
         self._fed_good &= set(self._fed)
         self._models.clear()
         self._hashes.clear()
+
+    @property
+    def settings(self) -> ModelSettings:
+        """The settings in use."""
+        return self._settings
 
     def topics(self) -> dict[str, str]:
         """Model name -> the topic its settings take an input from, for those that name one."""

@@ -8,6 +8,7 @@ import math
 from collections.abc import Iterable, Mapping
 from typing import Any
 
+from balancing_ros.export import STEEL_DENSITY
 from balancing_ros.models import ModelInputError
 from balancing_ros.models.registry import REGISTRY
 from balancing_ros.models.spec import Setting
@@ -37,8 +38,18 @@ SERVICE_SETTINGS = (
         1,
         5 * 10**8,
     ),
+    Setting(
+        "counterweight_density",
+        "double",
+        STEEL_DENSITY,
+        "kg/m^3 of the spheres that show the counterweights in a balanced robot description "
+        "and in the optimiser's markers (default: steel)",
+        1.0,
+        1e6,
+    ),
 )
-"""The batch limits of the model service (declared by both nodes)."""
+"""The batch limits of the model service and the density of the balanced description (declared
+by both nodes)."""
 
 
 def fixed_settings(model_name: str) -> tuple[Setting, ...]:
