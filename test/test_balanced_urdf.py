@@ -3,6 +3,7 @@ springs' frames and YAML, torques before and after, bad input (no ROS)."""
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
 from pathlib import Path
@@ -304,3 +305,37 @@ def test_the_model_service_reply_of_a_balanced_description() -> None:
         refused = balanced_reply(service, model, 1 if model == "apr20" else 0, design)
         assert (refused.success, refused.error_code, refused.urdf) == (False, code, "")
         assert words in refused.message
+
+
+class SprungModel(UrdfModel):
+    """The two-link arm with one hand-made spring (until the model has springs of its own)."""
+
+    def spring_values(self, design: object) -> list[dict[str, object]]:
+        return [dataclasses.asdict(hand_springs()[0])]
+
+
+def test_the_scene_puts_spheres_and_springs_where_the_urdf_has_them() -> None:
+    from balancing_ros.export.scene import design_scene
+
+    base = export_model(PUMA560Model(step_deg=20.0))
+    model = SprungModel(
+        description=base.description,
+        balanced_joints=list(base.balanced_joints),
+        counterweights=list(base.counterweights),
+        payload_mass=2.0,
+        payload_frame="tool0",
+        step_deg=20.0,
+    )
+    scene = design_scene(model, model, PUMA_DESIGN, density=STEEL_DENSITY)
+    assert scene.frame == "base_link"
+    q1, q2 = scene.worst.positions
+    u1 = np.array([math.cos(q1), 0.0, math.sin(q1)])
+    u12 = np.array([math.cos(q1 + q2), 0.0, math.sin(q1 + q2)])
+    first, second = scene.spheres
+    assert first.centre == pytest.approx(-0.12 * u1)
+    assert second.centre == pytest.approx(0.43 * u1 - 0.17 * u12)
+    assert (first.mass, first.radius) == (21.0, sphere_radius(21.0, STEEL_DENSITY))
+    (spring,) = scene.springs
+    assert spring.end_a == pytest.approx([0.0, 0.0, 0.3])
+    assert spring.end_b == pytest.approx(0.43 * u1 + 0.05 * u12)
+    assert "s1_end_a" in describe_design(model, PUMA_DESIGN).urdf

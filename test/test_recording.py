@@ -17,6 +17,7 @@ import pytest
 
 from balancing_ros.bag.recording import (
     CLOSED_MEMORY,
+    DISPLAY_GRACE,
     FILL_SECONDS,
     RETRY_SECONDS,
     BagFolder,
@@ -26,7 +27,7 @@ from balancing_ros.bag.recording import (
     RecordingSettings,
     Reply,
 )
-from balancing_ros.bag.types import GENERATION_TYPE, RESULT_TYPE
+from balancing_ros.bag.types import GENERATION_TYPE, JOINT_STATE_TYPE, MARKERS_TYPE, RESULT_TYPE
 
 TOPIC = "/opt/generation"
 RESULT_TOPIC = "/opt/result"
@@ -206,6 +207,44 @@ def test_a_result_first_opens_the_run_and_the_reports_complete_it(rig) -> None:
     assert not rig.storage.bags["r"].closed
     rig.reports("r", 0, 1)
     assert rig.storage.bags["r"].closed
+
+
+def display(rig: Rig, stamp: int, topic: str = "/opt/best_design_markers") -> bytes:
+    """A display (markers: their bytes need not decode for the routing) at ``stamp``."""
+    kind = MARKERS_TYPE if topic.endswith("markers") else JOINT_STATE_TYPE
+    data = f"{topic}@{stamp}".encode()
+    rig.machine.message(topic, kind, data, stamp)
+    return data
+
+
+def displays_in(rig: Rig, run_id: str) -> list[tuple[str, int]]:
+    bag = rig.storage.bags[run_id]
+    return [
+        (t, stamp)
+        for t, kind, stamp, _ in bag.written
+        if kind not in (GENERATION_TYPE, RESULT_TYPE)
+    ]
+
+
+def test_displays_go_to_the_run_of_their_node_held_until_it_begins(rig) -> None:
+    display(rig, 5)  # a transient-local copy of an earlier run's markers
+    display(rig, 9, "/other/worst_configuration")  # another node's
+    display(rig, 12, "/opt/worst_configuration")  # this run's, before its first report came
+    rig.reports("r", 1, 2)  # stamps 11, 12
+    display(rig, 13)
+    assert displays_in(rig, "r") == [
+        ("/opt/worst_configuration", 12),
+        ("/opt/best_design_markers", 13),
+    ]
+    rig.result("r", 2)
+    assert "r" in rig.machine.runs  # open for the last display, published before the result
+    display(rig, 98, "/opt/worst_configuration_unbalanced")
+    rig.wait(DISPLAY_GRACE)
+    assert rig.storage.bags["r"].closed and "r" not in rig.machine.runs
+    assert len(displays_in(rig, "r")) == 3
+    assert rig.storage.bags["r"].notes["missing_reports"] == 0
+    rig.reports("s", 1)  # the other node's held display is not this node's run
+    assert displays_in(rig, "s") == []
 
 
 def test_a_gap_during_the_run_is_fetched_below_the_highest_report(rig) -> None:

@@ -18,7 +18,13 @@ from rosbags.rosbag2 import Reader
 
 from balancing_ros.bag.journal import SUFFIX
 from balancing_ros.bag.mcap_scan import McapScanError, Scan, scan_mcap
-from balancing_ros.bag.types import GENERATION_TYPE, PROJECT_TYPES, RESULT_TYPE, typestore
+from balancing_ros.bag.types import (
+    DISPLAY_TYPES,
+    GENERATION_TYPE,
+    PROJECT_TYPES,
+    RESULT_TYPE,
+    typestore,
+)
 from balancing_ros.bag.writer import RUN_ID_KEY, custom_data
 
 
@@ -54,7 +60,8 @@ class Run:
 
 
 def read_bag(path: Path | str, topics: Iterable[str] | None = None) -> list[BagMessage]:
-    """Every message of the project's topics in a bag, in time order, raw and decoded.
+    """Every message of the project's topics in a bag, in time order, raw and decoded (the
+    reports and results, and the displays of a run's best design: ``DISPLAY_TYPES``).
 
     ``path``: a bag folder or an MCAP file. Raises BagError for a missing path, a folder without
     ``metadata.yaml`` (the message says how to get it back), something that is not a rosbag2
@@ -91,9 +98,10 @@ def read_bag(path: Path | str, topics: Iterable[str] | None = None) -> list[BagM
 
 
 def _ours(path: Path, found: dict[str, str], topics: Iterable[str] | None) -> dict[str, str]:
-    """The project's topics of a bag (topic -> type), those of ``topics`` when given."""
-    ours = {t: m for t, m in found.items() if m in PROJECT_TYPES}
-    if not ours:
+    """The project's topics of a bag (topic -> type), those of ``topics`` when given; the
+    displays count only beside the reports or results."""
+    ours = {t: m for t, m in found.items() if m in PROJECT_TYPES + DISPLAY_TYPES}
+    if not set(ours.values()) & set(PROJECT_TYPES):
         listed = ", ".join(f"{t} ({m})" for t, m in sorted(found.items())) or "none"
         raise BagError(f"{path}: holds none of balancing_ros's topics (topics: {listed})")
     if topics is not None:
@@ -184,9 +192,11 @@ def _scanned(
 
 
 def runs_of(messages: Iterable[BagMessage]) -> list[Run]:
-    """Group decoded messages by run id, in the order the runs first appear."""
+    """Group decoded reports and results by run id, in the order the runs first appear."""
     runs: dict[str, Run] = {}
     for message in messages:
+        if message.msgtype not in PROJECT_TYPES:
+            continue
         run = runs.setdefault(message.msg.run_id, Run(message.msg.run_id))
         if message.msgtype == GENERATION_TYPE:
             run.generations.append(message.msg)

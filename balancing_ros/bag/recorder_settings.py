@@ -15,6 +15,11 @@ from balancing_ros.models.spec import Setting
 T = TypeVar("T")
 GENERATION_TOPIC = "/balancing_optimizer/generation"
 RESULT_TOPIC = "/balancing_optimizer/result"
+DISPLAY_TOPICS = (
+    "/balancing_optimizer/best_design_markers",
+    "/balancing_optimizer/worst_configuration",
+    "/balancing_optimizer/worst_configuration_unbalanced",
+)
 
 # Every recorder parameter; all are read at start-up only.
 RECORDER_SETTINGS = (
@@ -25,8 +30,9 @@ RECORDER_SETTINGS = (
     Setting(
         "topics",
         "string_array",
-        [GENERATION_TOPIC, RESULT_TOPIC],
-        "Topics to record; each name ends in 'generation' or 'result'",
+        [GENERATION_TOPIC, RESULT_TOPIC, *DISPLAY_TOPICS],
+        "Topics to record; each name ends in 'generation', 'result', 'best_design_markers', "
+        "'worst_configuration' or 'worst_configuration_unbalanced'",
     ),
     Setting("storage", "string", "mcap", f"Bag storage: {' or '.join(STORAGES)}"),
     Setting(
@@ -86,7 +92,7 @@ class RecorderSettings:
 
     output_dir: str = "bags"
     create_output_dir: bool = False
-    topics: tuple[str, ...] = (GENERATION_TOPIC, RESULT_TOPIC)
+    topics: tuple[str, ...] = (GENERATION_TOPIC, RESULT_TOPIC, *DISPLAY_TOPICS)
     storage: str = "mcap"
     journal_sync: int = 1000
     queue_depth: int = 100_000

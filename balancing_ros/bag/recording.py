@@ -15,6 +15,13 @@
   :class:`FetchRequest` the machine made through :meth:`Ports.fetch`.
 - :meth:`Recording.close`: shutdown; every open bag is closed without fetching.
 
+A display of a run's best design (``DISPLAY_TYPES``: markers, joint states) has no run id: it
+goes to the run open on the same node (the topic's namespace) that began at or before the
+display's stamp; one that comes before any such run is held (the last per topic) until a run of
+its node begins, and dropped if it is older than that run (a transient-local copy of an earlier
+run's display). A run that has displays closes at the earliest ``DISPLAY_GRACE`` seconds after
+its result (the last display is published just before the result, on another topic).
+
 A bag closes once it holds the result and every report the run published. Writes go to a
 :class:`BagWriter` (a journal, see balancing_ros.bag.writer); a write the disk refuses is counted
 and costs one error per run, a bag that cannot be opened is retried every ``RETRY_SECONDS``, and
@@ -32,7 +39,7 @@ from typing import Any, Protocol
 
 from balancing_ros.bag.cdr import scan
 from balancing_ros.bag.reader import list_runs
-from balancing_ros.bag.types import GENERATION_TYPE, RESULT_TYPE
+from balancing_ros.bag.types import DISPLAY_TYPES, GENERATION_TYPE, RESULT_TYPE
 from balancing_ros.bag.writer import (
     MISSING_KEY,
     NO_RESULT_KEY,
@@ -47,6 +54,7 @@ ARCHIVE_SERVICE = "get_reports"  # the optimiser's service next to its topics
 RETRY_SECONDS = 1.0  # between attempts to open a bag or build one after a write error
 FILL_SECONDS = 1.0  # during a run, fetch reports missing below the highest one this often
 CLOSED_MEMORY = 30.0  # seconds a closed run's late messages (DDS repairs) are dropped
+DISPLAY_GRACE = 0.5  # seconds after its result a run with displays stays open for the last one
 
 
 class BagWriter(Protocol):
@@ -150,6 +158,9 @@ class OpenRun:
     run_id: str
     bag: BagWriter | None
     last_seen: float
+    namespace: str = ""  # of the topic of its first message: the node that runs it
+    first_stamp: int = 0  # ns, of its first message
+    displays: int = 0  # display messages written
     generation_topic: str | None = None
     qos: dict[str, list[Any]] = field(default_factory=dict)
     have: set[int] = field(default_factory=set)  # generation numbers in the journal
@@ -212,6 +223,7 @@ class Recording:
         self.runs: dict[str, OpenRun] = {}
         self._closed: dict[str, float] = {}  # recently closed runs and when
         self._late_counts: dict[str, int] = {}
+        self._held: dict[str, tuple[str, bytes, int]] = {}  # topic -> a display before its run
         self._tokens = 0
 
     # Messages ----------------------------------------------------------------------------
@@ -226,8 +238,11 @@ class Recording:
 
     def _record(self, topic: str, msgtype: str, data: bytes, stamp: int) -> None:
         now = self.clock()
+        if msgtype in DISPLAY_TYPES:
+            self._display(topic, msgtype, data, stamp)
+            return
         if msgtype not in (GENERATION_TYPE, RESULT_TYPE):
-            raise ValueError(f"not a report or result: {msgtype}")
+            raise ValueError(f"not a report, result or display: {msgtype}")
         _, fields = scan(data, msgtype)
         run_id = str(fields["run_id"])
         run = self.runs.get(run_id)
@@ -237,7 +252,7 @@ class Recording:
         if run is None:
             if msgtype == RESULT_TYPE and self.storage.recorded_before(run_id):
                 return  # a transient-local copy of a result whose run has its bag already
-            run = self.runs[run_id] = OpenRun(run_id, None, now)
+            run = self.runs[run_id] = OpenRun(run_id, None, now, namespace_of(topic), stamp)
             if msgtype == GENERATION_TYPE and self.settings.generation_topics:
                 run.fill_at = now + FILL_SECONDS
         run.last_seen = now
@@ -256,10 +271,41 @@ class Recording:
             run.result_at = now
             run.pending_result = (topic, stamp, bytes(data))
             self._write_result(run)
+        self._release_held(run)
         self._record_done(run)
 
+    def _display(self, topic: str, msgtype: str, data: bytes, stamp: int) -> None:
+        """A display: into the latest run of its node begun by ``stamp``, or held."""
+        space = namespace_of(topic)
+        runs = [
+            r
+            for r in self.runs.values()
+            if r.namespace == space and r.first_stamp <= stamp and r.close_at is None
+        ]
+        if not runs:
+            self._held[topic] = (msgtype, bytes(data), stamp)
+            return
+        self._write_display(max(runs, key=lambda r: r.first_stamp), topic, msgtype, data, stamp)
+
+    def _write_display(
+        self, run: OpenRun, topic: str, msgtype: str, data: bytes, stamp: int
+    ) -> None:
+        if self._write(run, topic, msgtype, stamp, data):
+            run.displays += 1
+
+    def _release_held(self, run: OpenRun) -> None:
+        """Write the displays of the run's node held until it began; drop older ones."""
+        for topic, (msgtype, data, stamp) in list(self._held.items()):
+            if namespace_of(topic) == run.namespace:
+                del self._held[topic]
+                if stamp >= run.first_stamp:
+                    self._write_display(run, topic, msgtype, data, stamp)
+
     def _record_done(self, run: OpenRun) -> None:
-        """Close the run's bag once it holds its result and every report the run published."""
+        """Close the run's bag once it holds its result and every report the run published
+        (with displays, no sooner than DISPLAY_GRACE after the result)."""
+        if run.displays and self.clock() - run.result_at < DISPLAY_GRACE:
+            return
         if run.result is not None and run.fetch is None:
             expected = run.expected
             if expected is not None and len(run.have) >= expected and not run.pending_result:
@@ -339,6 +385,10 @@ class Recording:
             return
         if run.pending_result is not None:
             self._write_result(run)
+        if run.result is not None and run.displays:
+            self._record_done(run)  # closes once DISPLAY_GRACE has passed
+            if run_id not in self.runs:
+                return
         if run.fill_at is not None and now >= run.fill_at and run.result is None:
             # DDS delivers a topic in order: a report below the highest one received that is
             # not here was lost (or came before the recorder joined); fetch it now, so that the
@@ -502,3 +552,8 @@ class Recording:
         """Report a loss: an error, or a warning when the run's error was logged already."""
         self.ports.log("warn" if run.faulted else "error", f"run {run.run_id!r}: {text}")
         run.faulted = True
+
+
+def namespace_of(topic: str) -> str:
+    """The node part of a topic name (``/opt`` of ``/opt/result``)."""
+    return topic.rstrip("/").rsplit("/", 1)[0]

@@ -19,6 +19,11 @@ PACKAGE = "balancing_interfaces"
 GENERATION_TYPE = f"{PACKAGE}/msg/GenerationReport"
 RESULT_TYPE = f"{PACKAGE}/msg/RunResult"
 PROJECT_TYPES = (GENERATION_TYPE, RESULT_TYPE)
+MARKERS_TYPE = "visualization_msgs/msg/MarkerArray"
+JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
+DISPLAY_TYPES = (MARKERS_TYPE, JOINT_STATE_TYPE)
+"""Standard types of the optimiser's displays of a run's best design (no run id of their own:
+the recorder puts them into the run that is open on the same node)."""
 
 
 def _candidates() -> list[Path]:

@@ -24,7 +24,14 @@ from balancing_ros.cli.stop_signals import StopSignals
 
 STOP_TIMEOUT = 10.0
 DIE_WITH_PARENT = Path(__file__).resolve().parent / "die_with_parent.py"
-KINDS = ("generation", "result")
+KINDS = (
+    "generation",
+    "result",
+    "best_design_markers",
+    "worst_configuration",
+    "worst_configuration_unbalanced",
+)
+"""The recorded topics of each optimiser node (``nodes.qos.KINDS``)."""
 
 
 def default_params_file() -> Path:

@@ -110,12 +110,17 @@ class WorstConfiguration:
 
 
 def worst_configuration(model: UrdfModel, design: np.ndarray) -> WorstConfiguration:
-    """The load row of the design's largest |torque| over the balanced joints."""
-    torques = joint_torques(model, design)
-    after = np.stack([t.after for t in torques], axis=1)
-    before = np.stack([t.before for t in torques], axis=1)
+    """The load row of the design's largest |torque| over the balanced joints, with the
+    unbalanced arm's torques at the same row."""
+    loads = model.evaluate(np.asarray(design)[None], return_loads=True).loads
+    assert loads is not None  # asked for
+    n_b = len(model.balanced_joints)
+    after = loads[0, :, :n_b]
     point = int(np.argmax(np.max(np.abs(after), axis=1)))
-    n_b, row = len(torques), model.points[point]
+    row = model.points[point]
+    angles, rates, accelerations = row[None, :n_b], row[None, n_b : 2 * n_b], row[None, 2 * n_b :]
+    bare = unbalanced_design(model, np.asarray(design))
+    before = model.joint_loads(bare, angles, rates, accelerations)[0, 0, :n_b]
     held = list(model.held)
     nan = np.full(len(held), math.nan)
     return WorstConfiguration(
@@ -124,7 +129,7 @@ def worst_configuration(model: UrdfModel, design: np.ndarray) -> WorstConfigurat
         velocities=np.concatenate([row[n_b : 2 * n_b], np.zeros(len(held))]),
         accelerations=np.concatenate([row[2 * n_b :], np.zeros(len(held))]),
         balanced=np.concatenate([after[point], nan]),
-        unbalanced=np.concatenate([before[point], nan]),
+        unbalanced=np.concatenate([before, nan]),
         point=point,
     )
 

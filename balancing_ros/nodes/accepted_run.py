@@ -16,6 +16,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 
+from balancing_ros.export import STEEL_DENSITY
 from balancing_ros.models import BalancingModel
 from balancing_ros.service.bounds import LowerBound
 from balancing_ros.service.model_identity import model_hash, model_record
@@ -56,6 +57,7 @@ class AcceptedRun:
     cancel: threading.Event = field(default_factory=threading.Event)
     model_values: Mapping[str, object] | None = None
     bound: LowerBound | None = None  # a proven lower bound of the run's fitness, if any
+    density: float = STEEL_DENSITY  # kg/m^3 of the counterweights shown (``design_topics``)
 
     @cached_property
     def settings(self) -> dict[str, object]:
@@ -156,4 +158,5 @@ def accept(settings: OptimizerSettings, goal_id: bytes | None = None) -> Accepte
         goal_id=goal_id,
         feedback_period=node.feedback_period,
         model_values=None if model is None else settings.models.of(settings.run.model),
+        density=settings.models.counterweight_density,
     )

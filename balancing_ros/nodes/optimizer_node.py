@@ -4,9 +4,9 @@ Doors: ``~/start`` (std_srvs/Trigger: a run of the node's parameters; the reply'
 the run id or why not) and the action ``~/optimize`` (a goal's fields and ``parameters`` for
 that goal only); ``~/cancel``. Both go through ``_serve``: checked once
 (``service.run_request``), one run slot, a RunResult with its ``error_code``. Outputs:
-``run_topics``. A run executes on a worker thread while a multi-threaded executor keeps the
-services responsive. Updates are checked on set and applied (typed ``OptimizerSettings``)
-after.
+``run_topics`` and ``design_topics``. A run executes on a worker thread while a
+multi-threaded executor keeps the services responsive. Updates are checked on set and applied
+(typed ``OptimizerSettings``) after.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from std_srvs.srv import Trigger
 from balancing_ros.models import BalancingModel
 from balancing_ros.nodes.accepted_run import AcceptedRun, RunSlot, accept
 from balancing_ros.nodes.conversions import generation_report
+from balancing_ros.nodes.design_topics import DesignTopics
 from balancing_ros.nodes.parameters import (
     declare_model_parameters,
     declare_settings,
@@ -79,6 +80,7 @@ class OptimizerNode(Node):
         self._worker: threading.Thread | None = None
         services = MutuallyExclusiveCallbackGroup()
         self._topics = RunTopics(self)
+        self._designs = DesignTopics(self)
         self.create_service(Trigger, "~/start", self._on_start, callback_group=services)
         self.create_service(Trigger, "~/cancel", self._on_cancel, callback_group=services)
         self._action = ActionServer(
@@ -203,11 +205,13 @@ class OptimizerNode(Node):
     ) -> RunOutcome:
         self._topics.wait_for_subscribers(run.min_subscribers, run.subscriber_timeout, run.cancel)
         model, remote = self._evaluator(run)
+        self._designs.start(run.model, run.feedback_period, run.density)
 
         def send(report: GenerationReport, first: bool) -> None:
             if first:
                 report.settings = run.settings_json
             self._topics.report(report)
+            self._designs.best(report.best_parameters)
             if feedback is not None and self.context.ok():
                 feedback(report)
 
@@ -229,6 +233,7 @@ class OptimizerNode(Node):
             if remote is not None:
                 remote.close()
         picker.finish()
+        self._designs.finish()
         if feedback is not None and self.context.ok():
             feedback.flush()
         return outcome

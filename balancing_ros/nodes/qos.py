@@ -3,7 +3,9 @@
 ``~/generation`` carries one GenerationReport per generation (reliable, keep-last 50, volatile);
 ``~/generation_batch`` the same reports serialized, many per GenerationBatch, for recorders
 (reliable, keep-last 100, volatile); ``~/result`` carries one RunResult per run (reliable,
-transient-local, depth 1, so a late subscriber still gets the last result). The publishers
+transient-local, depth 1, so a late subscriber still gets the last result), and so do the
+displays of a run's best design (``~/best_design_markers``, ``~/worst_configuration``,
+``~/worst_configuration_unbalanced``; ``nodes.design_topics``). The publishers
 assert their liveliness automatically within LIVELINESS_LEASE, so a subscriber that asks for it
 (``watching``) learns within seconds that the optimiser died, even when it was killed without a
 word to DDS.
@@ -23,8 +25,10 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
+from sensor_msgs.msg import JointState
+from visualization_msgs.msg import MarkerArray
 
-from balancing_ros.bag.types import GENERATION_TYPE, RESULT_TYPE
+from balancing_ros.bag.types import GENERATION_TYPE, JOINT_STATE_TYPE, MARKERS_TYPE, RESULT_TYPE
 
 GENERATION_TOPIC = "/balancing_optimizer/generation"
 RESULT_TOPIC = "/balancing_optimizer/result"
@@ -46,6 +50,7 @@ def offered(depth: int, durability: DurabilityPolicy) -> QoSProfile:
 GENERATION_QOS = offered(50, DurabilityPolicy.VOLATILE)
 BATCH_QOS = offered(100, DurabilityPolicy.VOLATILE)
 RESULT_QOS = offered(1, DurabilityPolicy.TRANSIENT_LOCAL)
+DISPLAY_QOS = offered(1, DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def watching(profile: QoSProfile, lease: float) -> QoSProfile:
@@ -78,7 +83,13 @@ class TopicKind:
 
 GENERATION = TopicKind("generation", GenerationReport, GENERATION_TYPE, GENERATION_QOS)
 RESULT = TopicKind("result", RunResult, RESULT_TYPE, RESULT_QOS)
-KINDS = (GENERATION, RESULT)
+MARKERS = TopicKind("best_design_markers", MarkerArray, MARKERS_TYPE, DISPLAY_QOS)
+WORST = TopicKind("worst_configuration", JointState, JOINT_STATE_TYPE, DISPLAY_QOS)
+WORST_UNBALANCED = TopicKind(
+    "worst_configuration_unbalanced", JointState, JOINT_STATE_TYPE, DISPLAY_QOS
+)
+DISPLAYS = (MARKERS, WORST, WORST_UNBALANCED)
+KINDS = (GENERATION, RESULT, *DISPLAYS)
 BATCH_SUFFIX = "_batch"  # ~/generation_batch: the batched form of ~/generation
 BATCH_MSG_TYPE = GenerationBatch
 
@@ -118,5 +129,6 @@ def kind_of_topic(topic: str) -> TopicKind | None:
 
 
 def kind_of_type(type_name: str) -> TopicKind | None:
-    """The kind of a topic by its message type name (``pkg/msg/Type``)."""
+    """The kind of a topic by its message type name (``pkg/msg/Type``; the two JointState
+    topics share one: their QoS is the same)."""
     return next((kind for kind in KINDS if kind.type_name == type_name), None)

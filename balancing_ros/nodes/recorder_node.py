@@ -1,9 +1,10 @@
 """Recorder node: one rosbag2 bag per optimisation run, complete, and safe against being killed.
 
-Records the optimiser's ``generation`` and ``result`` topics (parameter ``topics``) into
-``output_dir``; what goes into which bag, what is fetched from the optimiser's ``~/get_reports``
-and when a bag is closed is decided by balancing_ros.bag.recording (no ROS), which this node
-feeds: it subscribes, runs the timer, calls the archive, and logs.
+Records the optimiser's ``generation`` and ``result`` topics and the displays of a run's best
+design (``best_design_markers``, ``worst_configuration``, ``worst_configuration_unbalanced``)
+(parameter ``topics``) into ``output_dir``; what goes into which bag, what is fetched from the
+optimiser's ``~/get_reports`` and when a bag is closed is decided by balancing_ros.bag.recording
+(no ROS), which this node feeds: it subscribes, runs the timer, calls the archive, and logs.
 
 The reports come from ``<generation topic>_batch`` (GenerationBatch: many serialized reports per
 DDS sample, see balancing_ros.nodes.report_batches), which costs the optimiser far less than one
@@ -60,7 +61,7 @@ from balancing_ros.nodes.parameters import declare_settings, values_of
 from balancing_ros.nodes.qos import (
     BATCH_MSG_TYPE,
     GENERATION,
-    RESULT,
+    KINDS,
     batch_topic,
     kind_of_topic,
     kind_of_type,
@@ -98,9 +99,8 @@ class RecorderNode(Node):
         for topic in settings.topics:
             kind = kind_of_topic(topic)
             if kind is None:
-                raise StartupError(
-                    f"cannot record {topic!r}: names must end in generation or result"
-                )
+                endings = ", ".join(k.basename for k in KINDS)
+                raise StartupError(f"cannot record {topic!r}: names must end in one of {endings}")
             topics.append((self.resolve_topic_name(topic), kind))
         try:
             typestore()
@@ -125,8 +125,8 @@ class RecorderNode(Node):
                 self.create_subscription(
                     BATCH_MSG_TYPE, batch_topic(name), on_batch, reliable(BATCH_DEPTH)
                 )
-            else:  # transient-local: the last result reaches a late recorder
-                qos = reliable(settings.queue_depth, RESULT.qos.durability)
+            else:  # transient-local: the last result (or display) reaches a late recorder
+                qos = reliable(settings.queue_depth, kind.qos.durability)
                 self._subscribe(name, kind.type_name, qos)
         self._follow_publishers()
         self.create_timer(TIMER_SECONDS, self._on_timer)
