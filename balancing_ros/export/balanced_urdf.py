@@ -115,9 +115,9 @@ def spring_from_values(values: Mapping[str, Any], record: object = None) -> Spri
     """A SpringEnds from one entry of ``spring_values(design)`` (name, stiffness, free_length,
     initial_tension, link_a, xyz_a, link_b, xyz_b; length_limits and max_force taken from the
     entry or from the model's spring ``record``); ExportError naming a missing key."""
-    needed = ("name", "stiffness", "free_length", "initial_tension", "link_a", "xyz_a")
-    needed += ("link_b", "xyz_b")
-    missing = [key for key in needed if key not in values]
+    needed = ("name", "stiffness", "free_length", "initial_tension")
+    needed_ends = ("link_a", "xyz_a", "link_b", "xyz_b")
+    missing = [key for key in (*needed, *needed_ends) if key not in values]
     if missing:
         raise ExportError(f"spring values lack {', '.join(missing)}: {dict(values)!r}")
 

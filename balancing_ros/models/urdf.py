@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -617,7 +618,7 @@ class UrdfModel(BalancingModel):
 
     # --- export -----------------------------------------------------------------------------
 
-    def counterweight_values(self, design: object) -> list[dict[str, object]]:
+    def counterweight_values(self, design: object) -> list[dict[str, Any]]:
         """Each counterweight of one design: name, link, xyz (m, in the link's frame: origin +
         position * direction) and mass (kg), in the counterweights' order."""
         x = self.validate(design)
