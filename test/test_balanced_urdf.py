@@ -1,5 +1,5 @@
 """Balanced URDF export: exactly the optimised arm (Pinocchio RNEA), parsers, byte-kept original,
-springs' frames and YAML, torques before and after, bad input (no ROS)."""
+springs' frames and YAML, torques before and after, bad input, the display throttle (no DDS)."""
 
 from __future__ import annotations
 
@@ -339,3 +339,35 @@ def test_the_scene_puts_spheres_and_springs_where_the_urdf_has_them() -> None:
     assert spring.end_a == pytest.approx([0.0, 0.0, 0.3])
     assert spring.end_b == pytest.approx(0.43 * u1 + 0.05 * u12)
     assert "s1_end_a" in describe_design(model, PUMA_DESIGN).urdf
+
+
+def test_designs_are_shown_when_they_change_at_most_once_per_period() -> None:
+    from balancing_ros.nodes.design_topics import DesignRun
+
+    class Topics:
+        def __init__(self) -> None:
+            self.shown: list[np.ndarray] = []
+
+        def publish(self, scene: object) -> None:
+            self.shown.append(np.array([s.mass for s in scene.spheres]))  # type: ignore[attr-defined]
+
+        def warn(self, text: str) -> None:
+            raise AssertionError(text)
+
+    now = [0.0]
+    model = PUMA560Model(step_deg=30.0)
+    topics = Topics()
+    run = DesignRun(topics, model, export_model(model), 1.0, STEEL_DENSITY, lambda: now[0])  # type: ignore[arg-type]
+    first, second, third = (PUMA_DESIGN + np.array([0, 0, k, 0]) for k in (0.0, 1.0, 2.0))
+    run.best(first)
+    run.best(first)  # unchanged: nothing
+    now[0] = 0.5
+    run.best(second)  # within the period: held
+    run.best(third)
+    assert [m[0] for m in topics.shown] == [21.0]
+    now[0] = 1.2
+    run.best(third)  # the same as the held one: still held
+    run.flush()
+    assert [m[0] for m in topics.shown] == [21.0, 23.0]
+    run.flush()
+    assert len(topics.shown) == 2

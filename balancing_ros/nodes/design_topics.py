@@ -1,8 +1,8 @@
 """The optimiser's displays of a run's best design, for RViz and Foxglove.
 
 For a run whose model has a URDF (``export.balanced_urdf.export_model``), whenever the best
-design changes (at most one per ``feedback_period``, as the action feedback) and at the end
-(before the run's result):
+design changes (at most one per ``feedback_period``, as the action feedback, and no sooner
+than COST_FACTOR times the last scene's computing time) and at the end (before the result):
 
 - ``~/best_design_markers`` (visualization_msgs/MarkerArray): a DELETEALL, then the
   counterweights as spheres sized by mass at ``counterweight_density`` (namespace
@@ -24,6 +24,7 @@ All are reliable and transient local (``qos.DISPLAY_QOS``). The scene is compute
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -33,18 +34,17 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
-from balancing_ros.export import STEEL_DENSITY
 from balancing_ros.export.balanced_urdf import ExportError, export_model
 from balancing_ros.export.scene import DesignScene, design_scene
 from balancing_ros.export.torques import WorstConfiguration
 from balancing_ros.models import BalancingModel
 from balancing_ros.models.urdf import UrdfModel
 from balancing_ros.nodes.qos import DISPLAY_QOS
-from balancing_ros.service.throttle import FeedbackThrottle
 
 SPHERE_COLOUR = (0.55, 0.57, 0.6, 1.0)  # steel grey
 SPRING_COLOUR = (0.95, 0.55, 0.1, 1.0)
 SPRING_WIDTH = 0.01  # m
+COST_FACTOR = 9.0  # a scene waits at least this many times its computing time after the last
 
 
 class DesignTopics:
@@ -78,7 +78,7 @@ class DesignTopics:
     def finish(self) -> None:
         """The run ended: show its last best design if it was held back."""
         if self._run is not None:
-            self._run.throttle.flush()
+            self._run.flush()
             self._run = None
 
     def publish(self, scene: DesignScene) -> None:
@@ -101,7 +101,12 @@ class DesignTopics:
 
 
 class DesignRun:
-    """One run's displays: the last design shown and the throttle."""
+    """One run's displays: the last design seen, the one held back and when the next may go.
+
+    A scene goes out at most once per ``period`` and, as it costs a full load evaluation, no
+    sooner than COST_FACTOR times its own computing time after the last (so on a fine grid
+    the displays take at most about a tenth of the run's time).
+    """
 
     def __init__(
         self,
@@ -110,24 +115,38 @@ class DesignRun:
         urdf_model: UrdfModel,
         period: float,
         density: float,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.topics, self.model, self.urdf_model = topics, model, urdf_model
-        self.density = density if density > 0 else STEEL_DENSITY
+        self.period, self.density, self.clock = period, density, clock
         self.last: np.ndarray | None = None
-        self.throttle: FeedbackThrottle[np.ndarray] = FeedbackThrottle(self.show, period)
+        self.held: np.ndarray | None = None
+        self.next = 0.0
 
     def best(self, design: np.ndarray) -> None:
         if self.last is not None and np.array_equal(design, self.last):
             return
         self.last = design
-        self.throttle(design)
+        if self.clock() >= self.next:
+            self.show(design)
+        else:
+            self.held = design
+
+    def flush(self) -> None:
+        if self.held is not None:
+            self.show(self.held)
 
     def show(self, design: np.ndarray) -> None:
+        self.held = None
+        began = self.clock()
         try:
             scene = design_scene(self.model, self.urdf_model, design, self.density)
         except Exception as exc:  # a display never ends the run: logged, the run goes on
             self.topics.warn(f"cannot show the best design: {type(exc).__name__}: {exc}")
             return
+        finally:
+            now = self.clock()
+            self.next = now + max(self.period, COST_FACTOR * (now - began))
         self.topics.publish(scene)
 
 
