@@ -140,3 +140,19 @@ def test_a_urdf_changed_since_the_run_is_refused(tmp_path, capsys) -> None:
     assert re.search(r"^balance +not shown: .*an input changed", capsys.readouterr().out, re.M)
     assert not (tmp_path / "out.urdf").exists()
     assert np.isfinite(DESIGN).all()
+
+
+def test_a_multi_objective_run_draws_its_front(tmp_path) -> None:
+    from balancing_ros.bag import read_runs
+    from balancing_ros.cli.report import objectives_figure
+
+    bag = run_bag(tmp_path, "puma560", {})
+    (run,) = read_runs(bag)
+    assert all(
+        len(ax.collections) == 2 for ax in objectives_figure(run).axes[:6] if ax.get_xlabel()
+    )
+    run.result.front_size = 3
+    run.result.front_objectives = np.arange(12.0)
+    axes = [ax for ax in objectives_figure(run).axes if ax.get_visible() and ax.get_xlabel()]
+    fronts = [ax.collections[2].get_offsets() for ax in axes]
+    assert np.asarray(fronts[0]).tolist() == [[0.0, 1.0], [4.0, 5.0], [8.0, 9.0]]

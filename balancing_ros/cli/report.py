@@ -2,18 +2,18 @@
 
 ``balancing-report BAG [--output DIR]`` prints each run's summary and writes
 ``<name>-convergence.png`` (best fitness against generation and against evaluations, log scale
-when every value is positive) and, for runs with several objectives,
-``<name>-objectives.png`` (each generation's best design in every pair of objectives). DIR
-defaults to the bag's folder; in a bag of several runs each run's name is its id, made
+when every value is positive) and, for runs with several objectives, ``<name>-objectives.png``
+(each generation's best design in every pair of objectives, and a multi-objective run's front).
+DIR defaults to the bag's folder; in a bag of several runs each run's name is its id, made
 file-safe, with a hash of the id when that changed it (so ids "a b" and "a_b" never share a
 file). Values that cannot be plotted (not finite, or beyond +-1e300) are left out of the
 figures and counted in the summary. Every bag that cannot be shown (unreadable, without the
-project's topics, or with messages that cannot be plotted) exits 2 with a one-line reason.
-The summary says whether the bag holds every report the run published ("incomplete: 299 of
-3001 reports missing"); with ``--strict`` an incomplete run exits 1. An MCAP file cut short is
-shown from the messages before the cut, with a warning that says how many were read; a folder
-without ``metadata.yaml`` exits 2 saying how to get it back (``balancing-recorder --recover``
-for a journal beside it, or the folder's ``.mcap`` file given instead).
+project's topics, or with messages that cannot be plotted) exits 2 with a one-line reason. The
+summary says whether the bag holds every report the run published ("incomplete: 299 of 3001
+reports missing"); with ``--strict`` an incomplete run exits 1. An MCAP file cut short is shown
+from the messages before the cut, with a warning that says how many were read; a folder without
+``metadata.yaml`` exits 2 saying how to get it back (``balancing-recorder --recover`` for a
+journal beside it, or the folder's ``.mcap`` file given instead).
 
 For a run whose model has a URDF (rebuilt from the run's settings) the summary goes on with the
 balance (``report_balance``: per balanced joint max |torque| before and after, the reduction,
@@ -156,8 +156,20 @@ def convergence_figure(run: Run) -> Figure:
     return fig
 
 
+def _front(run: Run, k: int) -> np.ndarray:
+    """The result's Pareto front (front_size, k), its plottable rows; (0, k) without one."""
+    result = run.result
+    size = int(getattr(result, "front_size", 0) or 0) if result is not None else 0
+    values = np.asarray(getattr(result, "front_objectives", []), dtype=float)
+    if size == 0 or values.size != size * k:
+        return np.zeros((0, k))
+    front = values.reshape(size, k)
+    return front[np.all(_plottable(front), axis=1)]
+
+
 def objectives_figure(run: Run) -> Figure | None:
-    """Each generation's best design in every pair of objectives; None with fewer than two."""
+    """Each generation's best design in every pair of objectives, and a multi-objective run's
+    front; None with fewer than two objectives."""
     reports = sorted(run.generations, key=lambda r: r.generation)
     if not reports or len(reports[-1].best_objectives) < 2:
         return None
@@ -172,6 +184,7 @@ def objectives_figure(run: Run) -> Figure | None:
         return None
     values = np.array([r.best_objectives for r in kept], dtype=float)
     generation = [r.generation for r in kept]
+    front = _front(run, k)
     pairs = list(itertools.combinations(range(len(names)), 2))
     cols = min(3, len(pairs))
     rows = math.ceil(len(pairs) / cols)
@@ -182,6 +195,8 @@ def objectives_figure(run: Run) -> Figure | None:
     for ax, (i, j) in zip(axes, pairs, strict=False):
         points = ax.scatter(values[:, i], values[:, j], c=generation, cmap="viridis", s=14)
         ax.scatter(values[-1, i], values[-1, j], marker="*", s=160, c="red", label="final best")
+        if len(front):
+            ax.scatter(front[:, i], front[:, j], marker="x", s=24, c="black", label="front")
         ax.set_xlabel(_text(names[i]))
         ax.set_ylabel(_text(names[j]))
         ax.grid(True, alpha=0.3)
