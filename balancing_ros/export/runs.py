@@ -46,7 +46,8 @@ class RunExport:
             f"{name} = {value:.10g}"
             for name, value in zip(self.model.variable_names, self.design, strict=True)
         )
-        return describe_design(self.model, self.design, density, label.replace("--", "- -"))
+        label = label.replace("--", "- -")  # not allowed in an XML comment
+        return describe_design(self.urdf_model, self.design, density, label)
 
 
 def run_export(run: Run, design: Sequence[float] | None = None) -> RunExport:

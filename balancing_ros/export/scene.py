@@ -58,7 +58,7 @@ def design_scene(
 ) -> DesignScene:
     """The scene of one design of ``model`` (``urdf_model``: its ``export_model``)."""
     x = design_vector(model, design)
-    description = describe_design(model, x, density)
+    description = describe_design(urdf_model, x, density)  # its variables are the model's
     worst = worst_configuration(urdf_model, x)
     arm = BalancedArm(description, urdf_model.gravity)
     joints = worst.angles()
