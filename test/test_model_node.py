@@ -214,7 +214,8 @@ def test_balanced_description_builds_a_design_into_the_robot(model_node) -> None
     refused = call(model_node, client, wrong)
     assert (refused.success, refused.error_code, refused.urdf) == (False, 1, "")
     assert "3 values" in refused.message
-    assert_serves_correctly(model_node)
+    again = call(model_node, client, BalancedDescription.Request(model="puma560", design=design))
+    assert again.success and again.urdf == describe_design(get_model("puma560"), design).urdf
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
