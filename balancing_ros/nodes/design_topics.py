@@ -68,6 +68,9 @@ class DesignTopics:
             urdf_model = export_model(model)
         except ExportError:
             return
+        except Exception as exc:  # a display never ends the run
+            self.warn(f"cannot show the run's designs: {type(exc).__name__}: {exc}")
+            return
         self._run = DesignRun(self, model, urdf_model, period, density)
 
     def best(self, design: object) -> None:
