@@ -108,5 +108,5 @@ def torque_figure(torques: list[JointTorques], title: str) -> Figure:
         ax.set_ylabel(f"torque of {t.joint} (N m)")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best")
-    fig.suptitle(f"Torque against joint angle, before and after: {title}")
+    fig.suptitle(f"Torque against joint angle (its range over the rest), before and after: {title}")
     return fig
