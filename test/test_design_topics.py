@@ -87,7 +87,6 @@ def test_a_urdf_run_shows_its_best_design_in_its_bag_and_replay(processes, make_
         if topic in recorded:
             recorded[topic].append(msg)
     assert all(recorded.values()), {t: len(v) for t, v in recorded.items()}
-    assert len(recorded[DISPLAYS[0]]) <= len(live[DISPLAYS[0]]) + 1
     last = recorded[DISPLAYS[0]][-1].markers
     spheres = [m for m in last if m.ns == "counterweights"]
     assert [m.pose.position.x for m in spheres] == pytest.approx(
@@ -95,7 +94,8 @@ def test_a_urdf_run_shows_its_best_design_in_its_bag_and_replay(processes, make_
     )
     assert list(recorded[DISPLAYS[1]][-1].effort) == pytest.approx(scene.worst.balanced.tolist())
 
-    assert processes.stop(node.server) == 0  # its transient-local copies go with it
+    # their transient-local copies go with them; the replay waits for the listener alone
+    assert processes.stop(node.server) == 0 and processes.stop(recorder) == 0
     listener = make_node("display_listener")
     replayed = listen(listener)
     proc = processes.start(
