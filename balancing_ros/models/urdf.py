@@ -37,6 +37,7 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -585,7 +586,7 @@ class UrdfModel(BalancingModel):
             out["criteria"] = self._criteria.record()
         return out
 
-    def spring_values(self, design: object) -> list[dict[str, object]]:
+    def spring_values(self, design: object) -> list[dict[str, Any]]:
         """Each spring's stiffness (N/m), free_length (m), initial_tension (N) and its ends
         (link_a, xyz_a, link_b, xyz_b: link names, points in the links' frames, m) for one design
         (n_variables,)."""
@@ -593,7 +594,7 @@ class UrdfModel(BalancingModel):
             return []
         return self._spring_loads.set.spring_values(self.validate(design)[0])
 
-    def counterweight_values(self, design: object) -> list[dict[str, object]]:
+    def counterweight_values(self, design: object) -> list[dict[str, Any]]:
         """Each counterweight's name, link, xyz (its point in the link's frame, m) and mass
         (kg) for one design (n_variables,)."""
         x, c = self.validate(design)[0], len(self.counterweights)
@@ -744,3 +745,9 @@ class UrdfModel(BalancingModel):
             static=not (np.any(self.max_speed > 0) or np.any(self.max_acceleration > 0)),
             complete=len(keep) == len(self._root_angles),
         )
+
+    # --- export -----------------------------------------------------------------------------
+
+    def urdf_equivalent(self) -> UrdfModel:
+        """The ``urdf`` model that evaluates this one's designs: itself."""
+        return self
