@@ -20,7 +20,7 @@ from balancing_dev.commands import Command  # noqa: E402
 from balancing_dev.processes import Processes, entry_point, marked_env, stop_and_check  # noqa: E402
 from balancing_dev.ros_env import node_factory, rclpy_context, reserve_domain  # noqa: E402
 
-pytest_plugins = ["balancing_dev.tiers", "balancing_dev.session_cleanup"]
+pytest_plugins = ["balancing_dev.tiers", "balancing_dev.session_cleanup", "balancing_dev.hosts"]
 
 
 @pytest.fixture
