@@ -4,16 +4,22 @@ them as in a lab (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET, or ROS_STATIC_PEERS)."""
 
 from __future__ import annotations
 
+import csv
 import ipaddress
+import json
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
+import yaml
 
 from balancing_dev.hosts import Lab, made_hosts, namespaces, run_prefix
+from balancing_dev.processes import entry_point, log_of
 from balancing_dev.ros_env import stop
+from balancing_ros.bag.reader import read_runs
+from balancing_ros.cli.campaign.bag_check import BAG_COMPLETE
 
 pytestmark = [pytest.mark.processes, pytest.mark.hosts]
 
@@ -142,3 +148,103 @@ def test_hosts_that_cannot_be_made_skip_the_test_saying_why(monkeypatch) -> None
     monkeypatch.setattr(os, "geteuid", lambda: 1000)
     with pytest.raises(pytest.skip.Exception, match="network namespaces need root"):
         make_or_skip(Hosts(("x",), prefix=f"{run_prefix()}u"))
+
+
+# Nodes on separate hosts ---------------------------------------------------------------------
+
+OPTIMIZERS = ("/opt_b", "/opt_c")
+MODEL_NODE = "/balancing_model"
+EXAMPLE = Path(__file__).resolve().parent.parent / "config" / "campaign_example.yaml"
+
+
+class LabNodes:
+    """The lab's standing nodes: model node and recorder on host a, one optimiser node on each
+    of hosts b and c; bags in ``bags``."""
+
+    def __init__(self, lab: Lab, bags: Path) -> None:
+        self.lab, self.bags = lab, bags
+        topics = ",".join(f"{n}/{t}" for n in OPTIMIZERS for t in ("generation", "result"))
+        procs = lab.procs
+        self.model = procs.on("a", "balancing-model-node")
+        self.recorder = procs.on(
+            "a", "balancing-recorder", "--ros-args", "-p", f"output_dir:={bags}",
+            "-p", "create_output_dir:=true", "-p", f"topics:=[{topics}]",
+        )  # fmt: skip
+        self.optimizers = {
+            name: procs.on(host, "balancing-optimizer-node", "--ros-args", "-r",
+                           f"__node:={name.lstrip('/')}", "-p", "min_subscribers:=1")
+            for host, name in zip("bc", OPTIMIZERS, strict=True)
+        }  # fmt: skip
+        for proc in (self.model, *self.optimizers.values()):
+            wait_for(lambda p=proc: "ready" in log_of(p) or "serving" in log_of(p), 120, "a node")
+
+
+@pytest.fixture(scope="module")
+def nodes(lab: Lab, tmp_path_factory: pytest.TempPathFactory) -> LabNodes:
+    return LabNodes(lab, tmp_path_factory.mktemp("lab") / "bags")
+
+
+def campaign_on_d(
+    lab: Lab, nodes: LabNodes, spec: Path, out: Path, *extra: str
+) -> subprocess.Popen:
+    """balancing-campaign on host d with the lab's optimisers; output lines in out.log."""
+    out.mkdir(parents=True)
+    return lab.hosts.popen(
+        "d",
+        [entry_point("balancing-campaign"), str(spec), "--optimizers", *OPTIMIZERS,
+         "--bags", str(nodes.bags), "--output-dir", str(out), "--wait", "60", *extra],
+        env=lab.env(), stdout=(out / "out.log").open("w"), stderr=subprocess.STDOUT,
+    )  # fmt: skip
+
+
+def finished(proc: subprocess.Popen, out: Path, timeout: float = 300.0) -> str:
+    """The campaign's output once it exited 0."""
+    try:
+        code = proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        stop(proc)
+        pytest.fail("campaign did not finish:\n" + (out / "out.log").read_text())
+    text = (out / "out.log").read_text()
+    assert code == 0, text
+    return text
+
+
+def strict_report(bag: str) -> None:
+    done = subprocess.run(
+        [entry_point("balancing-report"), bag, "--strict"], capture_output=True, text=True,
+        timeout=120, cwd=Path(bag).parent,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_a_campaign_across_hosts(lab: Lab, nodes: LabNodes, tmp_path: Path) -> None:
+    """Model node and recorder on a, optimisers on b and c, the campaign on d: the example
+    campaign and two runs evaluated remotely on a's model node."""
+    document = yaml.safe_load(EXAMPLE.read_text())
+    document["sweeps"].append({
+        "models": {"apr20": {"cases": [1, 2]}}, "algorithms": ["tlbo"], "seeds": [7],
+        "budget": {"max_evaluations": 1000},
+        "parameters": {"evaluator": "remote", "model_nodes": [MODEL_NODE]},
+    })  # fmt: skip
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(yaml.safe_dump(document))
+    out = tmp_path / "campaign"
+    finished(campaign_on_d(lab, nodes, spec, out), out)
+    rows = read_rows(out)
+    assert len(rows) == 12 and all(r["status"] == "succeeded" for r in rows), rows
+    assert all(r["bag_check"] == BAG_COMPLETE for r in rows), [r["bag_check"] for r in rows]
+    assert {r["node"] for r in rows} == set(OPTIMIZERS)
+    for row in rows:
+        strict_report(row["bag"])
+    remote = [r for r in rows if "remote" in r["parameters"]]
+    assert len(remote) == 2
+    for row in remote:
+        (run,) = read_runs(row["bag"])
+        evaluator = json.loads(run.result.settings)["evaluator"]
+        assert evaluator["kind"] == "remote" and evaluator["model_nodes"] == [MODEL_NODE]
+        assert int(run.result.evaluations) > 0
+
+
+def read_rows(folder: Path) -> list[dict[str, str]]:
+    with (folder / "campaign.csv").open(newline="") as stream:
+        return list(csv.DictReader(stream))
