@@ -34,7 +34,7 @@ def main(argv: list[str]) -> int:
     def show(message: Any) -> None:
         received[0] += 1
         if mode == "reports":
-            print(f"report {message.run_id} {message.generation}", flush=True)
+            print(f"report {message.run_id} {message.generation} {time.monotonic()}", flush=True)
         else:
             print(f"got {message.data}", flush=True)
         if mode == "listen" and received[0] >= count:

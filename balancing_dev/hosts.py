@@ -70,8 +70,12 @@ class Host:
     address: str
 
     def link_up(self, up: bool = True) -> None:
-        """Bring the host's link up or down (down: the host is cut off the network)."""
+        """Bring the host's link up or down (down: the host is cut off the network). The
+        kernel drops the link's routes when it goes down; up puts the multicast route back, as
+        a machine's network configuration does."""
         ip("link", "set", self.link, "up" if up else "down", netns=self.netns)
+        if up:
+            ip("route", "replace", MULTICAST, "dev", self.link, netns=self.netns)
 
 
 @dataclass

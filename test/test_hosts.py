@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import ipaddress
 import json
+import re
 import subprocess
 import sys
 import time
@@ -18,6 +19,7 @@ import yaml
 from balancing_dev.hosts import Lab, made_hosts, namespaces, run_prefix
 from balancing_dev.processes import entry_point, log_of
 from balancing_dev.ros_env import stop
+from balancing_ros.bag import check_bag
 from balancing_ros.bag.reader import read_runs
 from balancing_ros.cli.campaign.bag_check import BAG_COMPLETE
 
@@ -154,6 +156,7 @@ def test_hosts_that_cannot_be_made_skip_the_test_saying_why(monkeypatch) -> None
 
 OPTIMIZERS = ("/opt_b", "/opt_c")
 MODEL_NODE = "/balancing_model"
+SILENCE = "5"  # s: --silence-timeout of the fault tests
 EXAMPLE = Path(__file__).resolve().parent.parent / "config" / "campaign_example.yaml"
 
 
@@ -248,3 +251,85 @@ def test_a_campaign_across_hosts(lab: Lab, nodes: LabNodes, tmp_path: Path) -> N
 def read_rows(folder: Path) -> list[dict[str, str]]:
     with (folder / "campaign.csv").open(newline="") as stream:
         return list(csv.DictReader(stream))
+
+
+def long_spec(path: Path, runs: int, generations: int, every: int = 10, first: int = 1) -> Path:
+    """TLBO runs on APR 20 case 1, population 10 (thousands of generations in seconds)."""
+    path.write_text(yaml.safe_dump({"sweeps": [{
+        "models": {"apr20": {"cases": [1]}}, "algorithms": ["tlbo"],
+        "seeds": {"first": first, "count": runs},
+        "budget": {"population_size": 10, "generations": generations},
+        "parameters": {"publish_every": every},
+    }]}))  # fmt: skip
+    return path
+
+
+def line_of(out: Path, pattern: str, timeout: float = 120.0) -> re.Match:
+    """The first line of the campaign's output matching pattern (waiting for it)."""
+    regex = re.compile(pattern)
+    found: list[re.Match] = []
+
+    def seen() -> bool:
+        found[:] = [m for m in map(regex.search, (out / "out.log").read_text().splitlines()) if m]
+        return bool(found)
+
+    wait_for(seen, timeout, f"line {pattern!r} in\n{(out / 'out.log').read_text()}")
+    return found[0]
+
+
+def bags_of(folder: Path, seed: int, node: str) -> list[Path]:
+    """The bags in folder of the runs of ``seed`` on optimiser ``node``."""
+    from balancing_ros.bag.reader import list_bags, read_bag
+
+    found = []
+    for bag in list_bags(folder):
+        messages = read_bag(bag)
+        if any(m.topic.startswith(f"{node}/") and m.msg.seed == seed for m in messages):
+            found.append(bag)
+    return found
+
+
+def test_a_cut_optimiser_hosts_run_is_re_sent_and_its_return_leaves_no_conflict(
+    lab: Lab, nodes: LabNodes, tmp_path: Path
+) -> None:
+    spec = long_spec(tmp_path / "spec.yaml", runs=3, generations=3000)
+    out = tmp_path / "cut"
+    heard = tmp_path / "heard.log"  # b's reports as host d receives them
+    watcher = chatter(lab, "d", "reports", "/opt_b/generation", env=lab.env(), log=heard)
+    campaign = campaign_on_d(lab, nodes, spec, out, "--silence-timeout", SILENCE)
+    victim = line_of(out, r"^(r\d+) -> /opt_b").group(1)
+    time.sleep(1.0)
+    lab.hosts["b"].link_up(False)
+    cut = time.monotonic()
+    try:
+        noticed = line_of(out, rf"^/opt_b (.*): re-sending {victim}", 120).group(1)
+        notice = time.monotonic() - cut
+        line_of(out, rf"^{victim} -> /opt_c", 60)
+        time.sleep(2.0)
+    finally:
+        lab.hosts["b"].link_up(True)
+    back = time.monotonic()
+    text = finished(campaign, out)
+    rows = read_rows(out)
+    resent = next(r for r in rows if r["run"] == victim)
+    # the abandoned run: one bag of its own run id, complete, and no row
+    wait_for(lambda: len(bags_of(nodes.bags, int(resent["seed"]), "/opt_b")) == 1, 120, "its bag")
+    stop(watcher)
+    arrivals = [float(line.split()[3]) for line in heard.read_text().splitlines()
+                if line.startswith("report ")]  # fmt: skip
+    again = [t - back for t in arrivals if t > back]
+    print(f"figure: b cut, noticed after {notice:.2f} s ({noticed}); b's reports heard on d "
+          f"{again[0] if again else float('nan'):.1f} s after its link came back")  # fmt: skip
+    print(text)
+    assert notice < float(SILENCE) + 2.0, text
+    assert sorted(r["run"] for r in rows) == ["r0001", "r0002", "r0003"]
+    assert all(r["status"] == "succeeded" and r["bag_check"] == BAG_COMPLETE for r in rows)
+    assert resent["node"] == "/opt_c" and resent["attempts"] == "2"
+    (abandoned,) = bags_of(nodes.bags, int(resent["seed"]), "/opt_b")
+    (run,) = read_runs(abandoned)
+    assert run.result is not None and run.result.status in ("cancelled", "succeeded")
+    assert run.run_id not in {r["run_id"] for r in rows}
+    assert check_bag(abandoned).complete, check_bag(abandoned)
+    assert not list(nodes.bags.glob(f"{run.run_id}-*")) and not list(
+        nodes.bags.glob(f"{resent['run_id']}-*")
+    )

@@ -283,6 +283,26 @@ def test_a_fetch_without_reply_times_out_and_a_late_reply_is_ignored(rig) -> Non
     assert rig.generations("r") == [1]
 
 
+def test_a_gaps_fetch_without_reply_during_the_run_keeps_the_bag_open(rig) -> None:
+    """The optimiser out of reach for longer than fetch_timeout (its host's link cut) and
+    back: the run is recorded complete in one bag."""
+    rig.reports("r", 0, 2)
+    rig.wait(1.0)
+    (first,) = rig.ports.requests
+    rig.wait(2.5)
+    assert "r" in rig.machine.runs and not rig.storage.bags["r"].closed
+    assert not rig.ports.levels("error")
+    rig.wait(1.0)
+    second = rig.ports.requests[-1]
+    assert second.token != first.token and second.below == 2
+    rig.reply(first, [1], published=3)  # the late reply of the timed-out call is ignored
+    assert rig.generations("r") == [0, 2]
+    rig.reply(second, [1], published=3)
+    rig.result("r", 3)
+    bag = rig.storage.bags["r"]
+    assert bag.closed and bag.notes["missing_reports"] == 0 and bag.notes["reports_recovered"] == 1
+
+
 def test_a_failed_call_during_the_run_keeps_recording(rig) -> None:
     rig.reports("r", 0, 2)
     rig.wait(1.0)

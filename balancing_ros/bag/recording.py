@@ -9,8 +9,10 @@
 - :meth:`Recording.tick`: the timer. During a run it asks the optimiser's archive every
   ``FILL_SECONDS`` for the reports missing below the highest one received (a gap); once the
   run's topics have been quiet for ``close_timeout`` after its result, or for ``idle_timeout``
-  without a result, it fetches what is still missing and then closes the bag. A fetch that gets
-  no reply within ``fetch_timeout`` closes the bag as it is.
+  without a result, it fetches what is still missing and then closes the bag. That fetch, when
+  it gets no reply within ``fetch_timeout``, closes the bag as it is; a gap's fetch during the
+  run that gets none is asked again (the optimiser may be out of reach for a while: a cut
+  network link), the bag staying open.
 - :meth:`Recording.fetched` / :meth:`Recording.fetch_failed`: the archive's reply to a
   :class:`FetchRequest` the machine made through :meth:`Ports.fetch`.
 - :meth:`Recording.close`: shutdown; every open bag is closed without fetching.
@@ -334,8 +336,10 @@ class Recording:
             return
         if run.fetch is not None:
             if now > run.fetch_deadline:
+                early = run.fetch.below > 0
                 run.fetch = None
-                self._close_run(run_id, "the optimiser did not answer ~/get_reports")
+                if not early:  # during the run the optimiser may be out of reach for a while
+                    self._close_run(run_id, "the optimiser did not answer ~/get_reports")
             return
         if run.pending_result is not None:
             self._write_result(run)

@@ -54,6 +54,7 @@ class GoalRun:
         self.rejected = False  # the server did not accept the goal
         self.result: RunResult | None = None
         self.run_id = ""
+        self.cancel_code: int | None = None  # the return code of the reply to a cancel
         self.reports: queue.Queue[GenerationReport] = queue.Queue()
         self._wake = wake
 
@@ -73,6 +74,12 @@ class GoalRun:
             self.heard = time.monotonic()
             handle.get_result_async().add_done_callback(self.on_result)
         self.answered.set()
+        self._wake.set()
+
+    def on_cancel_reply(self, future: Any) -> None:
+        reply = future.result()
+        if reply is not None:
+            self.cancel_code = int(reply.return_code)
         self._wake.set()
 
     def on_result(self, future: Any) -> None:
@@ -178,6 +185,13 @@ class RosClient:
         return run
 
     def cancel_goal(self, run: GoalRun) -> None:
-        """Ask the node to cancel a goal's run (nothing when the goal was not accepted)."""
-        if run.handle is not None:
-            self._executor.create_task(run.handle.cancel_goal_async)
+        """Ask the node to cancel a goal's run (nothing when the goal was not accepted); the
+        reply's return code goes to ``run.cancel_code``."""
+        handle = run.handle
+        if handle is None:
+            return
+
+        def cancel() -> None:
+            handle.cancel_goal_async().add_done_callback(run.on_cancel_reply)
+
+        self._executor.create_task(cancel)

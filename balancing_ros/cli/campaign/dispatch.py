@@ -5,8 +5,11 @@ busy. A goal carries its run's whole configuration, node parameters included (th
 ``parameters``): the campaign never sets a node's parameters. A node that dies (its process
 exited, it left the ROS graph) or stops answering (no feedback and no result for
 ``silence_timeout`` seconds) has its run re-sent to another node, once; the seed is in the goal,
-so the re-sent run gives the same result. A goal the node refuses as busy (``ERROR_BUSY``: a
-run of another client holds it) is sent again later.
+so the re-sent run gives the same result. A node lost that way whose process is not known to
+have exited (its network may have failed) is watched: once it is back, its abandoned goal is
+cancelled and it takes runs again when that goal has ended (``absence.py``); the abandoned
+run's result never becomes a row. A goal the node refuses as busy (``ERROR_BUSY``: a run of
+another client holds it) is sent again later.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from dataclasses import dataclass, field
 
 from balancing_interfaces.action import Optimize
 
+from balancing_ros.cli.campaign.absence import Absence
 from balancing_ros.cli.campaign.spec import CampaignRun
 from balancing_ros.cli.campaign.table import Finished
 from balancing_ros.cli.ros_client import GoalRun, RosClient, refusal
@@ -28,6 +32,7 @@ from balancing_ros.service.refusals import ErrorCode
 STATUS_FAILED = "failed"
 #: How long a node may be missing from the graph before it counts as gone (s).
 GRAPH_GRACE = 3.0
+GONE_FROM_GRAPH = "left the ROS graph"
 MAX_REJECTIONS = 5
 #: Without names: how long the set of nodes found must stay the same before the campaign starts
 #: (s); a node found later joins the running campaign.
@@ -73,6 +78,8 @@ class Worker:
     gone: str = ""
     available_at: float = 0.0
     last_seen: float = field(default_factory=time.monotonic)
+    absence: Absence | None = None  # lost to the network: watched for its return
+    lost: bool = False  # gone, its process not known to have exited
 
 
 class Dispatcher:
@@ -199,6 +206,9 @@ class Dispatcher:
                     f": re-sending {attempt.run.label}" if attempt and attempt.number == 1 else ""
                 )
                 self.note(f"{worker.name} {worker.gone}{label}")
+                if worker.lost:
+                    from_graph = worker.gone == GONE_FROM_GRAPH
+                    worker.absence = Absence(now, attempt.goal if attempt else None, from_graph)
                 if attempt is None:
                     continue
                 self._cancel(attempt)
@@ -298,19 +308,50 @@ class Dispatcher:
         gone = []
         for worker in self.workers:
             if worker.gone:
+                if worker.absence is not None:
+                    self._watch_return(worker, names, now)
                 continue
             code = self.process_exit(worker.name) if self.process_exit else None
+            worker.lost = code is None
             if code is not None:
                 worker.gone = f"exited with {code}"
             elif names is not None and worker.name in names:
                 worker.last_seen = now
             elif names is not None and now - worker.last_seen > GRAPH_GRACE:
-                worker.gone = "left the ROS graph"
+                worker.gone = GONE_FROM_GRAPH
             elif worker.attempt and now - worker.attempt.goal.heard > self.silence_timeout:
                 worker.gone = f"stopped answering (nothing for {self.silence_timeout:g} s)"
             if worker.gone:
                 gone.append(worker)
         return gone
+
+    def _watch_return(self, worker: Worker, names: set[str] | None, now: float) -> None:
+        """A lost worker: once back, cancel its abandoned goal; once that ended, use it again."""
+        absence = worker.absence
+        assert absence is not None  # checked by the caller
+        in_graph = None if names is None else worker.name in names
+        if absence.back_at is None:
+            if self.process_exit is not None and self.process_exit(worker.name) is not None:
+                worker.absence = None  # its process exited meanwhile: it does not come back
+                return
+            if not absence.back(now, in_graph):
+                return
+            goal = absence.goal
+            if goal is not None and absence.running():
+                self.note(f"{worker.name} is back: cancelling its abandoned run {goal.run_id}")
+                self.client.cancel_goal(goal)
+            else:
+                self.note(f"{worker.name} is back")
+        if absence.free(now):
+            goal = absence.goal
+            if goal is not None and goal.result is not None:
+                self.note(
+                    f"{worker.name}: its abandoned run {goal.result.run_id} ended "
+                    f"{goal.result.status or 'failed'} (not a row: its run was re-sent)"
+                )
+            worker.absence, worker.gone, worker.lost = None, "", False
+            worker.last_seen = worker.available_at = now
+            self.note(f"{worker.name} takes runs again")
 
     def interrupt(self, timeout: float) -> None:
         """Cancel the goals still running and wait (up to timeout) for their nodes to end them."""
