@@ -18,7 +18,7 @@ import yaml
 
 from balancing_dev.hosts import Lab, made_hosts, namespaces, run_prefix
 from balancing_dev.processes import entry_point, log_of
-from balancing_dev.ros_env import stop
+from balancing_dev.ros_env import reserve_domain, stop
 from balancing_ros.bag import check_bag
 from balancing_ros.bag.reader import read_runs
 from balancing_ros.cli.campaign.bag_check import BAG_COMPLETE
@@ -333,3 +333,143 @@ def test_a_cut_optimiser_hosts_run_is_re_sent_and_its_return_leaves_no_conflict(
     assert not list(nodes.bags.glob(f"{run.run_id}-*")) and not list(
         nodes.bags.glob(f"{resent['run_id']}-*")
     )
+
+
+def test_the_recorders_host_cut_during_a_long_fast_run_then_the_bag_is_complete(
+    lab: Lab, nodes: LabNodes, tmp_path: Path
+) -> None:
+    """Host a (recorder and model node) cut for CUT_SECONDS during a run of 6,000 generations
+    at full rate (every report published): the bag is complete (DDS repairs, or the recorder
+    fetches what it missed from the optimiser's archive)."""
+    spec = long_spec(tmp_path / "spec.yaml", runs=1, generations=6000, every=1, first=11)
+    out = tmp_path / "recorder_cut"
+    campaign = campaign_on_d(lab, nodes, spec, out)
+    line_of(out, r"^r0001 -> /opt_b")
+    time.sleep(2.0)
+    lab.hosts["a"].link_up(False)
+    try:
+        time.sleep(CUT_SECONDS)
+    finally:
+        lab.hosts["a"].link_up(True)
+    text = finished(campaign, out)
+    (row,) = read_rows(out)
+    assert row["status"] == "succeeded" and row["bag_check"] == BAG_COMPLETE, text
+    strict_report(row["bag"])
+    done = check_bag(row["bag"])
+    print(f"figure: recorder's host cut {CUT_SECONDS} s: {done.describe()}, "
+          f"{done.reports_recovered} recovered from the archive")  # fmt: skip
+    assert done.reports_recorded == 6001
+
+
+CUT_SECONDS = 6.0
+
+
+def flapping(host, seconds: float, period: float = 1.0) -> None:
+    """Take a host's link down and up every ``period`` s for ``seconds`` s; up at the end."""
+    end = time.monotonic() + seconds
+    up = False
+    try:
+        while time.monotonic() < end:
+            host.link_up(up)
+            up = not up
+            time.sleep(period)
+    finally:
+        host.link_up(True)
+
+
+def test_a_flapping_link_mid_campaign(lab: Lab, nodes: LabNodes, tmp_path: Path) -> None:
+    """Host b's link down and up every second for 10 s in the middle of a campaign; the same
+    campaign on a steady link before it for the wall-time ratio."""
+    spec = long_spec(tmp_path / "spec.yaml", runs=4, generations=1200, first=21)
+    walls = []
+    for flap in (False, True):
+        out = tmp_path / ("flapping" if flap else "steady")
+        start = time.monotonic()
+        campaign = campaign_on_d(lab, nodes, spec, out, "--silence-timeout", SILENCE)
+        if flap:
+            line_of(out, r"^r\d+ -> /opt_b")
+            flapping(lab.hosts["b"], 10.0)
+        text = finished(campaign, out)
+        walls.append(time.monotonic() - start)
+        rows = read_rows(out)
+        assert sorted(r["run"] for r in rows) == ["r0001", "r0002", "r0003", "r0004"], text
+        assert all(r["status"] == "succeeded" and r["bag_check"] == BAG_COMPLETE for r in rows)
+        assert len({r["run_id"] for r in rows}) == 4
+    print(f"figure: flapping {walls[1]:.1f} s, steady {walls[0]:.1f} s, "
+          f"ratio {walls[1] / walls[0]:.2f}\n{text}")  # fmt: skip
+    # no run done twice into two complete bags: one complete bag per seed, but for a run
+    # re-sent whose first node's run was cancelled
+    for seed in range(21, 25):
+        bags = bags_of(nodes.bags, seed, "/opt_b") + bags_of(nodes.bags, seed, "/opt_c")
+        succeeded = [b for b in bags if read_runs(b)[0].result.status == "succeeded"]
+        assert len(succeeded) == 2, (seed, bags)  # the steady campaign's and the flapping one's
+
+
+def test_an_optimiser_host_gone_for_good_ends_balancing_run_with_the_vanished_error(
+    lab: Lab, tmp_path: Path
+) -> None:
+    optimizer = lab.procs.on("e", "balancing-optimizer-node")
+    wait_for(lambda: "ready" in log_of(optimizer), 120, "the optimiser on e")
+    log = tmp_path / "run.log"
+    run = lab.hosts.popen(
+        "d",
+        [entry_point("balancing-run"), "--generations", "100000", "--population-size", "10",
+         "--max-evaluations", "0", "--output-dir", str(tmp_path / "bags")],
+        env=lab.env(), stdout=log.open("w"), stderr=subprocess.STDOUT,
+    )  # fmt: skip
+    wait_for(lambda: "started run" in log.read_text(), 120, "the run's start")
+    lab.hosts["e"].link_up(False)
+    cut = time.monotonic()
+    try:
+        code = run.wait(60)
+        ended = time.monotonic() - cut
+    finally:
+        stop(run)
+        stop(optimizer)
+        lab.hosts["e"].link_up(True)
+    text = log.read_text()
+    print(f"figure: balancing-run ended {ended:.1f} s after the optimiser's host went")
+    assert code == 1, text
+    assert re.search(
+        r"^error: the optimiser /balancing_optimizer is gone: its liveliness was lost .*; "
+        r"run \S+ has no result$", text, re.M,
+    ), text  # fmt: skip
+
+
+def test_balancing_run_launched_on_one_host_is_watched_from_another(
+    lab: Lab, tmp_path: Path
+) -> None:
+    """``balancing-run --launch --domain N --network`` on host a (its own domain: the lab's
+    has nodes of these names), a plain rclpy subscriber on host c: every report arrives."""
+    with reserve_domain() as reservation:
+        env = dict(lab.env(), ROS_DOMAIN_ID=str(reservation.domain))
+        heard = tmp_path / "heard.log"
+        watcher = chatter(
+            lab, "c", "reports", "/balancing_optimizer/generation", env=env, log=heard
+        )
+        wait_for(lambda: "ready" in heard.read_text(), 60, "the subscriber")
+        log = tmp_path / "run.log"
+        run = lab.hosts.popen(
+            "a",
+            [entry_point("balancing-run"), "--launch", "--domain", str(reservation.domain),
+             "--network", "--generations", "300", "--population-size", "10",
+             "--max-evaluations", "0", "--output-dir", str(tmp_path / "bags")],
+            env=env, stdout=log.open("w"), stderr=subprocess.STDOUT,
+        )  # fmt: skip
+        try:
+            assert run.wait(240) == 0, log.read_text()
+        finally:
+            stop(run)
+        run_id = re.search(r"^run\s+(\S+)$", log.read_text(), re.M).group(1)
+        (bag,) = [p for p in (tmp_path / "bags").iterdir() if p.name == run_id]
+        (recorded,) = read_runs(bag)
+        published = int(recorded.result.reports_published)
+        expected = [(run_id, g) for g in range(published)]
+
+        def received() -> list[tuple[str, int]]:
+            lines = heard.read_text().splitlines()
+            return [(w[1], int(w[2])) for w in map(str.split, lines) if w[0] == "report"]
+
+        wait_for(lambda: len(received()) >= published, 30, "every report on host c")
+        stop(watcher)
+    assert published == 301 and received() == expected
