@@ -9,7 +9,14 @@ checked) for N = 1 and 2, and in a ``multiprocessing.Pool`` of 1 and 2 processes
 benchmark sweeps do). Times exclude start-up: the campaign's from its first goal to its last
 row, the pool's from ``map`` to its return. The same seeds must give the same best fitness.
 
-Run: ``python bench/campaign.py [--seeds 20] [--repeats 2] [--campaigns short long]``.
+With ``--hosts``: four optimiser nodes on two hosts (two per host) against the same four on one
+host, hosts being network namespaces on one bridge (balancing_dev/hosts.py; root), the recorder
+on a third and the campaign on a fourth, 40 short runs (APR 20, TLBO, cases 1-2 x seeds 0-19,
+10,000 evaluations); the campaign's time from its first goal to its last row, best of
+``--repeats``, every bag checked. The namespaces share the machine's cores: the ratio is what
+spreading the nodes over hosts costs or saves in DDS traffic, not more computing.
+
+Run: ``python bench/campaign.py [--seeds 20] [--repeats 2] [--campaigns short long] [--hosts]``.
 """
 
 from __future__ import annotations
@@ -17,9 +24,13 @@ from __future__ import annotations
 import argparse
 import multiprocessing
 import os
+import re
+import subprocess
 import tempfile
 import time
 from pathlib import Path
+
+import yaml
 
 from balancing_dev.results_md import write_section
 from balancing_dev.through_ros import run_campaign
@@ -118,6 +129,72 @@ def table(campaign: str, results: dict[str, tuple], n: int) -> str:
     return "\n".join(lines)
 
 
+HOST_RUNS = {"sweeps": [{"models": {"apr20": {"cases": [1, 2]}}, "algorithms": ["tlbo"],
+                          "seeds": {"first": 0, "count": 20},
+                          "budget": {"max_evaluations": 10_000}}]}  # fmt: skip
+HOST_LAYOUTS = {"two hosts": ("b", "b", "c", "c"), "one host": ("b", "b", "b", "b")}
+
+
+def across_hosts(folder: Path, layout: tuple[str, ...]) -> tuple[float, str]:
+    """The 40 runs on optimiser nodes on the hosts of ``layout``: (seconds, bags complete)."""
+    import csv
+
+    from balancing_dev.hosts import HostProcesses, made_hosts
+    from balancing_dev.processes import entry_point
+    from balancing_dev.ros_env import isolated_env, reserve_domain
+
+    names = [f"opt_{i}" for i in range(len(layout))]
+    topics = ",".join(f"/{n}/{t}" for n in names for t in ("generation", "result"))
+    folder.mkdir(parents=True)
+    spec = folder / "spec.yaml"
+    spec.write_text(yaml.safe_dump(HOST_RUNS))
+    with reserve_domain() as reservation, made_hosts(("a", "b", "c", "d")) as hosts:
+        procs = HostProcesses(hosts, hosts.env(isolated_env(reservation.domain)), folder)
+        try:
+            procs.on("a", "balancing-recorder", "--ros-args", "-p", f"output_dir:={folder}/bags",
+                     "-p", "create_output_dir:=true", "-p", f"topics:=[{topics}]")  # fmt: skip
+            for host, name in zip(layout, names, strict=True):
+                procs.on(host, "balancing-optimizer-node", "--ros-args", "-r", f"__node:={name}",
+                         "-p", "min_subscribers:=1")  # fmt: skip
+            out = folder / "campaign"
+            campaign = hosts.popen(
+                "d",
+                [entry_point("balancing-campaign"), str(spec), "--optimizers",
+                 *(f"/{n}" for n in names), "--bags", str(folder / "bags"), "--output-dir",
+                 str(out), "--wait", "120"],
+                env=procs.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            )  # fmt: skip
+            output, _ = campaign.communicate(timeout=1800)
+        finally:
+            procs.stop_all()
+    found = re.search(r"^(\d+) runs in ([0-9.]+) s on (\d+) nodes$", output, re.M)
+    if campaign.returncode != 0 or found is None:
+        raise RuntimeError(f"the campaign failed ({campaign.returncode}):\n{output}")
+    with (out / "campaign.csv").open(newline="") as stream:
+        rows = list(csv.DictReader(stream))
+    bags = f"{sum(r['bag_check'] == 'complete' for r in rows)}/{len(rows)}"
+    return float(found.group(2)), bags
+
+
+def hosts_section(repeats: int, folder: Path) -> str:
+    best: dict[str, tuple[float, str]] = {}
+    for repeat in range(repeats):
+        for key, layout in HOST_LAYOUTS.items():
+            seconds, bags = across_hosts(
+                folder / f"hosts-r{repeat}-{key.replace(' ', '_')}", layout
+            )
+            print(f"hosts {key}: {seconds:.2f} s, bags complete {bags}", flush=True)
+            if key not in best or seconds < best[key][0]:
+                best[key] = (seconds, bags)
+    lines = ["| four optimiser nodes on | s for 40 runs | runs/s | bags complete |",
+             "|---|---|---|---|"]  # fmt: skip
+    for key, (seconds, bags) in best.items():
+        lines.append(f"| {key} | {seconds:.2f} | {40 / seconds:.2f} | {bags} |")
+    ratio = best["one host"][0] / best["two hosts"][0]
+    lines += ["", f"- one host's time over two hosts': **{ratio:.2f}** (above 1: two are faster)."]
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=20, help="seeds per group (3 groups)")
@@ -125,7 +202,15 @@ def main() -> None:
     parser.add_argument(
         "--campaigns", nargs="+", default=["short", "long"], choices=["short", "long"]
     )
+    parser.add_argument(
+        "--hosts",
+        action="store_true",
+        help="instead: 40 runs on four optimiser nodes on two hosts and on one (root)",
+    )
     args = parser.parse_args()
+    if args.hosts:
+        hosts_main(args.repeats)
+        return
     load_before = os.getloadavg()
     sections = []
     with tempfile.TemporaryDirectory(prefix="campaign-bench-") as tmp:
@@ -148,6 +233,27 @@ speed-up, measured in the same minutes, shows how much of the second core there 
 {body}
 """
     write_section("campaign", text)
+    print(text)
+
+
+def hosts_main(repeats: int) -> None:
+    load_before = os.getloadavg()
+    with tempfile.TemporaryDirectory(prefix="campaign-hosts-bench-") as tmp:
+        body = hosts_section(repeats, Path(tmp))
+    loads = [", ".join(f"{v:.1f}" for v in load) for load in (load_before, os.getloadavg())]
+    text = f"""## Campaigns across hosts (`bench/campaign.py --hosts`)
+
+Written by `python bench/campaign.py --hosts --repeats {repeats}`: 40 runs (APR 20, TLBO, cases
+1-2 x seeds 0-19, 10,000 evaluations) through `balancing-campaign` on four optimiser nodes, two
+on each of two hosts or all four on one, the recorder on a third host, the campaign on a fourth
+(hosts: network namespaces on one bridge, `balancing_dev/hosts.py`); every run recorded and its
+bag checked; best time of {repeats} from the first goal to the last row. The namespaces share
+the machine's {os.cpu_count()} cores, so the ratio is the network's part, not more computing.
+Load average (1, 5, 15 min): {loads[0]} before, {loads[1]} after.
+
+{body}
+"""
+    write_section("campaign_hosts", text)
     print(text)
 
 

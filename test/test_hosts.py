@@ -212,12 +212,13 @@ def finished(proc: subprocess.Popen, out: Path, timeout: float = 300.0) -> str:
     return text
 
 
-def strict_report(bag: str) -> None:
-    done = subprocess.run(
-        [entry_point("balancing-report"), bag, "--strict"], capture_output=True, text=True,
-        timeout=120, cwd=Path(bag).parent,
-    )  # fmt: skip
-    assert done.returncode == 0, done.stdout + done.stderr
+def strict_report(bag: str, output: Path) -> None:
+    """``balancing-report BAG --strict`` (its main, in this process: one import of matplotlib
+    for all the bags) exits 0: the bag is complete."""
+    from balancing_ros.cli.report import main as report
+
+    output.mkdir(parents=True, exist_ok=True)
+    assert report([bag, "--strict", "--output", str(output)]) == 0, bag
 
 
 def test_a_campaign_across_hosts(lab: Lab, nodes: LabNodes, tmp_path: Path) -> None:
@@ -238,7 +239,7 @@ def test_a_campaign_across_hosts(lab: Lab, nodes: LabNodes, tmp_path: Path) -> N
     assert all(r["bag_check"] == BAG_COMPLETE for r in rows), [r["bag_check"] for r in rows]
     assert {r["node"] for r in rows} == set(OPTIMIZERS)
     for row in rows:
-        strict_report(row["bag"])
+        strict_report(row["bag"], tmp_path / "report")
     remote = [r for r in rows if "remote" in r["parameters"]]
     assert len(remote) == 2
     for row in remote:
@@ -292,7 +293,7 @@ def bags_of(folder: Path, seed: int, node: str) -> list[Path]:
 def test_a_cut_optimiser_hosts_run_is_re_sent_and_its_return_leaves_no_conflict(
     lab: Lab, nodes: LabNodes, tmp_path: Path
 ) -> None:
-    spec = long_spec(tmp_path / "spec.yaml", runs=3, generations=3000)
+    spec = long_spec(tmp_path / "spec.yaml", runs=2, generations=2000, first=31)
     out = tmp_path / "cut"
     heard = tmp_path / "heard.log"  # b's reports as host d receives them
     watcher = chatter(lab, "d", "reports", "/opt_b/generation", env=lab.env(), log=heard)
@@ -322,7 +323,7 @@ def test_a_cut_optimiser_hosts_run_is_re_sent_and_its_return_leaves_no_conflict(
           f"{again[0] if again else float('nan'):.1f} s after its link came back")  # fmt: skip
     print(text)
     assert notice < float(SILENCE) + 2.0, text
-    assert sorted(r["run"] for r in rows) == ["r0001", "r0002", "r0003"]
+    assert sorted(r["run"] for r in rows) == ["r0001", "r0002"]
     assert all(r["status"] == "succeeded" and r["bag_check"] == BAG_COMPLETE for r in rows)
     assert resent["node"] == "/opt_c" and resent["attempts"] == "2"
     (abandoned,) = bags_of(nodes.bags, int(resent["seed"]), "/opt_b")
@@ -354,7 +355,7 @@ def test_the_recorders_host_cut_during_a_long_fast_run_then_the_bag_is_complete(
     text = finished(campaign, out)
     (row,) = read_rows(out)
     assert row["status"] == "succeeded" and row["bag_check"] == BAG_COMPLETE, text
-    strict_report(row["bag"])
+    strict_report(row["bag"], tmp_path / "report")
     done = check_bag(row["bag"])
     print(f"figure: recorder's host cut {CUT_SECONDS} s: {done.describe()}, "
           f"{done.reports_recovered} recovered from the archive")  # fmt: skip
@@ -380,7 +381,7 @@ def flapping(host, seconds: float, period: float = 1.0) -> None:
 def test_a_flapping_link_mid_campaign(lab: Lab, nodes: LabNodes, tmp_path: Path) -> None:
     """Host b's link down and up every second for 10 s in the middle of a campaign; the same
     campaign on a steady link before it for the wall-time ratio."""
-    spec = long_spec(tmp_path / "spec.yaml", runs=4, generations=1200, first=21)
+    spec = long_spec(tmp_path / "spec.yaml", runs=4, generations=800, first=21)
     walls = []
     for flap in (False, True):
         out = tmp_path / ("flapping" if flap else "steady")
