@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import signal
 import subprocess
 import time
@@ -49,9 +50,29 @@ def ip(*args: str, netns: str | None = None, check: bool = True) -> subprocess.C
 
 
 def namespaces() -> list[str]:
-    """The names of the machine's network namespaces."""
-    done = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True, timeout=30)
+    """The names of the machine's network namespaces (none without the ``ip`` command)."""
+    try:
+        done = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True, timeout=30)
+    except FileNotFoundError:
+        return []
     return [line.split()[0] for line in done.stdout.splitlines() if line.strip()]
+
+
+def remove_stale() -> list[str]:
+    """Delete the namespaces (and SIGKILL their processes) that a test run made and could not
+    remove because it was killed: those whose pid in the name is no longer running."""
+    removed = []
+    for name in namespaces():
+        found = re.fullmatch(r"bh(\d+)\w*", name)
+        if found is None or Path(f"/proc/{found.group(1)}").exists():
+            continue
+        pids = subprocess.run(["ip", "netns", "pids", name], capture_output=True, text=True)
+        for pid in pids.stdout.split():
+            with contextlib.suppress(OSError, ValueError):
+                os.kill(int(pid), signal.SIGKILL)
+        if ip("netns", "del", name, check=False).returncode == 0:
+            removed.append(name)
+    return removed
 
 
 def run_prefix(pid: int | None = None) -> str:
@@ -235,8 +256,11 @@ def pytest_configure(config: pytest.Config) -> None:
 
 
 def make_or_skip(hosts: Hosts) -> None:
-    """``hosts.create()``, or skip the test with the reason it cannot be done here."""
+    """``hosts.create()`` (after removing what killed test runs left), or skip the test with
+    the reason it cannot be done here."""
     try:
+        if os.geteuid() == 0:
+            remove_stale()
         hosts.create()
     except HostsUnavailable as exc:
         hosts.remove()

@@ -474,3 +474,27 @@ def test_balancing_run_launched_on_one_host_is_watched_from_another(
         wait_for(lambda: len(received()) >= published, 30, "every report on host c")
         stop(watcher)
     assert published == 301 and received() == expected
+
+
+def test_namespaces_a_killed_test_run_left_are_removed_by_the_next() -> None:
+    from balancing_dev.hosts import remove_stale
+
+    gone = subprocess.Popen(["true"])
+    gone.wait()
+    name = f"{run_prefix(gone.pid)}x"
+    subprocess.run(["ip", "netns", "add", name], check=True)
+    inside = subprocess.Popen(["ip", "netns", "exec", name, "sleep", "600"])
+
+    def started() -> bool:
+        pids = subprocess.run(["ip", "netns", "pids", name], capture_output=True, text=True)
+        return pids.stdout.strip() != ""
+
+    wait_for(started, 10, "the process inside")
+    mine = f"{run_prefix()}live"
+    subprocess.run(["ip", "netns", "add", mine], check=True)
+    try:
+        assert name in remove_stale()
+        assert name not in namespaces() and mine in namespaces()  # this run's own stay
+        assert inside.wait(10) == -9
+    finally:
+        subprocess.run(["ip", "netns", "del", mine], check=False)
