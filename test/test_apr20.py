@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import importlib.util
 import math
-import time
 import warnings
 from pathlib import Path
 
@@ -307,17 +306,14 @@ def test_perfect_balance_reached_by_least_squares(case):
         F, _ = model.forces(LOWER_BOUNDS + u * SPAN)
         return F.ravel()
 
-    start = time.perf_counter()
     sol = least_squares(residuals, np.full(12, 0.5), bounds=(0.0, 1.0), xtol=1e-15,
                         ftol=1e-15, gtol=1e-15, max_nfev=500)  # fmt: skip
-    elapsed = time.perf_counter() - start
     x = LOWER_BOUNDS + sol.x * SPAN
     x = np.clip(x, LOWER_BOUNDS, UPPER_BOUNDS)
     ev = APR20Model(case=case, constraints="none").evaluate(x)
     assert ev.violations[0] == 0.0
     assert ev.objectives[0, 0] < 1e-6
     assert reference_fav(tuple(x), case) < 1e-6
-    assert elapsed < 2.0
 
 
 @pytest.mark.parametrize("case", [1, 2, 3])

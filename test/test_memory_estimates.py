@@ -102,6 +102,9 @@ def test_the_estimate_bounds_what_a_small_run_allocates(
     settings = validate_options(model, method, seed=3, **budget)  # type: ignore[arg-type]
     estimate = estimate_for(settings, model)  # type: ignore[arg-type]
     guarded = InterruptibleModel(model, threading.Event())  # type: ignore[arg-type]
+    # a first run loads what the method imports on first use (scipy's DE: scipy.stats), once
+    # per process, whatever ran before: not the run's memory
+    minimize(guarded, method, seed=3, **{**budget, "max_evaluations": 2 * population})
     tracemalloc.start()
     try:
         result = minimize(guarded, method, seed=3, **budget)
