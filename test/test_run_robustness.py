@@ -264,7 +264,8 @@ def test_a_wall_time_limit_ends_a_run_with_its_best_design(optimizer):
     assert result.status == "succeeded", result.message
     assert "wall-time limit of 3 s reached" in result.message
     assert 3.0 <= result.wall_time < 60.0
-    assert 0 < result.generations < 100000
+    # the limit ends it (on a loaded machine possibly right after its initial population)
+    assert result.generations < 100000 and result.evaluations >= 100
     assert json.loads(result.settings)["run"]["wall_time_limit"] == 3.0
 
 
