@@ -31,6 +31,13 @@ def test_relative_deviations_by_hand() -> None:
     assert relative_deviations(F, F0) == pytest.approx(np.array([[1.0, 0.5], [0, 0], [0.5, 0.5]]))
 
 
+def test_an_ideal_value_of_zero_takes_the_absolute_deviation() -> None:
+    f = np.array([[3.0, 2.5], [1.5, 0.0]])
+    assert relative_deviations(f, np.array([1.5, 0.0])).tolist() == [[1.0, 2.5], [0.0, 0.0]]
+    values = criterion_values(f, np.array([0.5, 0.5]), np.array([1.5, 0.0]), "weighted_sum")
+    assert values.tolist() == [1.75, 0.0]
+
+
 def test_weighted_minmax_is_the_largest_weighted_deviation() -> None:
     # row 0: max(0.3 * 1, 0.7 * 0.5) = 0.35; row 2: max(0.15, 0.35)
     assert weighted_minmax(F, W, F0) == pytest.approx([0.35, 0.0, 0.35])

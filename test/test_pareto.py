@@ -140,3 +140,25 @@ def test_problem_archive_is_off_unless_set(puma560) -> None:
     problem = Problem(puma560, Scalarisation(objective_index=0), max_evaluations=10)
     problem.evaluate(np.full((3, 4), 0.1))
     assert problem.archive is None
+
+
+@pytest.mark.parametrize("method", ["pareto", "nsga2"])
+def test_the_front_of_torque_against_added_mass_of_a_ur5(method: str) -> None:
+    from balancing_dev.urdf_models import ur5_model
+
+    model = ur5_model(objectives=["torque", "added_mass"], step_deg=30.0)
+    result = minimize(model, method, seed=0, max_evaluations=2000)
+    assert result.ideal[2] == 0.0  # no counterweight: the added mass's own minimum
+    front = result.front
+    assert len(front.x) >= 20
+    f = front.objectives
+    assert np.all(np.isfinite(f))
+    assert len(brute_front(f)) == len(f)  # no member dominates another
+    again = model.evaluate(front.x)
+    assert np.array_equal(again.objectives, f) and np.all(again.violations == 0)
+    assert f[:, 2] == pytest.approx(front.x[:, 2:].sum(axis=1))  # the counterweights' masses
+    low, high = f[:, 2].min(), f[:, 2].max()
+    assert low < 1.0 and high > 30.0  # from almost nothing to most of the 40 kg allowed
+    light, heavy = f[f[:, 2].argmin()], f[f[:, 2].argmax()]
+    assert heavy[0] < 0.5 * light[0]  # the mass buys torque
+    assert np.isfinite(result.fun) and len(front.picks) == 1

@@ -12,6 +12,11 @@ Two criteria are offered, and they are not the same thing:
 - ``"minmax"``: the true weighted min-max of eq. (12), max_i w_i |f0_i - f_i| / f0_i. It leads to
   very different designs.
 
+An ideal value of 0 (an objective that can vanish: the ``urdf`` model's added mass is 0 without
+counterweights) has no relative deviation; its term is then the absolute deviation |f_i| in the
+objective's own units (``relative_deviations``), so every criterion stays finite and a front of
+torque against added mass can be searched from the model's own ideal vector.
+
 L_p of eq. (14) takes rho_i = f0_i or f_i(x), "whichever gives the maximum", i.e.
 rho_i = min(f0_i, f_i); for f_i >= f0_i it is sum_i w_i (f_i - f0_i) / f0_i, the weighted sum
 above. Table 1's compromise rows confirm this, except Koski's (.25, .25, .25, .25) row: its
@@ -64,10 +69,11 @@ def check_ideal(ideal: object, n_objectives: int) -> np.ndarray:
 
 
 def relative_deviations(objectives: np.ndarray, ideal: np.ndarray) -> np.ndarray:
-    """|f0_i - f_i| / f0_i, same shape as objectives."""
+    """|f0_i - f_i| / f0_i, same shape as objectives; for an ideal value f0_i = 0 (an objective
+    whose own minimum is 0, such as added mass) the absolute deviation |f_i| in its units."""
     f = np.asarray(objectives, dtype=np.float64)
     f0 = np.asarray(ideal, dtype=np.float64)
-    return np.abs(f0 - f) / f0
+    return np.abs(f0 - f) / np.where(f0 == 0.0, 1.0, f0)
 
 
 def weighted_minmax(objectives: np.ndarray, weights: np.ndarray, ideal: np.ndarray) -> np.ndarray:
