@@ -62,3 +62,36 @@ def ur5_springs(free_stiffness: bool = True) -> list[Spring]:
         Spring("upper_arm_link", "forearm_link", k, (0.0, 0.0, 0.1), (0, 0, 1), (0.0, 0.2),
                (0.0, 0.0, 0.0), (0, 0, 1), (0.05, 0.3), name="el"),
     ]  # fmt: skip
+
+
+def ur5_springs_parameters(file: str | None = None) -> dict[str, Any]:
+    """The ``urdf.*`` settings (flat, as a params file gives them) of the UR5 balanced by one
+    counterweight on the upper arm and the two springs of ``ur5_springs`` (stiffness free, both
+    ends free along their lines), with length limits and a maximum force; 5 kg payload."""
+    return {
+        "file": file or example_robot_urdf("ur5_robot.urdf"),
+        "balanced_joints": ["shoulder_lift_joint", "elbow_joint"],
+        "lower_deg": [-180.0, -180.0],
+        "upper_deg": [0.0, 180.0],
+        "step_deg": 30.0,
+        "payload_mass": 5.0,
+        "payload_frame": "tool0",
+        "counterweight_names": ["ua"],
+        "counterweight_links": ["upper_arm_link"],
+        "counterweight_origins": [0.0, 0.0, 0.0],
+        "counterweight_directions": [0.0, 0.0, -1.0],
+        "counterweight_position_bounds": [0.0, 0.3],
+        "counterweight_mass_bounds": [0.0, 30.0],
+        "spring_names": ["sh", "el"],
+        "spring_links_a": ["shoulder_link", "upper_arm_link"],
+        "spring_links_b": ["upper_arm_link", "forearm_link"],
+        "spring_origins_a": [0.0, 0.0, 0.05, 0.0, 0.0, 0.1],
+        "spring_directions_a": [0.0, 0.0, 1.0, 0.0, 0.0, 1.0],
+        "spring_position_bounds_a": [0.0, 0.15, 0.0, 0.2],
+        "spring_origins_b": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        "spring_directions_b": [0.0, 0.0, 1.0, 0.0, 0.0, 1.0],
+        "spring_position_bounds_b": [0.05, 0.35, 0.05, 0.3],
+        "spring_stiffness_bounds": [0.0, 5000.0, 0.0, 5000.0],
+        "spring_length_limits": [0.01, 1.0, 0.01, 1.0],
+        "spring_max_force": [3000.0, 2500.0],
+    }

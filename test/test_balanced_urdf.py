@@ -14,7 +14,7 @@ import pytest
 import yaml
 from urdf_parser_py.urdf import URDF
 
-from balancing_dev.urdf_models import ur5_model
+from balancing_dev.urdf_models import ur5_model, ur5_springs_parameters
 from balancing_ros.export.balanced_urdf import (
     STEEL_DENSITY,
     ExportError,
@@ -36,7 +36,7 @@ from balancing_ros.export.torques import (
 )
 from balancing_ros.models import get_model
 from balancing_ros.models.puma560 import PUMA560Model, PUMA560Params
-from balancing_ros.models.urdf import UrdfModel
+from balancing_ros.models.urdf import UrdfModel, settings_from_parameters
 from balancing_ros.service.refusals import ErrorCode
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -93,6 +93,76 @@ def test_ur5_with_held_joints_and_payload_gives_the_model_loads() -> None:
     loads = rnea_loads(written, model)
     assert_relative(loads, expected.loads[0])
     assert_relative(np.max(np.abs(loads), axis=0), expected.objectives[0])
+
+
+def written_spring_loads(
+    urdf: str, springs_yaml: str, model: UrdfModel
+) -> tuple[np.ndarray, np.ndarray]:
+    """Over the model's load rows, from the written files alone: the balanced torques (N m),
+    Pinocchio's RNEA on the URDF plus each spring of the YAML, its tension T along the unit
+    vector u from frame_a to frame_b mapped through the frames' Jacobians (T (J_b - J_a)^T u,
+    what the joints supply against it); and each spring's tension (N). (n_points, n_b),
+    (n_points, n_springs)."""
+    robot = pin.buildModelFromXML(urdf)
+    robot.gravity = pin.Motion(model.gravity, np.zeros(3))
+    data = robot.createData()
+    springs = yaml.safe_load(springs_yaml)["springs"]
+    frames = [(robot.getFrameId(s["frame_a"]), robot.getFrameId(s["frame_b"])) for s in springs]
+    ids = [robot.getJointId(j) for j in model.balanced_joints]
+    n_b, columns = len(ids), [robot.idx_vs[j] for j in ids]
+    torques, tensions = [], []
+    for row in model.points:
+        q, v, a = pin.neutral(robot), np.zeros(robot.nv), np.zeros(robot.nv)
+        for k, j in enumerate(ids):
+            q[robot.idx_qs[j]] = np.radians(row[k])
+            v[robot.idx_vs[j]], a[robot.idx_vs[j]] = row[n_b + k], row[2 * n_b + k]
+        tau = pin.rnea(robot, data, q, v, a).copy()
+        pin.computeJointJacobians(robot, data, q)
+        pin.updateFramePlacements(robot, data)
+        pulls = []
+        for spring, (fa, fb) in zip(springs, frames, strict=True):
+            chord = data.oMf[fb].translation - data.oMf[fa].translation
+            length = float(np.linalg.norm(chord))
+            stretch = length - spring["free_length"]
+            tension = spring["initial_tension"] + spring["stiffness"] * stretch
+            tension = tension if stretch >= 0 else 0.0
+            jacobians = [
+                pin.getFrameJacobian(robot, data, f, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+                for f in (fa, fb)
+            ]
+            tau += tension * (jacobians[1] - jacobians[0]).T @ (chord / length)
+            pulls.append(tension)
+        torques.append(tau[columns])
+        tensions.append(pulls)
+    return np.array(torques), np.array(tensions)
+
+
+def test_a_ur5_with_springs_written_out_gives_the_model_loads_and_objectives() -> None:
+    flat = ur5_springs_parameters() | {
+        "spring_free_length_bounds": [0.0, 0.3, 0.0, 0.25],
+        "spring_initial_tension_bounds": [0.0, 80.0, 0.0, 60.0],
+        "max_speed": [1.0, 1.5],
+        "max_acceleration": [2.0, 3.0],
+        "objectives": ["torque", "added_mass", "spring_force"],
+    }
+    model = UrdfModel(**settings_from_parameters(flat))
+    rng = np.random.default_rng(7)
+    designs = rng.uniform(model.lower_bounds, model.upper_bounds, (3, model.n_variables))
+    designs[0, model.variable_names.index("sh_free_length")] = 0.3  # slack at some angles
+    slack = 0
+    for design in designs:
+        written = describe_design(model, design)
+        torques, tensions = written_spring_loads(written.urdf, written.springs_yaml, model)
+        slack += int(np.sum(tensions == 0.0))
+        expected = model.evaluate(design[None], return_loads=True)
+        assert expected.loads is not None
+        assert_relative(torques, expected.loads[0])
+        robot = URDF.from_xml_string(written.urdf.encode())
+        added = sum(k.inertial.mass for k in robot.links if k.name.endswith("_counterweight"))
+        objectives = [*np.max(np.abs(torques), axis=0), added, tensions.max()]
+        for value, reference in zip(objectives, expected.objectives[0], strict=True):
+            assert abs(value - reference) <= 1e-9 * max(abs(reference), 1e-300)
+    assert slack > 0  # the slack branch is covered
 
 
 def _ur5_settings(**overrides: object) -> dict[str, object]:

@@ -14,6 +14,7 @@ import yaml
 from urdf_parser_py.urdf import URDF
 
 from balancing_dev.bags import generation, result, write_bag
+from balancing_dev.urdf_models import ur5_springs_parameters
 from balancing_ros.cli.report import main
 from balancing_ros.export.runs import bag_run, run_export
 from balancing_ros.export.torques import joint_torques
@@ -33,9 +34,14 @@ def urdf_flat(file: Path) -> dict[str, object]:
 
 
 def run_bag(
-    folder: Path, model: str, flat: dict[str, object], status: str = "succeeded", run_id="r"
+    folder: Path,
+    model: str,
+    flat: dict[str, object],
+    status: str = "succeeded",
+    run_id="r",
+    design: list[float] = DESIGN,
 ) -> Path:
-    """A recorded run of ``model`` built from ``flat`` settings, its best design DESIGN."""
+    """A recorded run of ``model`` built from ``flat`` settings, its best design ``design``."""
     folder.mkdir(parents=True, exist_ok=True)
     settings = settings_from_flat(flat)
     case = 1 if model == "apr20" else 0
@@ -43,7 +49,7 @@ def run_bag(
     record = model_record(built, case, settings.of(model))
     messages = [("/balancing_optimizer/generation", generation(run_id, g, model)) for g in (1, 2)]
     final = result(run_id, 2, model, status)
-    final.best_parameters = DESIGN[: built.n_variables]
+    final.best_parameters = design[: built.n_variables]
     final.parameter_names = list(built.variable_names)
     final.settings = json.dumps({"model_settings": record})
     final.message = "evaluation failed" if status == "failed" else final.message
@@ -80,6 +86,38 @@ def test_a_urdf_run_reports_its_balance_and_writes_its_urdf(urdf_bag, tmp_path, 
     assert re.search(r"^added inertia +joint1 \S+ kg m\^2, joint2 \S+ kg m\^2", text, re.M)
     torques = urdf_bag / "r-torques.png"
     assert torques.read_bytes().startswith(PNG_MAGIC) and torques.stat().st_size > 10_000
+
+
+def test_a_spring_run_writes_its_springs_beside_the_urdf(tmp_path, capsys) -> None:
+    flat = {f"urdf.{k}": v for k, v in ur5_springs_parameters().items()}
+    design = [0.2, 12.0, 1500.0, 0.1, 0.3, 900.0, 0.15, 0.2]
+    bag = run_bag(tmp_path / "bags", "urdf", flat, design=design)
+    out = tmp_path / "out" / "ur5.urdf"
+    out.parent.mkdir()
+    assert main([str(bag), "--urdf", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert sorted(p.name for p in out.parent.iterdir()) == ["ur5.springs.yaml", "ur5.urdf"]
+    document = yaml.safe_load((out.parent / "ur5.springs.yaml").read_text())
+    export = run_export(bag_run(bag))
+    model = export.urdf_model
+    assert list(export.design) == design
+    springs = document["springs"]
+    assert [s["name"] for s in springs] == ["sh", "el"]
+    for written, values, spring in zip(
+        springs, model.spring_values(export.design), model.springs, strict=True
+    ):
+        for key in ("stiffness", "free_length", "initial_tension", "link_a", "link_b"):
+            assert written[key] == values[key], key
+        assert written["xyz_a"] == pytest.approx(values["xyz_a"], abs=1e-15)
+        assert written["xyz_b"] == pytest.approx(values["xyz_b"], abs=1e-15)
+        assert written["length_limits"] == list(spring.length_limits)
+        assert written["max_force"] == spring.max_force
+    assert springs[0]["stiffness"] == 1500.0 and springs[1]["xyz_b"] == [0.0, 0.0, 0.2]
+    assert springs[0]["xyz_a"] == pytest.approx([0.0, 0.0, 0.05 + 0.1])
+    frames = {k.name for k in URDF.from_xml_string(out.read_bytes()).links}
+    assert {"sh_end_a", "sh_end_b", "el_end_a", "el_end_b", "ua_counterweight"} <= frames
+    assert re.search(r"^  sh: \S+ \.\. \S+ N \(max force 3000 N\)$", text, re.M), text
+    assert re.search(r"^added mass +12 kg$", text, re.M)
 
 
 def test_a_puma560_run_is_written_through_the_two_link_urdf(tmp_path, capsys) -> None:
