@@ -95,3 +95,14 @@ def ur5_springs_parameters(file: str | None = None) -> dict[str, Any]:
         "spring_length_limits": [0.01, 1.0, 0.01, 1.0],
         "spring_max_force": [3000.0, 2500.0],
     }
+
+
+def write_ur5_springs_params(path: Path, optimizer: dict[str, Any] | None = None) -> Path:
+    """A params file of the UR5 with springs (``ur5_springs_parameters``, the example-robot-data
+    URDF's path resolved here: no shipped file can name it portably) for every node, and
+    ``optimizer`` as the optimiser node's parameters; returns path."""
+    document: dict[str, Any] = {"/**": {"ros__parameters": {"urdf": ur5_springs_parameters()}}}
+    if optimizer:
+        document["balancing_optimizer"] = {"ros__parameters": optimizer}
+    path.write_text(yaml.safe_dump(document, sort_keys=False))
+    return path

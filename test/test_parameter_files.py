@@ -108,12 +108,19 @@ def round_trip(processes, make_node, tmp_path: Path, script: str, full_name: str
 def test_the_model_nodes_dump_loads_back_and_starts_a_node_with_the_same_parameters(
     processes, make_node, tmp_path
 ) -> None:
+    from balancing_interfaces.srv import DescribeModel
+
+    from balancing_dev.urdf_models import ur5_springs_parameters, write_ur5_springs_params
+    from balancing_dev.waits import call
+
+    springs = write_ur5_springs_params(tmp_path / "ur5_springs.yaml")
     dumped, again = round_trip(
         processes,
         make_node,
         tmp_path,
         "balancing-model-node",
         "/balancing_model",
+        *("--params-file", str(springs)),
         *("-p", "apr20.params.d:=0.3", "-p", "puma560.variant:=koski1990"),
         *("-p", "apr20.grid:=3", "-p", "puma560.params.m3:=2.5"),
     )
@@ -121,7 +128,21 @@ def test_the_model_nodes_dump_loads_back_and_starts_a_node_with_the_same_paramet
     assert params["apr20"]["params"]["d"] == 0.3
     assert params["apr20"]["params"]["m7"] == "case"  # from the case, as a string that survives
     assert params["puma560"]["variant"] == "koski1990"
+    for key, value in ur5_springs_parameters().items():  # every spring setting, as given
+        assert params["urdf"][key] == value, key
     assert again == dumped
+    # the node started from the dump serves the UR5 with its springs
+    node = make_node("dump_describe_client")
+    describe = node.create_client(DescribeModel, "/balancing_model/describe")
+    reply = call(node, describe, DescribeModel.Request(model="urdf", case_id=0))
+    assert reply.success, reply.message
+    assert list(reply.variable_names) == [
+        "ua_position", "ua_mass", "sh_stiffness", "sh_end_a", "sh_end_b",
+        "el_stiffness", "el_end_a", "el_end_b",
+    ]  # fmt: skip
+    assert list(reply.units) == ["m", "kg", "N/m", "m", "m", "N/m", "m", "m"]
+    assert list(reply.lower_bounds) == [0.0, 0.0, 0.0, 0.0, 0.05, 0.0, 0.0, 0.05]
+    assert list(reply.upper_bounds) == [0.3, 30.0, 5000.0, 0.15, 0.35, 5000.0, 0.2, 0.3]
 
 
 def test_the_optimisers_dump_loads_back_and_starts_a_node_with_the_same_parameters(

@@ -310,3 +310,43 @@ def test_balancing_run_balances_the_spring_pendulum_and_records_a_complete_bag(
     assert run.result.best_fitness < 1e-6 and run.result.best_violation == 0.0
     k, a, b = run.result.best_parameters
     assert abs(k * a * b - 2.0 * 9.81 * 0.3) < 1e-6
+
+
+def test_balancing_run_balances_a_ur5_with_springs_and_records_a_complete_bag(
+    tmp_path, ros_env, monkeypatch
+) -> None:
+    """balancing-run --launch --params-file of the UR5 with a counterweight and two springs:
+    a complete bag whose settings rebuild the model that gives the run's best objectives."""
+    from balancing_dev.urdf_models import write_ur5_springs_params
+    from balancing_ros.bag import check_bag
+
+    optimizer = {"model": "urdf", "case_id": 0, "algorithm": "tlbo", "seed": 3,
+                 "weights": [0.5, 0.5], "criterion": "minmax"}  # fmt: skip
+    params = write_ur5_springs_params(tmp_path / "ur5_springs.yaml", optimizer)
+    done = subprocess.run(
+        [entry_point("balancing-run"), "--launch", "--params-file", str(params),
+         "--output-dir", str(tmp_path / "bags"), "--generations", "8",
+         "--population-size", "12"],
+        cwd=ROOT, env=ros_env, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stdout + done.stderr
+    lines = dict(line.split(None, 1) for line in done.stdout.splitlines() if " " in line.strip())
+    bag = Path(lines["bag"].strip())
+    check = check_bag(bag)
+    assert check.complete, check.describe()
+    (run,) = read_runs(bag)
+    assert run.result.status == "succeeded" and run.result.algorithm == "tlbo"
+    assert list(run.result.parameter_names) == [
+        "ua_position", "ua_mass", "sh_stiffness", "sh_end_a", "sh_end_b",
+        "el_stiffness", "el_end_a", "el_end_b",
+    ]  # fmt: skip
+    assert len(run.generations) == 9
+    monkeypatch.chdir(tmp_path)
+    rebuilt = model_from_settings(run.result.settings)
+    assert [s.name for s in rebuilt.springs] == ["sh", "el"]
+    best = rebuilt.evaluate(np.array(run.result.best_parameters))
+    np.testing.assert_allclose(best.objectives[0], run.result.best_objectives, rtol=1e-12)
+    assert best.violations[0] == run.result.best_violation
+    unbalanced = rebuilt.evaluate(rebuilt.lower_bounds)  # no mass, no stiffness
+    assert np.all(best.objectives[0] <= unbalanced.objectives[0] * (1 + 1e-12))
+    assert best.objectives[0][0] < 0.6 * unbalanced.objectives[0][0]  # the shoulder balanced
