@@ -25,7 +25,7 @@ test: lint
 
 ## check: the fast tier: lint, type checks and every test that starts no process
 check: lint
-	@$(PY) -m pytest -q -n $(CHECK_WORKERS) --dist loadfile -m "not processes and not stress" --fast-tier test
+	@$(PY) -m pytest -q -n $(CHECK_WORKERS) --dist worksteal -m "not processes and not stress" --fast-tier test
 
 ## lint: ruff, and mypy (the numerical core and the service strict, the rest checked)
 lint:
