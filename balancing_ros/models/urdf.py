@@ -35,7 +35,8 @@ the second seed's profile generalised in ``models/puma560.py``.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -43,9 +44,9 @@ import pinocchio as pin
 from balancing_ros.models.base import BalancingModel, Evaluation, floats, text_sha256
 from balancing_ros.models.grid import (
     PROFILES,
+    Arc,
     GridTooLarge,
     check_grid_size,
-    grid_support,
     joint_grid,
     profile_states,
 )
@@ -99,6 +100,15 @@ def term_weights(states: np.ndarray) -> np.ndarray:
     dq, ddq = states[:, :n], states[:, n:]
     pairs = [dq[:, k] * dq[:, m] for k in range(n) for m in range(k, n)]
     return np.column_stack([ddq, *pairs]) if pairs else ddq
+
+
+def _load_kernel() -> Callable[..., Any] | None:
+    """``urdf_kernel.objectives`` when numba is installed, else None."""
+    try:
+        from balancing_ros.models.urdf_kernel import objectives
+    except ImportError:
+        return None
+    return objectives
 
 
 class UrdfModel(BalancingModel):
@@ -456,12 +466,53 @@ class UrdfModel(BalancingModel):
         self._gs = np.stack([t[2] for t in terms])
         self._terms = np.stack([t[3] for t in terms])  # (R, T, D, out)
         self._root_angles = np.radians(self.grids_deg[self._root])
+        self._arc = Arc(self._root_angles)
+        self._compact_basis()
+        self._kernel = _load_kernel()
+
+    def _compact_basis(self) -> None:
+        """The basis of ``_objectives``: (D, C J R + 2 C R) per load component c (the torques,
+        then each balanced joint's force axes that are not identically 0), part j and rest point
+        r, then (G_c, G_s) per (c, r). A state's loads are ``_mix`` (S, J) times the parts: the
+        gravity constant and the terms every reduced state weighs alike, then one part per
+        other term (or, when that is not fewer, one per state)."""
+        n_b, d = len(self._joint_ids), self._k0.shape[1]
         weights = term_weights(self.reduced_states)
-        state_loads = np.einsum("st,rtdo->dors", weights, self._terms)
-        state_loads += self._k0.transpose(1, 2, 0)[:, :, :, None]
-        self._state_basis = state_loads.reshape(d, -1)  # (D, out * R * S)
-        gravity = np.stack([self._gc, self._gs]).transpose(2, 0, 3, 1)  # (D, 2, out, R)
-        self._gravity_basis = gravity.reshape(d, -1)
+        same = np.all(weights == weights[:1], axis=0)
+        constant = self._k0 + np.einsum("t,rtdo->rdo", weights[0, same], self._terms[:, same])
+        parts = np.concatenate([constant[:, None], self._terms[:, ~same]], axis=1)
+        mix = np.hstack([np.ones((len(weights), 1)), weights[:, ~same]])
+        if mix.shape[1] >= len(weights):
+            parts = np.einsum("st,rtdo->rsdo", weights, self._terms) + self._k0[:, None]
+            mix = np.eye(len(weights))
+        components, starts, counts = list(range(n_b)), [], []
+        if self.reaction_forces:
+            for b in range(n_b):
+                axes = [
+                    n_b + 3 * b + a
+                    for a in range(3)
+                    if np.any(parts[..., n_b + 3 * b + a])
+                    or np.any(self._gc[..., n_b + 3 * b + a])
+                    or np.any(self._gs[..., n_b + 3 * b + a])
+                ]
+                starts.append(len(components))
+                counts.append(len(axes))
+                components += axes
+        gravity = np.stack([self._gc, self._gs], axis=-1)[:, :, components]  # (R, D, C, 2)
+        self._mix = np.ascontiguousarray(mix)
+        signs = mix[:, 1:]
+        box = np.abs(signs[0]) if len(signs) else np.zeros(0)
+        every_sign = len(np.unique(np.sign(signs), axis=0)) == 2 ** signs.shape[1] == len(mix)
+        is_box = np.all(mix[:, 0] == 1) and np.all(np.abs(signs) == box) and np.all(box > 0)
+        self._box = box if is_box and every_sign else np.zeros(0)
+        self._force_start = np.array(starts, dtype=np.intp)
+        self._force_count = np.array(counts, dtype=np.intp)
+        self._basis = np.hstack(
+            [
+                parts[..., components].transpose(2, 3, 1, 0).reshape(d, -1),
+                gravity.transpose(1, 2, 3, 0).reshape(d, -1),
+            ]
+        )
 
     # --- evaluation -------------------------------------------------------------------------
 
@@ -549,27 +600,40 @@ class UrdfModel(BalancingModel):
         return out
 
     def _objectives(self, q: np.ndarray) -> np.ndarray:
-        """Objectives of design quantities q (n, D), max over the root's grid in closed form."""
+        """Objectives of design quantities q (n, D), max over the root's grid in closed form:
+        at each rest point and state a load is K + G_c cos q_root + G_s sin q_root, its max over
+        the grid is at the grid angle nearest to (G_c, G_s), which is needed only where an upper
+        bound (|G| added to K, (|L| + |G|)^2 for a force) reaches the best value (compiled in
+        ``urdf_kernel`` when numba is installed)."""
         n, n_b = len(q), len(self._joint_ids)
-        n_rest, n_states = len(self.rest_deg), len(self.reduced_states)
-        loads = (q @ self._state_basis).reshape(n, self._n_out, n_rest, n_states)
-        gravity = (q @ self._gravity_basis).reshape(n, 2, self._n_out, n_rest, 1)
-        g_c, g_s, angles = gravity[:, 0], gravity[:, 1], self._root_angles
+        loads = q @ self._basis
         out = np.empty((n, self.n_objectives))
-        for b in range(n_b):
-            torque = loads[:, b]
-            high = torque.max(axis=2) + grid_support(g_c[:, b, :, 0], g_s[:, b, :, 0], angles)
-            low = grid_support(-g_c[:, b, :, 0], -g_s[:, b, :, 0], angles) - torque.min(axis=2)
-            out[:, b] = np.maximum(high, low).max(axis=1)
-        if not self.reaction_forces:
+        if self._kernel is not None:
+            arc, n_rest = self._arc, len(self.rest_deg)
+            self._kernel(
+                loads, self._mix, self._box, n_rest, n_b, self._force_start, self._force_count,
+                arc.cos, arc.sin, arc.lower, arc.scale, out,
+            )  # fmt: skip
             return out
+        n_rest, n_parts = len(self.rest_deg), self._mix.shape[1]
+        n_components = n_b + int(self._force_count.sum())
+        split = n_components * n_rest * n_parts
+        parts = loads[:, :split].reshape(n, n_components, n_parts, n_rest)
+        states = np.einsum("ncjr,sj->ncrs", parts, self._mix)
+        gravity = loads[:, split:].reshape(n, n_components, 2, n_rest)
+        g_c, g_s = gravity[:, :, 0], gravity[:, :, 1]
+        arc = self._arc
         for b in range(n_b):
-            axes = range(n_b + 3 * b, n_b + 3 * b + 3)
-            linear_c = sum(loads[:, i] * g_c[:, i] for i in axes)
-            linear_s = sum(loads[:, i] * g_s[:, i] for i in axes)
-            squared = grid_support(linear_c, linear_s, angles)
-            squared *= 2
-            squared += sum(loads[:, i] ** 2 + g_c[:, i] ** 2 for i in axes)
+            high = states[:, b].max(axis=2) + arc.support(g_c[:, b], g_s[:, b])
+            low = arc.support(-g_c[:, b], -g_s[:, b]) - states[:, b].min(axis=2)
+            out[:, b] = np.maximum(high, low).max(axis=1)
+        for b, (start, count) in enumerate(zip(self._force_start, self._force_count, strict=True)):
+            axes = slice(start, start + count)
+            force, f_c, f_s = states[:, axes], g_c[:, axes], g_s[:, axes]
+            squared = 2 * arc.support(
+                np.einsum("nkrs,nkr->nrs", force, f_c), np.einsum("nkrs,nkr->nrs", force, f_s)
+            )
+            squared += (force * force).sum(axis=1) + (f_c * f_c).sum(axis=1)[..., None]
             out[:, n_b + b] = np.sqrt(np.maximum(squared.reshape(n, -1).max(axis=1), 0.0))
         return out
 
@@ -601,7 +665,7 @@ class UrdfModel(BalancingModel):
 
     def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
         q = self.design_quantities(designs)
-        per_design = 8 * (self._state_basis.shape[1] * 3 + self._gravity_basis.shape[1] * 4)
+        per_design = 8 * self._basis.shape[1] * (1 if self._kernel is not None else 8)
         chunk = max(1, int(_CHUNK_BYTES // per_design))
         objectives = np.concatenate(
             [self._objectives(q[i : i + chunk]) for i in range(0, len(q), chunk)]
