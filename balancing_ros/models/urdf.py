@@ -111,6 +111,17 @@ def _load_kernel() -> Callable[..., Any] | None:
     return objectives
 
 
+def nonzero_blocks(basis: np.ndarray, width: int) -> np.ndarray:
+    """(b, 3) int: the ranges (d, first, end) of columns, in blocks of ``width``, where row d of
+    basis (D, K) is not 0, adjacent blocks merged, by d."""
+    nonzero = np.any(basis.reshape(len(basis), -1, width) != 0, axis=2)
+    ranges = []
+    for d, row in enumerate(nonzero):
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], row.astype(np.int8), [0]])))
+        ranges += [(d, first * width, end * width) for first, end in edges.reshape(-1, 2)]
+    return np.array(ranges, dtype=np.intp).reshape(-1, 3)
+
+
 class UrdfModel(BalancingModel):
     """Counterweight balancing of an arm given as URDF (``file`` path or ``description`` XML).
 
@@ -471,11 +482,14 @@ class UrdfModel(BalancingModel):
         self._kernel = _load_kernel()
 
     def _compact_basis(self) -> None:
-        """The basis of ``_objectives``: (D, C J R + 2 C R) per load component c (the torques,
-        then each balanced joint's force axes that are not identically 0), part j and rest point
-        r, then (G_c, G_s) per (c, r). A state's loads are ``_mix`` (S, J) times the parts: the
-        gravity constant and the terms every reduced state weighs alike, then one part per
-        other term (or, when that is not fewer, one per state)."""
+        """The bases of ``_objectives``: ``_basis`` (D, C J R + 2 n_b R) per load component c
+        (the torques, then each balanced joint's force axes that are not identically 0), part j
+        and rest point r, then the torques' (G_c, G_s) per rest point; ``_force_gravity``
+        (D, 2 F R) the force axes' (G_c, G_s), ``_force_reach`` (n_b or 0, D) per balanced joint
+        and design quantity the largest norm of its force's G_c, G_s. A state's loads are
+        ``_mix`` (S, J) times the parts: the gravity constant and the terms every reduced state
+        weighs alike, then one part per other term (or, when that is not fewer, one per
+        state); ``_box`` (J - 1,) when the states are every sign of _box_j times part j."""
         n_b, d = len(self._joint_ids), self._k0.shape[1]
         weights = term_weights(self.reduced_states)
         same = np.all(weights == weights[:1], axis=0)
@@ -498,7 +512,24 @@ class UrdfModel(BalancingModel):
                 starts.append(len(components))
                 counts.append(len(axes))
                 components += axes
-        gravity = np.stack([self._gc, self._gs], axis=-1)[:, :, components]  # (R, D, C, 2)
+        gravity = np.stack([self._gc, self._gs], axis=-2)[..., components].transpose(1, 3, 2, 0)
+        self._basis = np.hstack(  # (D, C J R + 2 n_b R)
+            [
+                parts[..., components].transpose(2, 3, 1, 0).reshape(d, -1),
+                gravity[:, :n_b].reshape(d, -1),
+            ]
+        )
+        self._blocks = nonzero_blocks(self._basis, len(self.rest_deg))
+        forces = gravity[:, n_b:]  # (D, F, 2, R)
+        self._force_gravity = forces.reshape(d, -1)
+        self._force_reach = np.array(
+            [
+                np.linalg.norm(forces[:, start - n_b : start - n_b + count], axis=1).max(
+                    axis=(1, 2)
+                )
+                for start, count in zip(starts, counts, strict=True)
+            ]
+        ).reshape(len(starts), d)
         self._mix = np.ascontiguousarray(mix)
         signs = mix[:, 1:]
         box = np.abs(signs[0]) if len(signs) else np.zeros(0)
@@ -507,12 +538,6 @@ class UrdfModel(BalancingModel):
         self._box = box if is_box and every_sign else np.zeros(0)
         self._force_start = np.array(starts, dtype=np.intp)
         self._force_count = np.array(counts, dtype=np.intp)
-        self._basis = np.hstack(
-            [
-                parts[..., components].transpose(2, 3, 1, 0).reshape(d, -1),
-                gravity.transpose(1, 2, 3, 0).reshape(d, -1),
-            ]
-        )
 
     # --- evaluation -------------------------------------------------------------------------
 
@@ -606,23 +631,23 @@ class UrdfModel(BalancingModel):
         bound (|G| added to K, (|L| + |G|)^2 for a force) reaches the best value (compiled in
         ``urdf_kernel`` when numba is installed)."""
         n, n_b = len(q), len(self._joint_ids)
-        loads = q @ self._basis
         out = np.empty((n, self.n_objectives))
+        arc, n_rest, n_parts = self._arc, len(self.rest_deg), self._mix.shape[1]
         if self._kernel is not None:
-            arc, n_rest = self._arc, len(self.rest_deg)
             self._kernel(
-                loads, self._mix, self._box, n_rest, n_b, self._force_start, self._force_count,
-                arc.cos, arc.sin, arc.lower, arc.scale, out,
+                q, self._basis, self._blocks, self._force_gravity, self._force_reach, self._mix,
+                self._box, n_rest, n_b, self._force_start, self._force_count, arc.cos, arc.sin,
+                arc.lower, arc.scale, out,
             )  # fmt: skip
             return out
-        n_rest, n_parts = len(self.rest_deg), self._mix.shape[1]
+        loads = q @ self._basis
         n_components = n_b + int(self._force_count.sum())
-        split = n_components * n_rest * n_parts
+        split = n_components * n_parts * n_rest
         parts = loads[:, :split].reshape(n, n_components, n_parts, n_rest)
-        states = np.einsum("ncjr,sj->ncrs", parts, self._mix)
-        gravity = loads[:, split:].reshape(n, n_components, 2, n_rest)
+        states = parts.transpose(0, 1, 3, 2) @ self._mix.T  # (n, C, R, S)
+        gravity = np.concatenate([loads[:, split:], q @ self._force_gravity], axis=1)
+        gravity = gravity.reshape(n, n_components, 2, n_rest)
         g_c, g_s = gravity[:, :, 0], gravity[:, :, 1]
-        arc = self._arc
         for b in range(n_b):
             high = states[:, b].max(axis=2) + arc.support(g_c[:, b], g_s[:, b])
             low = arc.support(-g_c[:, b], -g_s[:, b]) - states[:, b].min(axis=2)
@@ -665,7 +690,8 @@ class UrdfModel(BalancingModel):
 
     def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
         q = self.design_quantities(designs)
-        per_design = 8 * self._basis.shape[1] * (1 if self._kernel is not None else 8)
+        columns = self._basis.shape[1] + self._force_gravity.shape[1]
+        per_design = 8 * columns * (1 if self._kernel is not None else 3)
         chunk = max(1, int(_CHUNK_BYTES // per_design))
         objectives = np.concatenate(
             [self._objectives(q[i : i + chunk]) for i in range(0, len(q), chunk)]
