@@ -71,7 +71,8 @@ def in_process(todo: list[tuple], workers: int) -> tuple[list[float], float]:
 
 
 def measure(campaign: str, seeds: int, repeats: int, folder: Path) -> dict[str, tuple]:
-    """Per setting, of its fastest repeat: (seconds, runs with the in-process fitness, bags)."""
+    """Per setting, of its fastest repeat: (seconds, runs with the in-process fitness, bags,
+    seconds inside the runs: the nodes' own wall time of each run, summed; NaN in-process)."""
     todo = tasks(campaign, seeds)
     reference: list[float] = []
     results: dict[str, tuple] = {}
@@ -86,7 +87,8 @@ def measure(campaign: str, seeds: int, repeats: int, folder: Path) -> dict[str, 
             values, seconds = in_process(todo, workers)
             reference = reference or values
             same = sum(a == b for a, b in zip(values, reference, strict=True))
-            keep(f"in-process, {workers} worker{'s' * (workers > 1)}", (seconds, same, "-"))
+            key = f"in-process, {workers} worker{'s' * (workers > 1)}"
+            keep(key, (seconds, same, "-", float("nan")))
         for nodes in (1, 2):
             out = folder / f"{campaign}-r{repeat}-n{nodes}"
             rows, seconds = run_campaign(document(campaign, seeds), nodes, out)
@@ -94,26 +96,33 @@ def measure(campaign: str, seeds: int, repeats: int, folder: Path) -> dict[str, 
                        for r in rows]  # fmt: skip
             same = sum(a == b for a, b in zip(fitness, reference, strict=True))
             bags = f"{sum(r['bag_check'] == 'complete' for r in rows)}/{len(rows)}"
-            keep(f"ROS, {nodes} optimiser node{'s' * (nodes > 1)}", (seconds, same, bags))
+            inside = sum(float(r["wall_time"] or "nan") for r in rows)
+            keep(f"ROS, {nodes} optimiser node{'s' * (nodes > 1)}", (seconds, same, bags, inside))
     return results
 
 
 def table(campaign: str, results: dict[str, tuple], n: int) -> str:
     lines = [
         f"| {campaign} campaign | s for {n} runs | runs/s | same best fitness as in-process "
-        "| bags complete |",
-        "|---|---|---|---|---|",
+        "| bags complete | s inside the runs |",
+        "|---|---|---|---|---|---|",
     ]
-    for key, (seconds, same, bags) in results.items():
-        lines.append(f"| {key} | {seconds:.2f} | {n / seconds:.2f} | {same}/{n} | {bags} |")
+    for key, (seconds, same, bags, inside) in results.items():
+        lines.append(f"| {key} | {seconds:.2f} | {n / seconds:.2f} | {same}/{n} | {bags} | "
+                     + ("-" if inside != inside else f"{inside:.2f}") + " |")  # fmt: skip
     ros1, ros2 = results["ROS, 1 optimiser node"][0], results["ROS, 2 optimiser nodes"][0]
     pool1, pool2 = results["in-process, 1 worker"][0], results["in-process, 2 workers"][0]
+    inside1 = results["ROS, 1 optimiser node"][3]
     lines += [
         "",
         f"- two optimiser nodes against one: **{ros1 / ros2:.2f}x**; two pool workers against "
         f"one: {pool1 / pool2:.2f}x (same machine, same minutes).",
         f"- ROS against in-process: {ros1 / pool1:.2f}x the time on one node / one worker, "
         f"{ros2 / pool2:.2f}x on two; {(ros1 - pool1) / n * 1000:.0f} ms more per run on one node.",
+        f"- where those ms go on one node: {(inside1 - pool1) / n * 1000:.0f} ms per run inside "
+        "the runs (the node's own wall time of each run against the in-process runs': its "
+        "reports, their publishing and recording beside the run), "
+        f"{(ros1 - inside1) / n * 1000:.0f} ms between them (goal, model, result, bag check).",
     ]
     return "\n".join(lines)
 

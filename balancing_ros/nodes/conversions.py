@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import array
+import copy
+import math
 from collections.abc import Iterable
 from typing import TYPE_CHECKING
 
 import numpy as np
 from balancing_interfaces.msg import GenerationReport
 from builtin_interfaces.msg import Time
+from std_msgs.msg import Header
 
 from balancing_ros.service.bounds import bound_fields
 
@@ -37,27 +40,43 @@ def to_numpy(field: object) -> np.ndarray:
     return np.asarray(field, dtype=np.float64)
 
 
+class ReportMaker:
+    """The GenerationReports of one accepted run: the fields that stay for the whole run are set
+    once, on a template that each report starts as a copy of (a report is made per generation;
+    building every field anew cost the run about as much as serializing it)."""
+
+    def __init__(self, run: AcceptedRun, model: BalancingModel) -> None:
+        self._run = run
+        self._template = GenerationReport(
+            run_id=run.run_id,
+            model=run.config.model,
+            case_id=run.config.effective_case,
+            algorithm=run.config.algorithm,
+            seed=run.seed,
+            settings_hash=run.settings_hash,
+            parameter_names=list(model.variable_names),
+            objective_names=list(model.objective_names),
+            **bound_fields(None, math.nan),
+        )
+
+    def __call__(self, info: GenerationInfo, stamp: Time) -> GenerationReport:
+        msg = copy.copy(self._template)
+        msg.header = Header(stamp=stamp)
+        msg.generation = int(info.generation)
+        msg.evaluations = int(info.nfev)
+        msg.best_fitness = float(info.fun)
+        msg.mean_fitness = float(info.mean_fitness)
+        msg.best_violation = float(info.violation)
+        msg.best_parameters = float_array(info.x)
+        msg.best_objectives = float_array(info.objectives)
+        if self._run.bound is not None:
+            for name, value in bound_fields(self._run.bound, msg.best_fitness).items():
+                setattr(msg, name, value)
+        return msg
+
+
 def generation_report(
     run: AcceptedRun, model: BalancingModel, info: GenerationInfo, stamp: Time
 ) -> GenerationReport:
-    """The GenerationReport of one generation of an accepted run."""
-    msg = GenerationReport()
-    msg.header.stamp = stamp
-    msg.run_id = run.run_id
-    msg.model = run.config.model
-    msg.case_id = run.config.effective_case
-    msg.algorithm = run.config.algorithm
-    msg.seed = run.seed
-    msg.settings_hash = run.settings_hash
-    msg.generation = int(info.generation)
-    msg.evaluations = int(info.nfev)
-    msg.best_fitness = float(info.fun)
-    msg.mean_fitness = float(info.mean_fitness)
-    msg.best_violation = float(info.violation)
-    msg.best_parameters = float_array(info.x)
-    msg.parameter_names = list(model.variable_names)
-    msg.best_objectives = float_array(info.objectives)
-    msg.objective_names = list(model.objective_names)
-    for name, value in bound_fields(run.bound, msg.best_fitness).items():
-        setattr(msg, name, value)
-    return msg
+    """The GenerationReport of one generation of an accepted run (``ReportMaker`` for many)."""
+    return ReportMaker(run, model)(info, stamp)

@@ -28,7 +28,7 @@ from std_srvs.srv import Trigger
 
 from balancing_ros.models import BalancingModel
 from balancing_ros.nodes.accepted_run import AcceptedRun, RunSlot, accept
-from balancing_ros.nodes.conversions import generation_report
+from balancing_ros.nodes.conversions import ReportMaker
 from balancing_ros.nodes.parameters import (
     declare_model_parameters,
     declare_settings,
@@ -212,8 +212,9 @@ class OptimizerNode(Node):
                 feedback(report)
 
         def on_generation(info: GenerationInfo) -> None:
-            stamp = self.get_clock().now().to_msg()
-            picker(info.generation, generation_report(run, model, info, stamp))
+            picker(info.generation, make_report(info, self.get_clock().now().to_msg()))
+
+        make_report = ReportMaker(run, model)
 
         picker = ReportPicker(run.publish_every, send)
         try:

@@ -1,14 +1,15 @@
 """The optimiser's ``~/generation_batch``: its GenerationReports again, many per DDS sample.
 
 DDS costs the publishing process work for every sample it delivers to a reader in another
-process; at the optimiser's full rate a recorder subscribed to ``~/generation`` made the run
-about 40% slower. A recorder subscribes to ``~/generation_batch`` instead. While a subscriber is
-matched there, the bytes of each report, serialized once by the optimiser for ``~/generation``
-and its archive, are also kept for the next GenerationBatch. A batch goes out at most every
-BATCH_SECONDS: a report that comes at least that long after the last batch goes out at once
-(the first report of a run, every report of a slow run), the others when that time has passed
-(at a later report, or on the node's timer when the run pauses), when BATCH_BYTES are kept,
-when the run changes and before the run's result. With no batch subscriber nothing is kept.
+process (whatever its size); at the optimiser's full rate a recorder subscribed to
+``~/generation`` made the run about 40% slower. A recorder subscribes to ``~/generation_batch``
+instead. While a subscriber is matched there, the bytes of each report, serialized once by the
+optimiser for ``~/generation`` and its archive, are also kept for the next GenerationBatch. A
+batch goes out at most every BATCH_SECONDS: a report that comes at least that long after the
+last batch goes out at once (the first report of a run, every report of a slow run), the others
+when that time has passed (at a later report, or on the node's timer when the run pauses), when
+BATCH_BYTES are kept, when the run changes and before the run's result. With no batch
+subscriber nothing is kept.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from rclpy.node import Node
 
 from balancing_ros.nodes.qos import BATCH_QOS, BATCH_SUFFIX
 
-BATCH_SECONDS = 0.05  # batches go out at most this often; a report waits at most this long
+BATCH_SECONDS = 0.25  # batches go out at most this often; a report waits at most this long
 BATCH_BYTES = 64_000  # a batch is sent once its reports hold this many bytes
 LOOK_SECONDS = 0.1  # how often the subscriber count is looked at again
 

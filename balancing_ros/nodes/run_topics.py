@@ -1,8 +1,9 @@
 """The optimiser's outputs of a run: ``~/generation``, ``~/generation_batch``, ``~/result``,
 the report archive behind ``~/get_reports``, and the wait for their subscribers.
 
-A report is serialized once: the same bytes go to the archive, a batch and ``~/generation``.
-Publishing while the node shuts down (a run cancelled by SIGINT) ends quietly.
+A report is serialized once: the same bytes go to the archive, a batch and ``~/generation``
+(published only while a subscriber is matched there, looked at every LOOK_SECONDS and at a
+run's start). Publishing while the node shuts down (a run cancelled by SIGINT) ends quietly.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from rclpy.serialization import serialize_message
 
 from balancing_ros.nodes.qos import GENERATION_QOS, RESULT_QOS
 from balancing_ros.nodes.report_archive import ReportArchive
-from balancing_ros.nodes.report_batches import ReportBatches
+from balancing_ros.nodes.report_batches import LOOK_SECONDS, ReportBatches
 
 
 class RunTopics:
@@ -29,6 +30,8 @@ class RunTopics:
         self._result = node.create_publisher(RunResult, "~/result", RESULT_QOS)
         self._archive = ReportArchive(node)
         self._batches = ReportBatches(node)
+        self._direct = True  # a subscriber on ~/generation, as last looked at
+        self._looked_at = float("-inf")
 
     def wait_for_subscribers(self, wanted: int, timeout: float, cancel: threading.Event) -> None:
         """Hold a run until the reports (``~/generation`` and ``~/generation_batch`` together)
@@ -41,17 +44,26 @@ class RunTopics:
             if cancel.wait(0.02):
                 break
         self._batches.look()  # batch from the run's first report if a recorder is there now
+        self._look()
 
     def _report_subscribers(self) -> int:
         return self._generation.get_subscription_count() + self._batches.subscribers()
 
+    def _look(self) -> None:
+        self._looked_at = time.monotonic()
+        self._direct = self._generation.get_subscription_count() > 0
+
     def report(self, report: GenerationReport) -> None:
-        """Publish a report: into the archive, a batch (when wanted) and ``~/generation``."""
+        """Publish a report: into the archive, a batch (when wanted) and ``~/generation`` (when
+        subscribed: a publish costs the run even without a reader)."""
         data = serialize_message(report)
         self._archive.add(report, data)
         if self._batches.wanted():
             self._guarded(lambda: self._batches.keep(report, data))
-        self._guarded(lambda: self._generation.publish(data))
+        if time.monotonic() - self._looked_at >= LOOK_SECONDS:
+            self._look()
+        if self._direct:
+            self._guarded(lambda: self._generation.publish(data))
 
     def result(self, result: RunResult) -> None:
         """Publish a run's result after its last reports; it counts the reports published."""
