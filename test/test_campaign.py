@@ -80,15 +80,19 @@ def test_a_model_without_weights_gets_equal_weights_for_its_own_objectives() -> 
 def test_a_campaign_goal_carries_the_runs_node_parameters() -> None:
     import json
 
-    from balancing_ros.cli.campaign.dispatch import goal_of
+    from balancing_ros.cli.campaign.dispatch import FEEDBACK_PERIOD, goal_of
 
     (run,) = expand({"runs": [row(parameters={"apr20.grid": 4, "publish_every": 2})]})
     goal = goal_of(run)
-    assert json.loads(goal.parameters) == {"apr20.grid": 4, "publish_every": 2}
+    assert json.loads(goal.parameters) == {
+        "apr20.grid": 4, "publish_every": 2, "feedback_period": FEEDBACK_PERIOD
+    }  # fmt: skip
     assert (goal.model, goal.case_id, goal.algorithm, goal.seed) == ("apr20", 1, "tlbo", 1)
     assert goal.generations == 3 and list(goal.weights) == [] and goal.criterion == ""
     (plain,) = expand({"runs": [row()]})
-    assert goal_of(plain).parameters == ""
+    assert json.loads(goal_of(plain).parameters) == {"feedback_period": FEEDBACK_PERIOD}
+    (own,) = expand({"runs": [row(parameters={"feedback_period": 0.0})]})
+    assert json.loads(goal_of(own).parameters) == {"feedback_period": 0.0}
 
 
 def row(**fields: object) -> dict:

@@ -26,6 +26,9 @@ from balancing_ros.cli.ros_client import GoalRun, RosClient, refusal
 from balancing_ros.service.refusals import ErrorCode
 
 STATUS_FAILED = "failed"
+#: Least seconds between two feedback messages of a campaign's goal (each costs the run's node a
+#: DDS sample to this process; the node's default is 0.1 s).
+FEEDBACK_PERIOD = 1.0
 #: How long a node may be missing from the graph before it counts as gone (s).
 GRAPH_GRACE = 3.0
 MAX_REJECTIONS = 5
@@ -35,8 +38,10 @@ DISCOVERY_SETTLE = 2.0
 
 
 def goal_of(run: CampaignRun) -> Optimize.Goal:
-    """The action goal of a campaign run: its whole configuration."""
+    """The action goal of a campaign run: its whole configuration, and FEEDBACK_PERIOD unless
+    the run gives a feedback_period (the campaign needs feedback only as a sign of life)."""
     c = run.config
+    parameters = {"feedback_period": FEEDBACK_PERIOD, **run.parameters}
     return Optimize.Goal(
         model=c.model,
         case_id=c.effective_case,
@@ -48,7 +53,7 @@ def goal_of(run: CampaignRun) -> Optimize.Goal:
         weights=list(c.weights) if run.several_objectives else [],
         criterion=c.criterion if run.several_objectives else "",
         options=json.dumps(c.options, sort_keys=True) if c.options else "",
-        parameters=json.dumps(dict(run.parameters), sort_keys=True) if run.parameters else "",
+        parameters=json.dumps(parameters, sort_keys=True),
     )
 
 
