@@ -36,7 +36,8 @@ from __future__ import annotations
 
 import copy
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -46,9 +47,9 @@ from balancing_ros.models.base import BalancingModel, Evaluation, floats, text_s
 from balancing_ros.models.counterweight_basis import CounterweightBasis, strided
 from balancing_ros.models.grid import (
     PROFILES,
+    Arc,
     GridTooLarge,
     check_grid_size,
-    grid_support,
     joint_grid,
     profile_states,
 )
@@ -111,6 +112,26 @@ def term_weights(states: np.ndarray) -> np.ndarray:
     dq, ddq = states[:, :n], states[:, n:]
     pairs = [dq[:, k] * dq[:, m] for k in range(n) for m in range(k, n)]
     return np.column_stack([ddq, *pairs]) if pairs else ddq
+
+
+def _load_kernel() -> Callable[..., Any] | None:
+    """``urdf_kernel.objectives`` when numba is installed, else None."""
+    try:
+        from balancing_ros.models.urdf_kernel import objectives
+    except ImportError:
+        return None
+    return objectives
+
+
+def nonzero_blocks(basis: np.ndarray, width: int) -> np.ndarray:
+    """(b, 3) int: the ranges (d, first, end) of columns, in blocks of ``width``, where row d of
+    basis (D, K) is not 0, adjacent blocks merged, by d."""
+    nonzero = np.any(basis.reshape(len(basis), -1, width) != 0, axis=2)
+    ranges = []
+    for d, row in enumerate(nonzero):
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], row.astype(np.int8), [0]])))
+        ranges += [(d, first * width, end * width) for first, end in edges.reshape(-1, 2)]
+    return np.array(ranges, dtype=np.intp).reshape(-1, 3)
 
 
 class UrdfModel(BalancingModel):
@@ -510,12 +531,83 @@ class UrdfModel(BalancingModel):
         self._gs = np.stack([t[2] for t in terms])
         self._terms = np.stack([t[3] for t in terms])  # (R, T, D, out)
         self._root_angles = np.radians(self.grids_deg[self._root])
+        self._arc = Arc(self._root_angles)
+        self._compact_basis()
+        self._kernel = _load_kernel()
+
+    def _compact_basis(self) -> None:
+        """The bases of ``_objectives``: ``_basis`` (D, C J R + 2 n_b R) per load component c
+        (the torques, then each balanced joint's force axes that are not identically 0), part j
+        and rest point r, then the torques' (G_c, G_s) per rest point; ``_force_gravity``
+        (D, 2 F R) the force axes' (G_c, G_s), ``_force_reach`` (n_b or 0, D) per balanced joint
+        and design quantity the largest norm of its force's G_c, G_s. A state's loads are
+        ``_mix`` (S, J) times the parts: the gravity constant and the terms every reduced state
+        weighs alike, then one part per other term (or, when that is not fewer, one per
+        state); ``_box`` (J - 1,) when the states are every sign of _box_j times part j."""
+        n_b, d = len(self._joint_ids), self._k0.shape[1]
         weights = term_weights(self.reduced_states)
-        state_loads = np.einsum("st,rtdo->dors", weights, self._terms)
-        state_loads += self._k0.transpose(1, 2, 0)[:, :, :, None]
-        self._state_basis = state_loads.reshape(d, -1)  # (D, out * R * S)
+        same = np.all(weights == weights[:1], axis=0)
+        constant = self._k0 + np.einsum("t,rtdo->rdo", weights[0, same], self._terms[:, same])
+        parts = np.concatenate([constant[:, None], self._terms[:, ~same]], axis=1)
+        mix = np.hstack([np.ones((len(weights), 1)), weights[:, ~same]])
+        if mix.shape[1] >= len(weights):
+            parts = np.einsum("st,rtdo->rsdo", weights, self._terms) + self._k0[:, None]
+            mix = np.eye(len(weights))
+        components, starts, counts = list(range(n_b)), [], []
+        if self.reaction_forces:
+            for b in range(n_b):
+                axes = [
+                    n_b + 3 * b + a
+                    for a in range(3)
+                    if np.any(parts[..., n_b + 3 * b + a])
+                    or np.any(self._gc[..., n_b + 3 * b + a])
+                    or np.any(self._gs[..., n_b + 3 * b + a])
+                ]
+                starts.append(len(components))
+                counts.append(len(axes))
+                components += axes
+        gravity = np.stack([self._gc, self._gs], axis=-2)[..., components].transpose(1, 3, 2, 0)
+        self._basis = np.hstack(  # (D, C J R + 2 n_b R)
+            [
+                parts[..., components].transpose(2, 3, 1, 0).reshape(d, -1),
+                gravity[:, :n_b].reshape(d, -1),
+            ]
+        )
+        self._blocks = nonzero_blocks(self._basis, len(self.rest_deg))
+        forces = gravity[:, n_b:]  # (D, F, 2, R)
+        self._force_gravity = forces.reshape(d, -1)
+        self._force_reach = np.array(
+            [
+                np.linalg.norm(forces[:, start - n_b : start - n_b + count], axis=1).max(
+                    axis=(1, 2)
+                )
+                for start, count in zip(starts, counts, strict=True)
+            ]
+        ).reshape(len(starts), d)
+        self._mix = np.ascontiguousarray(mix)
+        signs = mix[:, 1:]
+        box = np.abs(signs[0]) if len(signs) else np.zeros(0)
+        every_sign = len(np.unique(np.sign(signs), axis=0)) == 2 ** signs.shape[1] == len(mix)
+        is_box = np.all(mix[:, 0] == 1) and np.all(np.abs(signs) == box) and np.all(box > 0)
+        self._box = box if is_box and every_sign else np.zeros(0)
+        self._force_start = np.array(starts, dtype=np.intp)
+        self._force_count = np.array(counts, dtype=np.intp)
+
+    @cached_property
+    def _state_basis(self) -> np.ndarray:
+        """(D, out * R * S): each reduced state's loads per design quantity, component-major
+        (read by the springs' loads and by ``counterweight_basis``; built on first use)."""
+        weights = term_weights(self.reduced_states)
+        loads = np.einsum("st,rtdo->dors", weights, self._terms)
+        loads += self._k0.transpose(1, 2, 0)[:, :, :, None]
+        return loads.reshape(self._k0.shape[1], -1)
+
+    @cached_property
+    def _gravity_basis(self) -> np.ndarray:
+        """(D, 2 * out * R): the gravity loads' (G_c, G_s) per design quantity (as
+        ``_state_basis``, built on first use)."""
         gravity = np.stack([self._gc, self._gs]).transpose(2, 0, 3, 1)  # (D, 2, out, R)
-        self._gravity_basis = gravity.reshape(d, -1)
+        return gravity.reshape(self._k0.shape[1], -1)
 
     # --- evaluation -------------------------------------------------------------------------
 
@@ -641,27 +733,40 @@ class UrdfModel(BalancingModel):
         return out
 
     def _objectives(self, q: np.ndarray) -> np.ndarray:
-        """Objectives of design quantities q (n, D), max over the root's grid in closed form."""
+        """Objectives of design quantities q (n, D), max over the root's grid in closed form:
+        at each rest point and state a load is K + G_c cos q_root + G_s sin q_root, its max over
+        the grid is at the grid angle nearest to (G_c, G_s), which is needed only where an upper
+        bound (|G| added to K, (|L| + |G|)^2 for a force) reaches the best value (compiled in
+        ``urdf_kernel`` when numba is installed)."""
         n, n_b = len(q), len(self._joint_ids)
-        n_rest, n_states = len(self.rest_deg), len(self.reduced_states)
-        loads = (q @ self._state_basis).reshape(n, self._n_out, n_rest, n_states)
-        gravity = (q @ self._gravity_basis).reshape(n, 2, self._n_out, n_rest, 1)
-        g_c, g_s, angles = gravity[:, 0], gravity[:, 1], self._root_angles
         out = np.empty((n, self.n_objectives))
-        for b in range(n_b):
-            torque = loads[:, b]
-            high = torque.max(axis=2) + grid_support(g_c[:, b, :, 0], g_s[:, b, :, 0], angles)
-            low = grid_support(-g_c[:, b, :, 0], -g_s[:, b, :, 0], angles) - torque.min(axis=2)
-            out[:, b] = np.maximum(high, low).max(axis=1)
-        if not self.reaction_forces:
+        arc, n_rest, n_parts = self._arc, len(self.rest_deg), self._mix.shape[1]
+        if self._kernel is not None:
+            self._kernel(
+                q, self._basis, self._blocks, self._force_gravity, self._force_reach, self._mix,
+                self._box, n_rest, n_b, self._force_start, self._force_count, arc.cos, arc.sin,
+                arc.lower, arc.scale, out,
+            )  # fmt: skip
             return out
+        loads = q @ self._basis
+        n_components = n_b + int(self._force_count.sum())
+        split = n_components * n_parts * n_rest
+        parts = loads[:, :split].reshape(n, n_components, n_parts, n_rest)
+        states = parts.transpose(0, 1, 3, 2) @ self._mix.T  # (n, C, R, S)
+        gravity = np.concatenate([loads[:, split:], q @ self._force_gravity], axis=1)
+        gravity = gravity.reshape(n, n_components, 2, n_rest)
+        g_c, g_s = gravity[:, :, 0], gravity[:, :, 1]
         for b in range(n_b):
-            axes = range(n_b + 3 * b, n_b + 3 * b + 3)
-            linear_c = sum(loads[:, i] * g_c[:, i] for i in axes)
-            linear_s = sum(loads[:, i] * g_s[:, i] for i in axes)
-            squared = grid_support(linear_c, linear_s, angles)
-            squared *= 2
-            squared += sum(loads[:, i] ** 2 + g_c[:, i] ** 2 for i in axes)
+            high = states[:, b].max(axis=2) + arc.support(g_c[:, b], g_s[:, b])
+            low = arc.support(-g_c[:, b], -g_s[:, b]) - states[:, b].min(axis=2)
+            out[:, b] = np.maximum(high, low).max(axis=1)
+        for b, (start, count) in enumerate(zip(self._force_start, self._force_count, strict=True)):
+            axes = slice(start, start + count)
+            force, f_c, f_s = states[:, axes], g_c[:, axes], g_s[:, axes]
+            squared = 2 * arc.support(
+                np.einsum("nkrs,nkr->nrs", force, f_c), np.einsum("nkrs,nkr->nrs", force, f_s)
+            )
+            squared += (force * force).sum(axis=1) + (f_c * f_c).sum(axis=1)[..., None]
             out[:, n_b + b] = np.sqrt(np.maximum(squared.reshape(n, -1).max(axis=1), 0.0))
         return out
 
@@ -699,7 +804,8 @@ class UrdfModel(BalancingModel):
         if self._spring_loads is not None:
             return self._spring_loads.evaluate(designs, return_loads)
         q = self.design_quantities(designs)
-        per_design = 8 * (self._state_basis.shape[1] * 3 + self._gravity_basis.shape[1] * 4)
+        columns = self._basis.shape[1] + self._force_gravity.shape[1]
+        per_design = 8 * columns * (1 if self._kernel is not None else 3)
         chunk = max(1, int(_CHUNK_BYTES // per_design))
         objectives = np.concatenate(
             [self._objectives(q[i : i + chunk]) for i in range(0, len(q), chunk)]
