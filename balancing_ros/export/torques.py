@@ -109,6 +109,9 @@ class WorstConfiguration:
         return dict(zip(self.names, (float(v) for v in self.positions), strict=True))
 
 
+_TIE = 1e-9  # relative
+
+
 def worst_configuration(model: UrdfModel, design: np.ndarray) -> WorstConfiguration:
     """The load row of the design's largest |torque| over the balanced joints, with the
     unbalanced arm's torques at the same row."""
@@ -116,7 +119,10 @@ def worst_configuration(model: UrdfModel, design: np.ndarray) -> WorstConfigurat
     assert loads is not None  # asked for
     n_b = len(model.balanced_joints)
     after = loads[0, :, :n_b]
-    point = int(np.argmax(np.max(np.abs(after), axis=1)))
+    worst = np.max(np.abs(after), axis=1)
+    # the first row within _TIE of the largest: rows that tie (a symmetric arm's mirrored
+    # configurations) differ by rounding alone, which must not decide which one is shown
+    point = int(np.argmax(worst >= worst.max() * (1.0 - _TIE)))
     row = model.points[point]
     angles, rates, accelerations = row[None, :n_b], row[None, n_b : 2 * n_b], row[None, 2 * n_b :]
     bare = unbalanced_design(model, np.asarray(design))
