@@ -39,7 +39,8 @@ format:
 	@$(BIN)/ruff format . && $(BIN)/ruff check --fix .
 
 BENCHES := apr20_published_designs puma560_table1_compare reproduce_table2 reproduce_table1 \
-	peers puma560_front puma560_speed throughput load_model_node node_startup
+	peers puma560_front puma560_speed throughput load_model_node node_startup \
+	exact_optimum urdf_speed urdf_springs_speed urdf_springs_compare run_path
 
 ## bench: every benchmark (about an hour on 2 cores); results in docs/ (see README)
 bench:
