@@ -5,32 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from balancing_dev.wrapped import Wrapped
 from balancing_ros.models import get_model
 from balancing_ros.models.base import BalancingModel, Evaluation
 from balancing_ros.optimizers import METHODS, GenerationInfo, Status, minimize, validate_options
 
 
-class Counting(BalancingModel):
+class Counting(Wrapped):
     """Wraps a model and counts the designs it evaluates (with or without loads)."""
 
     def __init__(self, model: BalancingModel) -> None:
-        self.inner = model
+        super().__init__(model)
         self.count = 0
         self.calls = 0
-        for name in ("name", "variable_names", "units", "objective_names", "load_names"):
-            setattr(self, name, getattr(model, name))
-        self.lower_bounds = model.lower_bounds
-        self.upper_bounds = model.upper_bounds
-
-    @property
-    def n_points(self) -> int:
-        return self.inner.n_points
-
-    def fixed_parameters(self) -> dict[str, float]:
-        return self.inner.fixed_parameters()
-
-    def fingerprint(self) -> dict[str, object]:
-        return self.inner.fingerprint()
 
     def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
         self.count += len(designs)

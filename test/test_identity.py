@@ -20,6 +20,8 @@ import numpy as np
 import pytest
 import yaml
 
+from balancing_dev.urdf_texts import UR5_PARAMETERS
+from balancing_dev.wrapped import Wrapped
 from balancing_ros.models import BalancingModel, ModelInputError
 from balancing_ros.models.base import Evaluation
 from balancing_ros.models.registry import REGISTRY
@@ -61,22 +63,11 @@ def puma_urdf_values() -> dict[str, object]:
 
 def ur5_values() -> dict[str, object]:
     """UR5 with two held joints and a payload: the base where held joints can vary."""
-    return {
+    return UR5_PARAMETERS | {
         "file": example_robot_urdf("ur5_robot.urdf"),
-        "balanced_joints": ["shoulder_lift_joint", "elbow_joint"],
         "held_joints": ["shoulder_pan_joint", "wrist_1_joint"],
         "held_positions": [0.3, 0.5],
-        "counterweight_names": ["ua", "fa"],
-        "counterweight_links": ["upper_arm_link", "forearm_link"],
-        "counterweight_origins": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        "counterweight_directions": [0.0, 0.0, -1.0, 0.0, 0.0, -1.0],
-        "counterweight_position_bounds": [0.0, 0.3, 0.0, 0.25],
-        "counterweight_mass_bounds": [0.0, 30.0, 0.0, 10.0],
-        "lower_deg": [-180.0, -180.0],
-        "upper_deg": [0.0, 180.0],
         "step_deg": 30.0,
-        "payload_mass": 5.0,
-        "payload_frame": "tool0",
         "max_speed": [1.0, 1.0],
         "max_acceleration": [2.0, 2.0],
     }
@@ -544,24 +535,12 @@ def test_a_run_without_weights_weighs_the_models_objectives_equally() -> None:
     np.testing.assert_array_equal(puma.config.minimize_kwargs(puma.model)["weights"], [0.25] * 4)
 
 
-class Mismatching(BalancingModel):
+class Mismatching(Wrapped):
     """Evaluates like ``inner`` until ``after`` designs, then refuses as a changed model node."""
 
     def __init__(self, inner: BalancingModel, after: int, refusal: Exception) -> None:
-        self.inner, self.after, self.refusal, self.seen = inner, after, refusal, 0
-        for name in ("name", "variable_names", "units", "objective_names", "load_names"):
-            setattr(self, name, getattr(inner, name))
-        self.lower_bounds, self.upper_bounds = inner.lower_bounds, inner.upper_bounds
-
-    @property
-    def n_points(self) -> int:
-        return self.inner.n_points
-
-    def fixed_parameters(self) -> dict[str, float]:
-        return self.inner.fixed_parameters()
-
-    def fingerprint(self) -> dict[str, object]:
-        return self.inner.fingerprint()
+        super().__init__(inner)
+        self.after, self.refusal, self.seen = after, refusal, 0
 
     def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
         self.seen += len(designs)
