@@ -441,7 +441,12 @@ def test_balancing_run_launched_on_one_host_is_watched_from_another(
     lab: Lab, tmp_path: Path
 ) -> None:
     """``balancing-run --launch --domain N --network`` on host a (its own domain: the lab's
-    has nodes of these names), a plain rclpy subscriber on host c: every report arrives."""
+    has nodes of these names), a plain rclpy subscriber on host c: every report arrives. The
+    run waits for both subscribers (``min_subscribers: 2``, the recorder and the watcher), as
+    the README says a watcher that must see the first reports asks: discovery across hosts on
+    a loaded machine can take longer than the recorder's."""
+    params = tmp_path / "watched.yaml"
+    params.write_text("balancing_optimizer:\n  ros__parameters:\n    min_subscribers: 2\n")
     with reserve_domain() as reservation:
         env = dict(lab.env(), ROS_DOMAIN_ID=str(reservation.domain))
         heard = tmp_path / "heard.log"
@@ -454,7 +459,8 @@ def test_balancing_run_launched_on_one_host_is_watched_from_another(
             "a",
             [entry_point("balancing-run"), "--launch", "--domain", str(reservation.domain),
              "--network", "--generations", "300", "--population-size", "10",
-             "--max-evaluations", "0", "--output-dir", str(tmp_path / "bags")],
+             "--max-evaluations", "0", "--output-dir", str(tmp_path / "bags"),
+             "--params-file", str(params)],
             env=env, stdout=log.open("w"), stderr=subprocess.STDOUT,
         )  # fmt: skip
         try:
