@@ -64,6 +64,21 @@ def ur5_springs(free_stiffness: bool = True) -> list[Spring]:
     ]  # fmt: skip
 
 
+UR5_SPRING_ENDS: dict[str, Any] = {
+    "spring_names": ["sh", "el"],
+    "spring_links_a": ["shoulder_link", "upper_arm_link"],
+    "spring_links_b": ["upper_arm_link", "forearm_link"],
+    "spring_origins_a": [0.0, 0.0, 0.05, 0.0, 0.0, 0.1],
+    "spring_directions_a": [0.0, 0.0, 1.0, 0.0, 0.0, 1.0],
+    "spring_position_bounds_a": [0.0, 0.15, 0.0, 0.2],
+    "spring_origins_b": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    "spring_directions_b": [0.0, 0.0, 1.0, 0.0, 0.0, 1.0],
+    "spring_position_bounds_b": [0.05, 0.35, 0.05, 0.3],
+}
+"""The two springs of ``ur5_springs`` as ``urdf.spring_*`` settings: names, links and ends (lines
+and bounds along them); stiffness and the rest are the user's."""
+
+
 def ur5_springs_parameters(file: str | None = None) -> dict[str, Any]:
     """The ``urdf.*`` settings (flat, as a params file gives them) of the UR5 balanced by one
     counterweight on the upper arm and the two springs of ``ur5_springs`` (stiffness free, both
@@ -82,15 +97,7 @@ def ur5_springs_parameters(file: str | None = None) -> dict[str, Any]:
         "counterweight_directions": [0.0, 0.0, -1.0],
         "counterweight_position_bounds": [0.0, 0.3],
         "counterweight_mass_bounds": [0.0, 30.0],
-        "spring_names": ["sh", "el"],
-        "spring_links_a": ["shoulder_link", "upper_arm_link"],
-        "spring_links_b": ["upper_arm_link", "forearm_link"],
-        "spring_origins_a": [0.0, 0.0, 0.05, 0.0, 0.0, 0.1],
-        "spring_directions_a": [0.0, 0.0, 1.0, 0.0, 0.0, 1.0],
-        "spring_position_bounds_a": [0.0, 0.15, 0.0, 0.2],
-        "spring_origins_b": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        "spring_directions_b": [0.0, 0.0, 1.0, 0.0, 0.0, 1.0],
-        "spring_position_bounds_b": [0.05, 0.35, 0.05, 0.3],
+        **UR5_SPRING_ENDS,
         "spring_stiffness_bounds": [0.0, 5000.0, 0.0, 5000.0],
         "spring_length_limits": [0.01, 1.0, 0.01, 1.0],
         "spring_max_force": [3000.0, 2500.0],

@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 import yaml
 
+from balancing_dev.urdf_models import UR5_SPRING_ENDS
 from balancing_dev.urdf_texts import UR5_PARAMETERS
 from balancing_dev.wrapped import Wrapped
 from balancing_ros.models import BalancingModel, ModelInputError
@@ -85,15 +86,7 @@ def ur5_spring_values() -> dict[str, object]:
     """The UR5 base with two springs beside its counterweights, every spring list given, a
     payload range and chosen objectives."""
     return ur5_values() | {
-        "spring_names": ["sh", "el"],
-        "spring_links_a": ["shoulder_link", "upper_arm_link"],
-        "spring_links_b": ["upper_arm_link", "forearm_link"],
-        "spring_origins_a": [0.0, 0.0, 0.05, 0.0, 0.0, 0.1],
-        "spring_directions_a": [0.0, 0.0, 1.0, 0.0, 0.0, 1.0],
-        "spring_position_bounds_a": [0.0, 0.15, 0.0, 0.2],
-        "spring_origins_b": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        "spring_directions_b": [0.0, 0.0, 1.0, 0.0, 0.0, 1.0],
-        "spring_position_bounds_b": [0.05, 0.35, 0.05, 0.3],
+        **UR5_SPRING_ENDS,
         "spring_stiffness_bounds": [0.0, 5000.0, 100.0, 2000.0],
         "spring_free_length_bounds": [0.0, 0.05, 0.02, 0.02],
         "spring_initial_tension_bounds": [0.0, 20.0, 5.0, 5.0],
