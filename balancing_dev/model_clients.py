@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from balancing_dev.waits import call, wait_for_service
+from balancing_dev.waits import RESEND_AFTER, call, wait_for_service
 
 
 def model_client_node(make_node, name: str, server):
@@ -35,7 +35,7 @@ def evaluate(node, model: str, case_id: int, designs, n_variables=None, loads=Fa
         designs=designs.ravel().tolist(),
         return_loads=loads,
     )
-    return call(node, node.evaluate, request)
+    return call(node, node.evaluate, request, resend_after=RESEND_AFTER)
 
 
 def random_designs(model, n: int, seed: int = 0) -> np.ndarray:

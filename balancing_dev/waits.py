@@ -29,13 +29,36 @@ def wait_for_service(
     pytest.fail(f"service {client.srv_name} not available after {timeout} s")
 
 
-def call(node: Any, client: Any, request: Any, timeout: float = EVENT_TIMEOUT) -> Any:
-    """Call a service and spin the node until the reply arrives."""
-    future = client.call_async(request)
-    spin_until(node, future.done, timeout)
-    if not future.done():
-        pytest.fail(f"no reply from {client.srv_name} within {timeout} s")
-    return future.result()
+RESEND_AFTER = 10.0  # s: an idempotent request without a reply by then is sent again
+
+
+def call(
+    node: Any,
+    client: Any,
+    request: Any,
+    timeout: float = EVENT_TIMEOUT,
+    resend_after: float | None = None,
+) -> Any:
+    """Call a service and spin the node until the reply arrives.
+
+    With ``resend_after`` (for requests that may be answered twice: evaluations, parameters),
+    a request without a reply after that many seconds is sent again, as the package's own
+    clients do: a server that receives a request before it has matched the client's reply
+    reader drops the reply (Fast DDS waits 100 ms for the match, then logs "failed to send
+    response"), which a loaded machine makes happen now and then.
+    """
+    futures = [client.call_async(request)]
+    deadline = time.monotonic() + timeout
+    while True:
+        left = deadline - time.monotonic()
+        wait = left if resend_after is None else min(left, resend_after)
+        spin_until(node, lambda: any(f.done() for f in futures), max(0.0, wait))
+        answered = [f for f in futures if f.done()]
+        if answered:
+            return answered[0].result()
+        if time.monotonic() >= deadline:
+            pytest.fail(f"no reply from {client.srv_name} within {timeout} s")
+        futures.append(client.call_async(request))
 
 
 def subscriptions_matched(node: Any) -> bool:

@@ -24,6 +24,7 @@ import pytest
 from balancing_dev.commands import LONG_RUN, default_env, result_lines, wait_until_gone
 from balancing_dev.processes import entry_point, marked_env
 from balancing_dev.ros_env import reserve_domain
+from balancing_ros.nodes.stop_deadline import FORCED_EXIT
 
 STOP_TIME = 2.0  # s: the README's stop time of an idle node
 STARTS = 30  # per node
@@ -68,11 +69,18 @@ class Stop:
     code: int | None = None
     log: str = ""
 
+    def forced(self) -> bool:
+        """Ended by the teardown's deadline (stop_deadline.py), after the node closed what it
+        owed: faulthandler's timeout, with the stacks of what hung."""
+        return self.code == FORCED_EXIT and "Timeout (" in self.log
+
     def obeyed(self) -> bool:
         if self.took is None or self.took > STOP_TIME:
             return False
         if self.code == 0:
             return "Traceback" not in self.log
+        if self.forced():
+            return True
         # a signal before the node's handlers are in (Python still importing) ends it by the
         # signal itself or as a KeyboardInterrupt; once it serves, the stop is the node's own
         importing = self.code in (-signal.SIGINT, -signal.SIGTERM) or (
@@ -106,8 +114,12 @@ def signal_and_time(proc: subprocess.Popen, stop: Stop) -> None:
         proc.wait(30.0)
         stop.took = time.monotonic() - sent
     except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
+        proc.send_signal(signal.SIGABRT)  # faulthandler writes every thread's stack to the log
+        try:
+            proc.wait(10.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
     stop.code = proc.returncode
 
 
@@ -119,6 +131,7 @@ def run_batch(script: str, batch: int, rng: random.Random, logs: Path) -> list[S
         for i, moment in enumerate(moments)
     ]
     with reserve_domain() as reservation, marked_env(reservation.domain) as env:
+        env = {**env, "PYTHONFAULTHANDLER": "1"}
         procs = []
         for stop in stops:
             log = logs / f"{stop.name}.log"
@@ -190,9 +203,13 @@ def test_every_node_stops_within_the_stated_time_whenever_the_signal_comes(tmp_p
     for script in NODES:
         times = sorted(s.took for s in stops if s.script == script and s.took is not None)
         print(f"{script}: slowest stops {', '.join(f'{t:.2f}' for t in times[-3:])} s")
+    forced = [stop for stop in stops if stop.forced()]
+    print(f"{len(forced)} stops ended by the teardown's deadline")
+    for stop in forced:
+        print(f"{stop}\n{stop.log[-6000:]}")
     late = [stop for stop in stops if not stop.obeyed()]
     for stop in late:
-        print(f"{stop}\n{stop.log[-1500:]}")
+        print(f"{stop}\n{stop.log[-6000:]}")
     for script in NODES:
         obeyed = sum(stop.obeyed() for stop in stops if stop.script == script)
         assert obeyed == STARTS, f"{script}: {obeyed} of {STARTS}; " + "; ".join(map(str, late))

@@ -10,11 +10,13 @@ node started with SIGINT ignored (``node &`` in a script) has no Python SIGINT h
 so no KeyboardInterrupt comes to end that wait. Here rclpy installs no handlers; ours only set a
 flag (and end the process when the node is still being built), and the executor waits
 at most SPIN_PERIOD at a time, so the flag is seen within that period whichever thread the
-signal reached.
+signal reached. Native code that hangs all the same (a wait, the middleware's teardown) is cut
+short by stop_deadline.StopDeadline.
 """
 
 from __future__ import annotations
 
+import faulthandler
 import os
 import sys
 from collections.abc import Callable, Sequence
@@ -26,6 +28,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from balancing_ros.cli.stop_signals import StopSignals
+from balancing_ros.nodes.stop_deadline import StopDeadline
 
 SPIN_PERIOD = 0.25  # s: the longest the executor waits before it looks at the stop flag again
 
@@ -73,10 +76,11 @@ def run_node(
     ends right there (see ``end_process``); else the code is returned.
     """
     stop = NodeStop()
-    with stop:
-        code = _run(stop, make_node, args, executor_factory)
-    if exit_process:
-        end_process(code)
+    with stop, StopDeadline() as deadline:
+        code = _run(stop, deadline, make_node, args, executor_factory)
+        if exit_process:
+            end_process(code)
+        faulthandler.cancel_dump_traceback_later()
     return code
 
 
@@ -95,6 +99,7 @@ def end_process(code: int) -> None:
 
 def _run(
     stop: NodeStop,
+    deadline: StopDeadline,
     make_node: Callable[[], Node],
     args: Sequence[str] | None,
     executor_factory: Callable[[], Executor],
@@ -111,6 +116,7 @@ def _run(
     executor = None
     try:
         executor = executor_factory()
+        deadline.wake = executor.wake
         node = make_node()
         executor.add_node(node)
         stop.starting = False
@@ -127,11 +133,13 @@ def _run(
         return 2
     finally:
         stop.starting = False  # from here on a signal is only a request: the stop is under way
+        deadline.left_spin()
         rclpy.try_shutdown()  # what the node's workers look at to give up their waits
+        close = getattr(node, "close", None)
+        if close is not None:
+            close()
+        deadline.closed()  # what is left (destroying DDS entities) has TAIL_TIME
         if node is not None:
-            close = getattr(node, "close", None)
-            if close is not None:
-                close()
             node.destroy_node()
         if executor is not None:
             executor.shutdown()
