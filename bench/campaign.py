@@ -25,6 +25,7 @@ import argparse
 import multiprocessing
 import os
 import re
+import statistics
 import subprocess
 import tempfile
 import time
@@ -41,6 +42,8 @@ EVALUATIONS = {"short": 10_000, "long": 100_000}  # per run
 CASES = (1, 2, 3)
 WEIGHTS = ((0.25, 0.25, 0.25, 0.25), (0.4, 0.3, 0.2, 0.1), (0.1, 0.2, 0.3, 0.4))
 STEP_DEG = 1.0
+NAN = float("nan")
+RATIOS: dict[int, list[float]] = {}  # nodes (= workers) -> ROS / in-process of each round
 
 
 def tasks(campaign: str, seeds: int) -> list[tuple]:
@@ -85,6 +88,7 @@ def measure(campaign: str, seeds: int, repeats: int, folder: Path) -> dict[str, 
     """Per setting, of its fastest repeat: (seconds, runs with the in-process fitness, bags,
     seconds inside the runs: the nodes' own wall time of each run, summed; NaN in-process)."""
     todo = tasks(campaign, seeds)
+    RATIOS.clear()
     reference: list[float] = []
     results: dict[str, tuple] = {}
 
@@ -93,22 +97,36 @@ def measure(campaign: str, seeds: int, repeats: int, folder: Path) -> dict[str, 
             results[key] = measured
         print(f"{campaign} {key}: {measured[0]:.2f} s, bags complete {measured[2]}", flush=True)
 
+    def pool(workers: int) -> float:
+        nonlocal reference
+        values, seconds = in_process(todo, workers)
+        reference = reference or values
+        same = sum(a == b for a, b in zip(values, reference, strict=True))
+        keep(f"in-process, {workers} worker{'s' * (workers > 1)}", (seconds, same, "-", NAN))
+        return seconds
+
+    def through_ros(nodes: int, repeat: int) -> float:
+        out = folder / f"{campaign}-r{repeat}-n{nodes}"
+        rows, seconds = run_campaign(document(campaign, seeds), nodes, out)
+        fitness = [float(r["best_fitness"]) if r["status"] == "succeeded" else None
+                   for r in rows]  # fmt: skip
+        same = sum(a == b for a, b in zip(fitness, reference, strict=True))
+        bags = f"{sum(r['bag_check'] == 'complete' for r in rows)}/{len(rows)}"
+        inside = sum(float(r["wall_time"] or "nan") for r in rows)
+        keep(f"ROS, {nodes} optimiser node{'s' * (nodes > 1)}", (seconds, same, bags, inside))
+        return seconds
+
+    pool(1)  # the reference fitness comes first
     for repeat in range(repeats):
-        for workers in (1, 2):
-            values, seconds = in_process(todo, workers)
-            reference = reference or values
-            same = sum(a == b for a, b in zip(values, reference, strict=True))
-            key = f"in-process, {workers} worker{'s' * (workers > 1)}"
-            keep(key, (seconds, same, "-", float("nan")))
-        for nodes in (1, 2):
-            out = folder / f"{campaign}-r{repeat}-n{nodes}"
-            rows, seconds = run_campaign(document(campaign, seeds), nodes, out)
-            fitness = [float(r["best_fitness"]) if r["status"] == "succeeded" else None
-                       for r in rows]  # fmt: skip
-            same = sum(a == b for a, b in zip(fitness, reference, strict=True))
-            bags = f"{sum(r['bag_check'] == 'complete' for r in rows)}/{len(rows)}"
-            inside = sum(float(r["wall_time"] or "nan") for r in rows)
-            keep(f"ROS, {nodes} optimiser node{'s' * (nodes > 1)}", (seconds, same, bags, inside))
+        for n in (1, 2):
+            # side by side: each pair runs back to back, in alternating order (ABBA), so a
+            # load that drifts over minutes weighs on both arms alike
+            if repeat % 2 == 0:
+                local, ros = pool(n), through_ros(n, repeat)
+            else:
+                ros, local = through_ros(n, repeat), pool(n)
+            RATIOS.setdefault(n, []).append(ros / local)
+            print(f"{campaign} round {repeat}, {n}: ROS / in-process {ros / local:.3f}", flush=True)
     return results
 
 
@@ -128,8 +146,11 @@ def table(campaign: str, results: dict[str, tuple], n: int) -> str:
         "",
         f"- two optimiser nodes against one: **{ros1 / ros2:.2f}x**; two pool workers against "
         f"one: {pool1 / pool2:.2f}x (same machine, same minutes).",
-        f"- ROS against in-process: {ros1 / pool1:.2f}x the time on one node / one worker, "
-        f"{ros2 / pool2:.2f}x on two; {(ros1 - pool1) / n * 1000:.0f} ms more per run on one node.",
+        f"- ROS against in-process, each round's pair run back to back (median of the rounds; "
+        f"each round): **{statistics.median(RATIOS[1]):.2f}x** on one node / one worker "
+        f"({', '.join(f'{r:.2f}' for r in RATIOS[1])}), {statistics.median(RATIOS[2]):.2f}x on "
+        f"two ({', '.join(f'{r:.2f}' for r in RATIOS[2])}); best times: {ros1 / pool1:.2f}x and "
+        f"{ros2 / pool2:.2f}x, {(ros1 - pool1) / n * 1000:.0f} ms more per run on one node.",
         f"- where those ms go on one node: {(inside1 - pool1) / n * 1000:.0f} ms per run inside "
         "the runs (the node's own wall time of each run against the in-process runs': its "
         "reports, their publishing and recording beside the run), "
@@ -207,7 +228,7 @@ def hosts_section(repeats: int, folder: Path) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=20, help="seeds per group (3 groups)")
-    parser.add_argument("--repeats", type=int, default=2, help="measure N times, keep the best")
+    parser.add_argument("--repeats", type=int, default=2, help="rounds (best times, median ratios)")
     parser.add_argument(
         "--campaigns", nargs="+", default=["short", "long"], choices=["short", "long"]
     )
@@ -233,11 +254,12 @@ def main() -> None:
 Written by `python bench/campaign.py --seeds {args.seeds} --repeats {args.repeats} --campaigns
 {" ".join(args.campaigns)}`: campaigns of {3 * args.seeds} runs through `balancing-campaign
 --launch N` (every run recorded, its bag checked) and in a `multiprocessing.Pool`, best time of
-{args.repeats} without start-up. *short*: APR 20, TLBO, cases 1-3, 10,000 evaluations (a few
-hundredths of a second per run); *long*: PUMA-560 on the 1-degree grid, TLBO, 3 weight vectors,
-100,000 evaluations (about 2.5 s per run). Load average of the machine (1, 5, 15 min):
-{loads[0]} before, {loads[1]} after, on {os.cpu_count()} cores. The pool's own
-speed-up, measured in the same minutes, shows how much of the second core there was.
+{args.repeats} rounds without start-up; in each round the pool and the nodes run back to back
+(N = 1, then 2; in alternating order from round to round). *short*: APR 20, TLBO, cases 1-3,
+10,000 evaluations (a few hundredths of a second per run); *long*: PUMA-560 on the 1-degree
+grid, TLBO, 3 weight vectors, 100,000 evaluations (about 2.5 s per run). Load average of the
+machine (1, 5, 15 min): {loads[0]} before, {loads[1]} after, on {os.cpu_count()} cores. The
+pool's own speed-up, measured in the same minutes, shows how much of the second core there was.
 
 {body}
 """

@@ -102,6 +102,20 @@ def test_puma560_urdf_per_point_loads_equal_the_builtin_ones():
     np.testing.assert_allclose(ours, theirs, rtol=1e-9, atol=1e-9 * np.abs(theirs).max())
 
 
+@pytest.mark.parametrize("reaction_forces", [False, True])
+def test_balanced_torques_and_a_point_are_the_loads_columns_and_the_points_row(reaction_forces):
+    urdf = get_model("urdf", **{**puma_settings(20.0), "reaction_forces": reaction_forces})
+    x = np.random.default_rng(4).uniform(urdf.lower_bounds, urdf.upper_bounds, (3, 4))
+    loads = urdf.evaluate(x, return_loads=True).loads
+    for design, design_loads in zip(x, loads, strict=True):
+        np.testing.assert_allclose(
+            urdf.balanced_torques(design), design_loads[:, :2], rtol=1e-12, atol=1e-12
+        )
+    points = urdf.points
+    for index in [0, 1, len(points) // 3, len(points) - 1]:
+        np.testing.assert_array_equal(urdf.point(index), points[index])
+
+
 @pytest.mark.parametrize("method", GENERAL_METHODS)
 def test_every_method_optimises_the_urdf_model(method):
     urdf = get_model("urdf", **puma_settings(20.0))

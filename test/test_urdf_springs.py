@@ -239,6 +239,9 @@ def test_objectives_and_grid_loads_are_the_loads_at_every_point():
     evaluation = model.evaluate(x, return_loads=True)
     assert evaluation.loads.shape == (6, model.n_points, 4)
     np.testing.assert_allclose(
+        model.balanced_torques(x[2]), evaluation.loads[2, :, :2], rtol=1e-12, atol=1e-12
+    )
+    np.testing.assert_allclose(
         evaluation.objectives, np.abs(evaluation.loads).max(axis=1), rtol=1e-12
     )
     rows = np.random.default_rng(6).choice(model.n_points, 40, replace=False)

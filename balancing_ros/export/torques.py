@@ -115,15 +115,15 @@ _TIE = 1e-9  # relative
 def worst_configuration(model: UrdfModel, design: np.ndarray) -> WorstConfiguration:
     """The load row of the design's largest |torque| over the balanced joints, with the
     unbalanced arm's torques at the same row."""
-    loads = model.evaluate(np.asarray(design)[None], return_loads=True).loads
-    assert loads is not None  # asked for
     n_b = len(model.balanced_joints)
-    after = loads[0, :, :n_b]
-    worst = np.max(np.abs(after), axis=1)
+    after = model.balanced_torques(np.asarray(design, dtype=np.float64))
+    worst = np.abs(after[:, 0])
+    for column in range(1, n_b):  # a column at a time: numpy reduces a short last axis slowly
+        np.maximum(worst, np.abs(after[:, column]), out=worst)
     # the first row within _TIE of the largest: rows that tie (a symmetric arm's mirrored
     # configurations) differ by rounding alone, which must not decide which one is shown
     point = int(np.argmax(worst >= worst.max() * (1.0 - _TIE)))
-    row = model.points[point]
+    row = model.point(point)
     angles, rates, accelerations = row[None, :n_b], row[None, n_b : 2 * n_b], row[None, 2 * n_b :]
     bare = unbalanced_design(model, np.asarray(design))
     before = model.joint_loads(bare, angles, rates, accelerations)[0, 0, :n_b]

@@ -623,6 +623,13 @@ class UrdfModel(BalancingModel):
         repeated = np.repeat(angles, len(self.states), axis=0)
         return np.hstack([repeated, np.tile(self.states, (len(angles), 1))])
 
+    def point(self, index: int) -> np.ndarray:
+        """Row ``index`` of ``points`` (3 n_b,), without building the table."""
+        grid, state = divmod(int(index), len(self.states))
+        position = np.unravel_index(grid, [len(g) for g in self.grids_deg])
+        angles = [g[i] for g, i in zip(self.grids_deg, position, strict=True)]
+        return np.concatenate([np.asarray(angles, dtype=np.float64), self.states[state]])
+
     def fixed_parameters(self) -> dict[str, float]:
         out = {"step_deg": self.step_deg, "payload_mass": self.payload_mass}
         if self.payload_mass_range is not None:
@@ -770,31 +777,45 @@ class UrdfModel(BalancingModel):
             out[:, n_b + b] = np.sqrt(np.maximum(squared.reshape(n, -1).max(axis=1), 0.0))
         return out
 
-    def _point_loads(self, q: np.ndarray) -> np.ndarray:
-        """Per-point torques and |forces| of design quantities q (n, D), (n, n_points, k),
-        computed in blocks of root-joint angles (temporaries of about _CHUNK_BYTES)."""
+    def balanced_torques(self, design: np.ndarray) -> np.ndarray:
+        """The balanced joints' torques of one design (n_variables,) at every point,
+        (n_points, n_balanced) in N m: the first columns of its loads, computed alone."""
+        designs = np.asarray(design, dtype=np.float64).reshape(1, self.n_variables)
+        n_b = len(self._joint_ids)
+        if self._criteria is None and self._payload_ends is None and self._spring_loads is None:
+            return self._point_loads(self.design_quantities(designs), torques_only=True)[0]
+        loads = self.evaluate(designs, return_loads=True).loads
+        assert loads is not None  # asked for
+        return loads[0, :, :n_b]
+
+    def _point_loads(self, q: np.ndarray, torques_only: bool = False) -> np.ndarray:
+        """Per-point torques and |forces| of design quantities q (n, D), (n, n_points, k)
+        (only the torques, k = n_balanced, with ``torques_only``), computed in blocks of
+        root-joint angles (temporaries of about _CHUNK_BYTES)."""
         n, n_b, n_states = len(q), len(self._joint_ids), len(self.states)
-        full = np.einsum("st,rtdo->rsdo", term_weights(self.states), self._terms)
-        full += self._k0[:, None]
+        kept = slice(0, n_b if torques_only else self._n_out)
+        full = np.einsum("st,rtdo->rsdo", term_weights(self.states), self._terms[..., kept])
+        full += self._k0[:, None, :, kept]
         inertial = np.einsum("nd,rsdo->nrso", q, full)[:, None]
-        g_c = np.einsum("nd,rdo->nro", q, self._gc)[:, None, :, None]
-        g_s = np.einsum("nd,rdo->nro", q, self._gs)[:, None, :, None]
+        g_c = np.einsum("nd,rdo->nro", q, self._gc[..., kept])[:, None, :, None]
+        g_s = np.einsum("nd,rdo->nro", q, self._gs[..., kept])[:, None, :, None]
         rest_shape = [len(g) for k, g in enumerate(self.grids_deg) if k != self._root]
         grid_shape = [len(g) for g in self.grids_deg]
-        out = np.empty((n, *grid_shape, n_states, self.n_objectives))
+        width = n_b if torques_only else self.n_objectives
+        out = np.empty((n, *grid_shape, n_states, width))
         root_first = np.moveaxis(out, 1 + self._root, 1)
         per_angle = 8 * 3 * inertial.size
         block = max(1, int(_CHUNK_BYTES // per_angle))
         for start in range(0, len(self._root_angles), block):
             angles = self._root_angles[start : start + block].reshape(1, -1, 1, 1, 1)
             loads = inertial + np.cos(angles) * g_c + np.sin(angles) * g_s
-            loads = loads.reshape(n, -1, *rest_shape, n_states, self._n_out)
+            loads = loads.reshape(n, -1, *rest_shape, n_states, kept.stop)
             target = root_first[:, start : start + block]
             target[..., :n_b] = loads[..., :n_b]
-            if self.reaction_forces:
+            if self.reaction_forces and not torques_only:
                 forces = loads[..., n_b:].reshape(*loads.shape[:-1], n_b, 3)
                 target[..., n_b:] = np.linalg.norm(forces, axis=-1)
-        return out.reshape(n, -1, self.n_objectives)
+        return out.reshape(n, -1, width)
 
     def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
         if self._criteria is not None:

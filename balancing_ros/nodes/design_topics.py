@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import time
+import weakref
 from collections.abc import Callable
 
 import numpy as np
@@ -58,6 +59,10 @@ class DesignTopics:
             JointState, "~/worst_configuration_unbalanced", DISPLAY_QOS
         )
         self._run: DesignRun | None = None
+        # the urdf model of each run model (building one can take a good part of a short run)
+        self._exports: weakref.WeakKeyDictionary[BalancingModel, UrdfModel | ExportError] = (
+            weakref.WeakKeyDictionary()
+        )
 
     def start(self, model: BalancingModel | None, period: float, density: float) -> None:
         """A run begins: show its designs when its model has a URDF."""
@@ -65,7 +70,7 @@ class DesignTopics:
         if model is None:
             return
         try:
-            urdf_model = export_model(model)
+            urdf_model = self._export(model)
         except ExportError:
             return
         except Exception as exc:  # a display never ends the run
@@ -77,6 +82,19 @@ class DesignTopics:
         """A report's best design (shown when it changed, at most one per period)."""
         if self._run is not None:
             self._run.best(np.asarray(design, dtype=np.float64))
+
+    def _export(self, model: BalancingModel) -> UrdfModel:
+        """``export_model(model)``, built once per model (its ExportError too)."""
+        known = self._exports.get(model)
+        if known is None:
+            try:
+                known = export_model(model)
+            except ExportError as exc:
+                known = exc
+            self._exports[model] = known
+        if isinstance(known, ExportError):
+            raise known
+        return known
 
     def finish(self) -> None:
         """The run ended: show its last best design if it was held back."""
