@@ -24,7 +24,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.optimize import linprog
 
 from balancing_ros.models.counterweight_basis import CounterweightBasis, strided
 
@@ -94,6 +93,8 @@ def solve(
     max_rounds: int = MAX_ROUNDS,
 ) -> LpSolution:
     """Minimise ``fitness`` over the designs of a static torque-only basis (see module)."""
+    from scipy.optimize import linprog  # imported when used (scipy.optimize is slow to import)
+
     if not basis.static or any(len(g) != 1 for g in basis.groups):
         raise ValueError("the linear programme needs static loads and torque objectives only")
     loads = basis.loads[:, [g[0] for g in basis.groups], :]  # (P, k, D)

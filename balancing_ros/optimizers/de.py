@@ -21,8 +21,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from scipy.optimize import NonlinearConstraint, differential_evolution
-from scipy.optimize import OptimizeResult as ScipyResult
 
 from balancing_ros.models.base import BalancingModel
 from balancing_ros.optimizers.problem import BudgetExhausted, Problem
@@ -121,6 +119,8 @@ class _Evaluations:
 
 def run(problem: Problem, settings: RunSettings, progress: Progress) -> OptimizeResult:
     """Run scipy's differential evolution (see the module docstring)."""
+    from scipy.optimize import NonlinearConstraint, differential_evolution  # when used
+
     o = settings.options
     n, m = settings.population_size, problem.n_variables
     init_seed, de_seed = np.random.SeedSequence(settings.seed).spawn(2)
@@ -134,7 +134,7 @@ def run(problem: Problem, settings: RunSettings, progress: Progress) -> Optimize
     init = problem.lower + fractions * (problem.upper - problem.lower)
     store = _Evaluations(problem, progress)
 
-    def callback(intermediate_result: ScipyResult) -> bool:
+    def callback(intermediate_result: Any) -> bool:
         fitness = store.keep(np.atleast_2d(intermediate_result.population))
         return progress.report(int(intermediate_result.nit), fitness)
 

@@ -50,7 +50,6 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from balancing_ros.models.base import BalancingModel
 from balancing_ros.optimizers import marquardt, tlbo
@@ -152,6 +151,8 @@ class _LeastSquares:
 
     def polish(self, u0: np.ndarray, tol: float, iterations: int) -> np.ndarray:
         """Run least_squares from u0; return its end point."""
+        from scipy.optimize import least_squares  # imported when used
+
         result = least_squares(
             self.fun,
             u0,

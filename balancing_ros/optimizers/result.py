@@ -5,8 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import IntEnum
 
+from typing import Any
+
 import numpy as np
-from scipy.optimize import OptimizeResult as _ScipyOptimizeResult
 
 
 class Status(IntEnum):
@@ -76,8 +77,10 @@ class ParetoFront:
     pick_values: np.ndarray
 
 
-class OptimizeResult(_ScipyOptimizeResult):  # type: ignore[misc]
-    """Result of ``balancing_ros.optimizers.minimize`` (a scipy ``OptimizeResult``).
+class OptimizeResult(dict[str, Any]):
+    """Result of ``balancing_ros.optimizers.minimize``: a dict whose keys are also attributes,
+    as scipy's ``OptimizeResult`` (defined here, since importing scipy.optimize costs a node's
+    start-up more than all of its other modules).
 
     x (n_variables,): best design evaluated (Deb's rules on the run's fitness); fun: its fitness;
     objectives (n_objectives,); violation: its total constraint violation (0 = feasible); nfev:
@@ -86,3 +89,27 @@ class OptimizeResult(_ScipyOptimizeResult):  # type: ignore[misc]
     success (a feasible design was found); front: ``ParetoFront`` for nsga2 on a
     multi-objective model, else None. Methods may add fields (documented in their module).
     """
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            return self[name]
+        except KeyError as exc:
+            raise AttributeError(name) from exc
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        self[name] = value
+
+    def __delattr__(self, name: str) -> None:
+        try:
+            del self[name]
+        except KeyError as exc:
+            raise AttributeError(name) from exc
+
+    def __dir__(self) -> list[str]:
+        return list(self.keys())
+
+    def __repr__(self) -> str:
+        if not self:
+            return f"{type(self).__name__}()"
+        width = max(map(len, self)) + 1
+        return "\n".join(f"{key.rjust(width)}: {value!r}" for key, value in self.items())

@@ -20,7 +20,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize as scipy_minimize
 
 from balancing_ros.models.base import BalancingModel
 from balancing_ros.optimizers.feasibility import deb_best
@@ -73,6 +72,8 @@ class _PenalisedObjective:
 def _run(
     problem: Problem, settings: RunSettings, progress: Progress, scipy_method: str
 ) -> OptimizeResult:
+    from scipy.optimize import minimize as scipy_minimize  # imported when used
+
     o = settings.options
     rng = np.random.default_rng(settings.seed)
     objective = _PenalisedObjective(problem, o["penalty"], o.get("gradient_step", 0.0))
