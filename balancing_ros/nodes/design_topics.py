@@ -2,7 +2,8 @@
 
 For a run whose model has a URDF (``export.balanced_urdf.export_model``), whenever the best
 design changes (at most one per ``feedback_period``, as the action feedback, and no sooner
-than COST_FACTOR times the last scene's computing time) and at the end (before the result):
+than COST_FACTOR times the last scene's computing time after the last scene, or after the run's
+start when a run of the same model timed one before) and at the end (before the result):
 
 - ``~/best_design_markers`` (visualization_msgs/MarkerArray): a DELETEALL, then the
   counterweights as spheres sized by mass at ``counterweight_density`` (namespace
@@ -45,7 +46,7 @@ from balancing_ros.nodes.qos import DISPLAY_QOS
 SPHERE_COLOUR = (0.55, 0.57, 0.6, 1.0)  # steel grey
 SPRING_COLOUR = (0.95, 0.55, 0.1, 1.0)
 SPRING_WIDTH = 0.01  # m
-COST_FACTOR = 9.0  # a scene waits at least this many times its computing time after the last
+COST_FACTOR = 49.0  # a scene waits at least this many times its computing time after the last
 
 
 class DesignTopics:
@@ -63,6 +64,7 @@ class DesignTopics:
         self._exports: weakref.WeakKeyDictionary[BalancingModel, UrdfModel | ExportError] = (
             weakref.WeakKeyDictionary()
         )
+        self._costs: weakref.WeakKeyDictionary[UrdfModel, float] = weakref.WeakKeyDictionary()
 
     def start(self, model: BalancingModel | None, period: float, density: float) -> None:
         """A run begins: show its designs when its model has a URDF."""
@@ -76,7 +78,8 @@ class DesignTopics:
         except Exception as exc:  # a display never ends the run
             self.warn(f"cannot show the run's designs: {type(exc).__name__}: {exc}")
             return
-        self._run = DesignRun(self, model, urdf_model, period, density)
+        cost = self._costs.get(urdf_model)
+        self._run = DesignRun(self, model, urdf_model, period, density, expected_cost=cost)
 
     def best(self, design: object) -> None:
         """A report's best design (shown when it changed, at most one per period)."""
@@ -100,6 +103,8 @@ class DesignTopics:
         """The run ended: show its last best design if it was held back."""
         if self._run is not None:
             self._run.flush()
+            if self._run.cost is not None:
+                self._costs[self._run.urdf_model] = self._run.cost
             self._run = None
 
     def publish(self, scene: DesignScene) -> None:
@@ -126,7 +131,9 @@ class DesignRun:
 
     A scene goes out at most once per ``period`` and, as it costs a full load evaluation, no
     sooner than COST_FACTOR times its own computing time after the last (so on a fine grid
-    the displays take at most about a tenth of the run's time).
+    the displays take about 2% of the run's time, and its last scene); with ``expected_cost``
+    (the scene's time in the last run of the model) the first one waits as long after the
+    start.
     """
 
     def __init__(
@@ -137,12 +144,14 @@ class DesignRun:
         period: float,
         density: float,
         clock: Callable[[], float] = time.monotonic,
+        expected_cost: float | None = None,
     ) -> None:
         self.topics, self.model, self.urdf_model = topics, model, urdf_model
         self.period, self.density, self.clock = period, density, clock
         self.last: np.ndarray | None = None
         self.held: np.ndarray | None = None
-        self.next = 0.0
+        self.cost = expected_cost  # s: the last scene's computing time
+        self.next = 0.0 if expected_cost is None else clock() + COST_FACTOR * expected_cost
 
     def best(self, design: np.ndarray) -> None:
         if self.last is not None and np.array_equal(design, self.last):
@@ -167,7 +176,8 @@ class DesignRun:
             return
         finally:
             now = self.clock()
-            self.next = now + max(self.period, COST_FACTOR * (now - began))
+            self.cost = now - began
+            self.next = now + max(self.period, COST_FACTOR * self.cost)
         self.topics.publish(scene)
 
 
