@@ -243,3 +243,19 @@ def test_a_node_that_runs_no_optimisation_loads_no_optimiser(node: str) -> None:
             seen.add(name)
             todo += sorted(graph[name])
     assert not {n for n in seen if n.startswith("balancing_ros.optimizers")}, sorted(seen)
+
+
+SLOW_TO_IMPORT = {"scipy.optimize", "scipy.sparse", "scipy.spatial", "scipy.stats", "pymoo"}
+"""Packages that cost a node's start-up more than its own modules: imported where they are used
+(``optimizers.pymoo_run``, which only a running method imports, may import pymoo at its top)."""
+
+
+def test_no_module_imports_a_slow_package_at_its_top() -> None:
+    table = modules()
+    eager = {
+        name: sorted(eager_imports(path, SLOW_TO_IMPORT))
+        for name, path in table.items()
+        if name != "balancing_ros.optimizers.pymoo_run"
+    }
+    assert {name: found for name, found in eager.items() if found} == {}
+    assert eager_imports(table["balancing_ros.optimizers.pymoo_run"], SLOW_TO_IMPORT) == {"pymoo"}

@@ -10,8 +10,8 @@ from balancing_ros.models import get_model
 from balancing_ros.optimizers import minimize
 from balancing_ros.optimizers.archive import ParetoArchive
 from balancing_ros.optimizers.nsga2 import REFERENCE_POINTS, hypervolume
-from balancing_ros.optimizers.pareto import BoundarySnap
 from balancing_ros.optimizers.problem import Problem, Scalarisation
+from balancing_ros.optimizers.pymoo_run import BoundarySnap
 
 
 def brute_front(f: np.ndarray) -> np.ndarray:

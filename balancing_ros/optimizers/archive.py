@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from pymoo.util.nds.non_dominated_sorting import find_non_dominated
 
 _PAIRS_PER_CHUNK = 2_000_000  # (candidate, member) pairs compared at once
 
@@ -38,6 +37,8 @@ class ParetoArchive:
         x, f = designs[keep], objectives[keep]
         if len(f) == 0:
             return
+        from pymoo.util.nds.non_dominated_sorting import find_non_dominated  # when used
+
         _, first = np.unique(f, axis=0, return_index=True)
         first.sort()
         front = first[np.sort(find_non_dominated(f[first]))]

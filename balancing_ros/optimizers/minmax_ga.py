@@ -24,16 +24,11 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from pymoo.algorithms.soo.nonconvex.ga import GA, comp_by_cv_and_fitness
-from pymoo.operators.crossover.pntx import TwoPointCrossover
-from pymoo.operators.mutation.pm import PM
-from pymoo.operators.sampling.rnd import FloatRandomSampling
-from pymoo.operators.selection.tournament import TournamentSelection
 
 from balancing_ros.models.base import BalancingModel
 from balancing_ros.optimizers.problem import Problem
 from balancing_ros.optimizers.progress import Progress
-from balancing_ros.optimizers.pymoo_support import PymooAdapter, pymoo_memory, run_pymoo
+from balancing_ros.optimizers.pymoo_support import pymoo_memory
 from balancing_ros.optimizers.result import OptimizeResult, Status
 from balancing_ros.optimizers.settings import MethodSpec, RunSettings, RunShape, as_bool, as_float
 
@@ -41,8 +36,14 @@ from balancing_ros.optimizers.settings import MethodSpec, RunSettings, RunShape,
 SWEEP_PROBABILITIES = tuple(round(0.1 * i, 1) for i in range(1, 10))
 
 
-def make_ga(population_size: int, crossover_probability: float, mutation_probability: float) -> GA:
-    """The paper's GA with the given probabilities (see the module docstring)."""
+def make_ga(population_size: int, crossover_probability: float, mutation_probability: float) -> Any:
+    """The paper's GA (a pymoo ``GA``) with the given probabilities (see the module docstring)."""
+    from pymoo.algorithms.soo.nonconvex.ga import GA, comp_by_cv_and_fitness
+    from pymoo.operators.crossover.pntx import TwoPointCrossover
+    from pymoo.operators.mutation.pm import PM
+    from pymoo.operators.sampling.rnd import FloatRandomSampling
+    from pymoo.operators.selection.tournament import TournamentSelection
+
     return GA(
         pop_size=population_size,
         sampling=FloatRandomSampling(),
@@ -55,6 +56,8 @@ def make_ga(population_size: int, crossover_probability: float, mutation_probabi
 
 def run(problem: Problem, settings: RunSettings, progress: Progress) -> OptimizeResult:
     """Run the GA once, or the 81-run sweep (see the module docstring)."""
+    from balancing_ros.optimizers.pymoo_run import PymooAdapter, run_pymoo
+
     o = settings.options
     if o["sweep"]:
         grid = [(pc, pm) for pc in SWEEP_PROBABILITIES for pm in SWEEP_PROBABILITIES]

@@ -22,15 +22,13 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from pymoo.algorithms.moo.nsga2 import NSGA2
-from pymoo.indicators.hv import HV
 
 from balancing_ros.models.base import BalancingModel
 from balancing_ros.models.registry import REGISTRY, published_front_weights, reference_points
 from balancing_ros.optimizers import minmax
 from balancing_ros.optimizers.problem import Problem
 from balancing_ros.optimizers.progress import Progress
-from balancing_ros.optimizers.pymoo_support import PymooAdapter, pymoo_memory, run_pymoo
+from balancing_ros.optimizers.pymoo_support import pymoo_memory
 from balancing_ros.optimizers.result import OptimizeResult, ParetoFront, Status
 from balancing_ros.optimizers.scalarisation import Scalarisation
 from balancing_ros.optimizers.settings import MethodSpec, RunSettings, RunShape
@@ -54,6 +52,8 @@ def default_pick_weights(model: BalancingModel, run_weights: np.ndarray) -> np.n
 
 def hypervolume(objectives: np.ndarray, reference: np.ndarray) -> float:
     """Hypervolume of objectives (p, k) / reference (k,) against (1, ..., 1); 0 for no points."""
+    from pymoo.indicators.hv import HV  # imported when used
+
     if len(objectives) == 0:
         return 0.0
     scaled = np.asarray(objectives, dtype=np.float64) / reference
@@ -86,6 +86,10 @@ def pareto_front(
 
 def run(problem: Problem, settings: RunSettings, progress: Progress) -> OptimizeResult:
     """Run pymoo's NSGA-II (see the module docstring)."""
+    from pymoo.algorithms.moo.nsga2 import NSGA2
+
+    from balancing_ros.optimizers.pymoo_run import PymooAdapter, run_pymoo
+
     multi = problem.n_objectives > 1
     adapter = PymooAdapter(problem, multi_objective=multi)
     algorithm = NSGA2(pop_size=settings.population_size)

@@ -8,7 +8,7 @@ NSGA-II (pymoo, as ``nsga2``: SBX, polynomial mutation, rank and crowding surviv
   hypervolume and per weight vector picks as for ``nsga2`` (options ``reference_point``,
   ``pick_weights``). The final population holds only a small part of it (on the second seed's
   arm at 10,000 evaluations the archive has about 2,700 designs);
-- a boundary repair (``BoundarySnap``): every variable of every new design (the initial
+- a boundary repair (``pymoo_run.BoundarySnap``): every variable of every new design (the initial
   population and each generation's offspring) that lies within ``snap_distance`` of a bound,
   in the unit cube, is set to that bound with probability ``snap_probability``. SBX and
   polynomial mutation reach a bound only asymptotically, and on the second seed's arm the
@@ -48,46 +48,22 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-from pymoo.algorithms.moo.nsga2 import NSGA2
-from pymoo.core.problem import Problem as PymooProblem
-from pymoo.core.repair import Repair
-
 from balancing_ros.models.base import BalancingModel
 from balancing_ros.optimizers import nsga2
 from balancing_ros.optimizers.archive import ParetoArchive, archive_memory
 from balancing_ros.optimizers.problem import Problem
 from balancing_ros.optimizers.progress import Progress
-from balancing_ros.optimizers.pymoo_support import PymooAdapter, pymoo_memory, run_pymoo
+from balancing_ros.optimizers.pymoo_support import pymoo_memory
 from balancing_ros.optimizers.result import OptimizeResult, Status
 from balancing_ros.optimizers.settings import MethodSpec, RunSettings, RunShape, as_float
 
 
-class BoundarySnap(Repair):  # type: ignore[misc]
-    """Sets each variable of designs X (n, n_variables) that lies within ``distance`` of a bound
-    (as a fraction of its range) to that bound with probability ``probability``."""
-
-    def __init__(self, distance: float, probability: float) -> None:
-        super().__init__()
-        self.distance = distance
-        self.probability = probability
-
-    def _do(
-        self,
-        problem: PymooProblem,
-        X: np.ndarray,
-        random_state: np.random.Generator,
-        **kwargs: object,
-    ) -> np.ndarray:
-        lower, upper = problem.xl, problem.xu
-        unit = (X - lower) / np.where(upper > lower, upper - lower, 1.0)
-        hit = random_state.random(X.shape) < self.probability
-        X = np.where(hit & (unit < self.distance), lower, X)
-        return np.where(hit & (unit > 1.0 - self.distance), upper, X)
-
-
 def run(problem: Problem, settings: RunSettings, progress: Progress) -> OptimizeResult:
     """Run NSGA-II with the archive and the boundary repair (see the module docstring)."""
+    from pymoo.algorithms.moo.nsga2 import NSGA2
+
+    from balancing_ros.optimizers.pymoo_run import BoundarySnap, PymooAdapter, run_pymoo
+
     multi = problem.n_objectives > 1
     if multi:
         problem.archive = ParetoArchive(problem.n_variables, problem.n_objectives)

@@ -8,18 +8,20 @@ from __future__ import annotations
 
 from typing import Any
 
-from pymoo.algorithms.soo.nonconvex.ga import GA
-
 from balancing_ros.models.base import BalancingModel
 from balancing_ros.optimizers.problem import Problem
 from balancing_ros.optimizers.progress import Progress
-from balancing_ros.optimizers.pymoo_support import PymooAdapter, pymoo_memory, run_pymoo
+from balancing_ros.optimizers.pymoo_support import pymoo_memory
 from balancing_ros.optimizers.result import OptimizeResult, Status
 from balancing_ros.optimizers.settings import MethodSpec, RunSettings, RunShape, as_bool
 
 
 def run(problem: Problem, settings: RunSettings, progress: Progress) -> OptimizeResult:
     """Run pymoo's GA on the problem's fitness."""
+    from pymoo.algorithms.soo.nonconvex.ga import GA
+
+    from balancing_ros.optimizers.pymoo_run import PymooAdapter, run_pymoo
+
     algorithm = GA(
         pop_size=settings.population_size,
         eliminate_duplicates=settings.options["eliminate_duplicates"],

@@ -16,9 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import clarabel
 import numpy as np
-from scipy import sparse
 
 from balancing_ros.models.counterweight_basis import CounterweightBasis, strided
 from balancing_ros.optimizers.counterweight_lp import (
@@ -59,6 +57,9 @@ def solve(
     max_rounds: int = MAX_ROUNDS,
 ) -> Relaxation:
     """Minimise the relaxed fitness over the relaxed designs (see the module)."""
+    import clarabel  # imported when used, as scipy.sparse (slow to import)
+    from scipy import sparse
+
     loads = basis.loads
     n_points, _, d = loads.shape
     k, c = len(basis.groups), basis.n_counterweights
@@ -194,6 +195,8 @@ def _linear_rows(
 
 def _hull_cones(c: int, n: int) -> tuple[np.ndarray, np.ndarray, list[object]]:
     """v^2 <= u w per counterweight: (u + w, 2 v, u - w) in the second-order cone."""
+    import clarabel
+
     rows = []
     for j in range(c):
         u, v, w = j, c + j, 2 * c + j
