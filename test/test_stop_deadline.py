@@ -14,6 +14,8 @@ from balancing_dev.processes import marked_env
 from balancing_dev.ros_env import reserve_domain
 from balancing_ros.nodes.stop_deadline import FORCED_EXIT, LEAVE_TIME, TAIL_TIME
 
+pytestmark = pytest.mark.processes
+
 # A node process whose executor or teardown misbehaves as the argument says; it prints "ready"
 # once it spins.
 NODE = """
