@@ -61,6 +61,15 @@ def assert_shows(got: dict[str, list], scene, masses: np.ndarray) -> None:
     assert list(unbalanced.effort) == pytest.approx(scene.worst.unbalanced.tolist(), rel=1e-9)
 
 
+def shows(got: dict[str, list], scene, masses: np.ndarray) -> bool:
+    """Whether ``assert_shows`` holds now."""
+    try:
+        assert_shows(got, scene, masses)
+    except (AssertionError, IndexError):
+        return False
+    return True
+
+
 def test_a_urdf_run_shows_its_best_design_in_its_bag_and_replay(processes, make_node, tmp_path):
     folder = tmp_path / "bags"
     folder.mkdir()
@@ -76,7 +85,9 @@ def test_a_urdf_run_shows_its_best_design_in_its_bag_and_replay(processes, make_
     design = np.array(result.best_parameters)
     scene = design_scene(model, export_model(model), design)
     masses = design[2:]
-    assert spin_until(node, lambda: all(live.values()), 10.0)
+    # the last scene went out before the result, on other topics: on a loaded machine it can
+    # arrive after the result, so wait until it has (or 10 s), then check it
+    spin_until(node, lambda: shows(live, scene, masses), 10.0)
     assert_shows(live, scene, masses)
 
     bag = folder / safe_name(result.run_id)
@@ -103,5 +114,5 @@ def test_a_urdf_run_shows_its_best_design_in_its_bag_and_replay(processes, make_
     )
     assert spin_until(listener, lambda: proc.poll() is not None, 90.0)
     assert proc.returncode == 0
-    assert spin_until(listener, lambda: all(replayed.values()), 10.0)
+    spin_until(listener, lambda: shows(replayed, scene, masses), 10.0)
     assert_shows(replayed, scene, masses)
