@@ -28,6 +28,7 @@ import math
 import time
 import weakref
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -36,12 +37,14 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
-from balancing_ros.export.balanced_urdf import ExportError, export_model
-from balancing_ros.export.scene import DesignScene, design_scene
-from balancing_ros.export.torques import WorstConfiguration
 from balancing_ros.models import BalancingModel
-from balancing_ros.models.urdf import UrdfModel
 from balancing_ros.nodes.qos import DISPLAY_QOS
+
+if TYPE_CHECKING:  # the export modules (pinocchio, the URDF tools) are imported by a run
+    from balancing_ros.export.balanced_urdf import ExportError
+    from balancing_ros.export.scene import DesignScene
+    from balancing_ros.export.torques import WorstConfiguration
+    from balancing_ros.models.urdf import UrdfModel
 
 SPHERE_COLOUR = (0.55, 0.57, 0.6, 1.0)  # steel grey
 SPRING_COLOUR = (0.95, 0.55, 0.1, 1.0)
@@ -68,6 +71,8 @@ class DesignTopics:
 
     def start(self, model: BalancingModel | None, period: float, density: float) -> None:
         """A run begins: show its designs when its model has a URDF."""
+        from balancing_ros.export.balanced_urdf import ExportError
+
         self._run = None
         if model is None:
             return
@@ -88,6 +93,8 @@ class DesignTopics:
 
     def _export(self, model: BalancingModel) -> UrdfModel:
         """``export_model(model)``, built once per model (its ExportError too)."""
+        from balancing_ros.export.balanced_urdf import ExportError, export_model
+
         known = self._exports.get(model)
         if known is None:
             try:
@@ -168,6 +175,8 @@ class DesignRun:
 
     def show(self, design: np.ndarray) -> None:
         self.held = None
+        from balancing_ros.export.scene import design_scene
+
         began = self.clock()
         try:
             scene = design_scene(self.model, self.urdf_model, design, self.density)
