@@ -1,5 +1,6 @@
 """A stop that native code would hang still ends in time (balancing_ros/nodes/stop_deadline.py):
-a spin loop stuck in a wait is woken, then ended; a teardown that hangs is ended."""
+a spin loop stuck in a wait is woken, then ended; a teardown that hangs is ended; a callback at
+work is waited for."""
 
 from __future__ import annotations
 
@@ -28,12 +29,8 @@ how = sys.argv[1]
 ready = threading.Event()
 
 class StuckExecutor(SingleThreadedExecutor):
-    '''spin_once waits, with no timeout, for a wake (or for good).'''
-    woken = threading.Event()
-    def wake(self):
-        if how == "wait_for_a_wake":
-            self.woken.set()
-        super().wake()
+    '''spin_once waits in rclpy's wait without a timeout (what rclpy's own signal handling
+    could leave it in), until a wake; or for good.'''
     def spin_once(self, timeout_sec=None):
         if not ready.is_set():
             ready.set()
@@ -41,7 +38,20 @@ class StuckExecutor(SingleThreadedExecutor):
         if how == "stuck_for_good":
             while True:
                 time.sleep(1.0)
-        self.woken.wait()
+        super().spin_once(timeout_sec=None)
+
+class BusyNode(Node):
+    '''A timer callback that works for 3 s: a stop waits for it.'''
+    def __init__(self):
+        super().__init__("busy")
+        self.timer = self.create_timer(0.01, self.work)
+    def work(self):
+        self.destroy_timer(self.timer)
+        print("working", flush=True)
+        end = time.monotonic() + 3.0
+        while time.monotonic() < end:
+            sum(range(1000))
+        print("worked", flush=True)
 
 class HangingNode(Node):
     def __init__(self):
@@ -61,6 +71,8 @@ class Idle(SingleThreadedExecutor):
 
 if how == "hanging_teardown":
     sys.exit(run_node(HangingNode, executor_factory=Idle))
+if how == "busy_callback":
+    sys.exit(run_node(BusyNode, executor_factory=Idle))
 sys.exit(run_node(lambda: Node("stuck"), executor_factory=StuckExecutor))
 """
 
@@ -76,8 +88,11 @@ def stop_of(how: str) -> tuple[int, float, str]:
             text=True,
         )
         assert proc.stdout is not None
-        lines = [proc.stdout.readline()]
-        assert lines[0] == "ready\n", lines[0] + proc.stdout.read()
+        first = "working\n" if how == "busy_callback" else "ready\n"
+        line = proc.stdout.readline()
+        while line == "ready\n" and first != line:
+            line = proc.stdout.readline()
+        assert line == first, line + proc.stdout.read()
         time.sleep(0.2)
         sent = time.monotonic()
         proc.send_signal(signal.SIGINT)
@@ -109,3 +124,10 @@ def test_a_teardown_that_hangs_after_the_close_is_ended_within_the_tail_time() -
     assert code == FORCED_EXIT, out
     assert "closed" in out and "Timeout (" in out and "destroy_node" in out, out
     assert TAIL_TIME <= took < TAIL_TIME + 3.0, (took, out)
+
+
+def test_a_callback_at_work_when_the_signal_comes_is_waited_for_then_the_node_stops_in_order():
+    code, took, out = stop_of("busy_callback")
+    assert code == 0, out
+    assert "worked" in out and "did not leave" not in out, out
+    assert 2 * LEAVE_TIME < took < 3.0 + TAIL_TIME + 3.0, (took, out)

@@ -17,6 +17,7 @@ short by stop_deadline.StopDeadline.
 from __future__ import annotations
 
 import faulthandler
+import functools
 import os
 import sys
 from collections.abc import Callable, Sequence
@@ -97,6 +98,14 @@ def end_process(code: int) -> None:
     os._exit(code)
 
 
+def _wake(executor: Executor) -> None:
+    """Wake a spin loop from another thread for good: rclpy's wait goes on waiting after a wake
+    alone (nothing to do), but ends the spin with ExternalShutdownException once the context
+    is shut down, which the stop does first anyway."""
+    executor.wake()
+    rclpy.try_shutdown()
+
+
 def _run(
     stop: NodeStop,
     deadline: StopDeadline,
@@ -116,7 +125,7 @@ def _run(
     executor = None
     try:
         executor = executor_factory()
-        deadline.wake = executor.wake
+        deadline.wake = functools.partial(_wake, executor)
         node = make_node()
         executor.add_node(node)
         stop.starting = False

@@ -7,9 +7,10 @@ on the middleware's own threads. Should one of them hang, the node would ignore 
 
 - Python's C-level signal handler writes each signal's number to a wakeup descriptor the moment
   it comes, whatever the main thread is doing. A thread of ours reads it: when the main thread
-  has not left its spin loop ``LEAVE_TIME`` after a stop signal, the thread wakes the executor;
-  after as long again it prints every thread's stack and ends the process with code 1 (what the
-  node owed was not closed: the line says so).
+  has spent ``LEAVE_TIME`` in the executor's own code (its wait, not a callback: a long
+  evaluation or a bag being built is waited for) since a stop signal without leaving its spin
+  loop, the thread wakes the executor; after as long again it prints every thread's stack and
+  ends the process with code 1 (what the node owed was not closed: the line says so).
 - Once what the node owes is closed, the rest must end within ``TAIL_TIME``: faulthandler's
   watchdog (a native thread, which needs no interpreter lock) prints every thread's stack and
   ends the process with code 1 if it does not.
@@ -25,17 +26,41 @@ import sys
 import threading
 from collections.abc import Callable
 
+import rclpy
+
 from balancing_ros.cli.stop_signals import STOP_SIGNALS
 
 LEAVE_TIME = 0.5  # s: from a stop signal until the spin loop is left (then a wake, as long again)
+POLL = 0.05  # s: how often the deadline thread looks at the main thread
 TAIL_TIME = 1.0  # s: from "closed" until the process has ended
 FORCED_EXIT = 1  # the exit code of a stop that a deadline ended
+
+
+_RCLPY = os.path.dirname(rclpy.__file__)
+_RUNNER = os.path.join(os.path.dirname(__file__), "runner.py")
+
+
+def in_callback(thread_id: int | None) -> bool:
+    """Whether a thread runs code of its own (a callback) below its spin loop, rather than the
+    executor's wait or bookkeeping (rclpy's code alone between the loop and the innermost frame;
+    the loop: runner's ``_run``, or an executor's own ``spin_once`` override)."""
+    frame = sys._current_frames().get(thread_id) if thread_id is not None else None
+    while frame is not None:
+        code = frame.f_code
+        if not code.co_filename.startswith(_RCLPY):
+            loop = code.co_name == "spin_once" or (
+                code.co_name == "_run" and code.co_filename == _RUNNER
+            )
+            return not loop
+        frame = frame.f_back
+    return False
 
 
 class StopDeadline:
     """While entered, a stop signal starts the leave deadline; ``closed()`` starts the tail one.
 
-    ``wake`` is what wakes the spin loop (the executor's ``wake``), given once it exists.
+    ``wake`` is what wakes the spin loop for good (``runner``: the executor's wake and the
+    context's shutdown), given once it exists.
     Enter from the main thread (``signal.set_wakeup_fd`` requires it).
     """
 
@@ -75,12 +100,20 @@ class StopDeadline:
                 return
             if stops.intersection(received):
                 break
-        if self._left.wait(LEAVE_TIME):
-            return
-        if self.wake is not None:
-            with contextlib.suppress(Exception):
-                self.wake()
-        if self._left.wait(LEAVE_TIME):
+        waited = 0.0  # s the main thread spent in the executor's own code since the signal
+        woken = False
+        while not self._left.wait(POLL):
+            if in_callback(threading.main_thread().ident):
+                continue  # a callback at work (a long evaluation, a bag built) is no hang
+            waited += POLL
+            if waited >= LEAVE_TIME and not woken:
+                woken = True
+                if self.wake is not None:
+                    with contextlib.suppress(Exception):
+                        self.wake()
+            elif waited >= 2 * LEAVE_TIME:
+                break
+        else:
             return
         print(
             f"stop: the node did not leave its spin loop within {2 * LEAVE_TIME:g} s of the "
