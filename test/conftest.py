@@ -8,6 +8,8 @@ SIGHUP to pytest stops every process the run started (balancing_dev/session_clea
 
 from __future__ import annotations
 
+import contextlib
+import signal
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -21,6 +23,17 @@ from balancing_dev.processes import Processes, entry_point, marked_env, stop_and
 from balancing_dev.ros_env import node_factory, rclpy_context, reserve_domain  # noqa: E402
 
 pytest_plugins = ["balancing_dev.tiers", "balancing_dev.session_cleanup", "balancing_dev.hosts"]
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """The processes the tests start get SIGINT at its default, as from a terminal, also when
+    pytest itself was started in the background of a script (``make test &``), where the shell
+    ignores SIGINT and every process started from it would inherit that: a node started so
+    loses a SIGINT that comes before its first line runs (README, "stopping"), and the stop
+    tests would measure that instead of the node. (test_stops starts such a node on purpose.)"""
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        with contextlib.suppress(ValueError):  # not the main thread: nothing to change
+            signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture

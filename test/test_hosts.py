@@ -157,6 +157,10 @@ def test_hosts_that_cannot_be_made_skip_the_test_saying_why(monkeypatch) -> None
 OPTIMIZERS = ("/opt_b", "/opt_c")
 MODEL_NODE = "/balancing_model"
 SILENCE = "5"  # s: --silence-timeout of the fault tests
+# s: the flapping link's: DDS's repair after each reconnection kept the flapping host silent for
+# over 5 s beside two CPU burners, and its run was re-sent (the test is of a link that flaps
+# within the timeout; a re-sent run's first node can still finish it, README)
+FLAP_SILENCE = "20"
 EXAMPLE = Path(__file__).resolve().parent.parent / "config" / "campaign_example.yaml"
 
 
@@ -386,7 +390,7 @@ def test_a_flapping_link_mid_campaign(lab: Lab, nodes: LabNodes, tmp_path: Path)
     for flap in (False, True):
         out = tmp_path / ("flapping" if flap else "steady")
         start = time.monotonic()
-        campaign = campaign_on_d(lab, nodes, spec, out, "--silence-timeout", SILENCE)
+        campaign = campaign_on_d(lab, nodes, spec, out, "--silence-timeout", FLAP_SILENCE)
         if flap:
             line_of(out, r"^r\d+ -> /opt_b")
             flapping(lab.hosts["b"], 10.0)
