@@ -33,12 +33,13 @@ import numpy as np
 
 from balancing_dev.results_md import ROOT, write_section
 from balancing_dev.urdf_models import example_robot_urdf, puma_settings
+from balancing_dev.wrapped import TorqueAndMass
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from balancing_ros.models import get_model, puma560_table1
-from balancing_ros.models.base import BalancingModel, Evaluation
+from balancing_ros.models.base import Evaluation
 from balancing_ros.models.urdf import Counterweight
 from balancing_ros.optimizers import minimize, relaxation
 from balancing_ros.optimizers.counterweight_lp import Fitness, solve
@@ -84,34 +85,13 @@ def arms(step_deg: float) -> dict[str, dict[str, Any]]:
     }
 
 
-class TorqueAndMass(BalancingModel):
-    """The front's two objectives of a counterweight model: max torque (N m), added mass (kg)."""
+class CounterweightTorqueAndMass(TorqueAndMass):
+    """A counterweight model's front: its largest max torque, and its masses' sum (the second
+    half of its variables)."""
 
-    name = "torque_and_mass"
-    objective_names = ("max_torque_Nm", "added_mass_kg")
-    objective_units = ("N m", "kg")
-    load_names = ()
-
-    def __init__(self, model: Any) -> None:
-        self.inner = model
-        self.variable_names, self.units = model.variable_names, model.units
-        self.lower_bounds, self.upper_bounds = model.lower_bounds, model.upper_bounds
-
-    @property
-    def n_points(self) -> int:
-        return self.inner.n_points
-
-    def fixed_parameters(self) -> dict[str, float]:
-        return self.inner.fixed_parameters()
-
-    def fingerprint(self) -> dict[str, Any]:
-        return {"torque_and_mass": self.inner.fingerprint()}
-
-    def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
-        e = self.inner.evaluate_validated(designs)
+    def _pair(self, evaluation: Evaluation, designs: np.ndarray) -> np.ndarray:
         c = designs.shape[1] // 2
-        f = np.stack([e.objectives.max(axis=1), designs[:, c:].sum(axis=1)], axis=1)
-        return Evaluation(f, e.violations)
+        return np.stack([evaluation.objectives.max(axis=1), designs[:, c:].sum(axis=1)], axis=1)
 
 
 def max_torque(model: Any, designs: np.ndarray) -> np.ndarray:
@@ -200,7 +180,7 @@ def arm_study(name: str, settings: dict[str, Any], seeds: int, budgets: list[int
     reference = np.array([float(max_torque(model, np.zeros(4))[0]) * 1.01, total])
     exact_hv = curve_hypervolume(curve, reference)
     ratios, archive = [], None
-    both = TorqueAndMass(model)
+    both = CounterweightTorqueAndMass(model)
     for seed in range(seeds):
         result = minimize(
             both, "pareto", seed=seed, max_evaluations=10_000, ideal=[1.0, 1.0]

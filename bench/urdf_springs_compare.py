@@ -46,6 +46,7 @@ import matplotlib.pyplot as plt
 
 from balancing_dev.results_md import ROOT, write_section
 from balancing_dev.urdf_models import example_robot_urdf, puma_settings, ur5_springs
+from balancing_dev.wrapped import TorqueAndMass
 from balancing_ros.export.torques import unbalanced_design
 from balancing_ros.models.base import BalancingModel, Evaluation
 from balancing_ros.models.urdf import Counterweight, Spring, UrdfModel
@@ -124,34 +125,15 @@ def variant_settings(arm: dict[str, Any], variant: str) -> dict[str, Any]:
     return settings
 
 
-class MaxTorqueAndMass(BalancingModel):
-    """Two objectives of a urdf model with ``objectives: [torque, added_mass]``: the larger of
-    its joints' max torques (N m) and the added mass (kg)."""
+class MaxTorqueAndMass(TorqueAndMass):
+    """A urdf model with ``objectives: [torque, added_mass]``: the larger of its joints' max
+    torques (N m) and the added mass (kg)."""
 
     name = "max_torque_and_mass"
-    objective_names = ("max_torque_Nm", "added_mass_kg")
-    objective_units = ("N m", "kg")
-    load_names = ()
 
-    def __init__(self, model: UrdfModel) -> None:
-        self.inner = model
-        self.variable_names, self.units = model.variable_names, model.units
-        self.lower_bounds, self.upper_bounds = model.lower_bounds, model.upper_bounds
-
-    @property
-    def n_points(self) -> int:
-        return self.inner.n_points
-
-    def fixed_parameters(self) -> dict[str, float]:
-        return self.inner.fixed_parameters()
-
-    def fingerprint(self) -> dict[str, Any]:
-        return {"max_torque_and_mass": self.inner.fingerprint()}
-
-    def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
-        e = self.inner.evaluate_validated(designs)
-        f = np.stack([e.objectives[:, :-1].max(axis=1), e.objectives[:, -1]], axis=1)
-        return Evaluation(f, e.violations)
+    def _pair(self, evaluation: Evaluation, designs: np.ndarray) -> np.ndarray:
+        f = evaluation.objectives
+        return np.stack([f[:, :-1].max(axis=1), f[:, -1]], axis=1)
 
 
 def best_design(model: BalancingModel) -> np.ndarray:
