@@ -317,6 +317,7 @@ class PUMA560Model(BalancingModel):
         if not p.theta1_max_deg - p.theta1_min_deg < 360.0:
             raise ModelInputError("the theta1 range must span less than 360 degrees")
         self.step_deg, self.profile, self.variant = step, profile, variant
+        self._urdf_twin: BalancingModel | None = None  # urdf_equivalent, once built
         check_grid_size(
             (p.theta1_min_deg, p.theta2_min_deg), (p.theta1_max_deg, p.theta2_max_deg), step
         )
@@ -460,10 +461,13 @@ class PUMA560Model(BalancingModel):
 
     def urdf_equivalent(self) -> BalancingModel:
         """The ``urdf`` model on config/puma560_two_link.urdf with this model's designs and loads
-        (``models/puma560_urdf.py``); raises ModelInputError when no URDF gives them."""
+        (``models/puma560_urdf.py``), built once (it can take a good part of a short run);
+        raises ModelInputError when no URDF gives them."""
         from balancing_ros.models.puma560_urdf import urdf_model
 
-        return urdf_model(self)
+        if self._urdf_twin is None:
+            self._urdf_twin = urdf_model(self)
+        return self._urdf_twin
 
     def _evaluate(self, designs: np.ndarray, return_loads: bool) -> Evaluation:
         q = design_quantities(designs, self.params, self.variant)

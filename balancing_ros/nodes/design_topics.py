@@ -41,7 +41,6 @@ from balancing_ros.models import BalancingModel
 from balancing_ros.nodes.qos import DISPLAY_QOS
 
 if TYPE_CHECKING:  # the export modules (pinocchio, the URDF tools) are imported by a run
-    from balancing_ros.export.balanced_urdf import ExportError
     from balancing_ros.export.scene import DesignScene
     from balancing_ros.export.torques import WorstConfiguration
     from balancing_ros.models.urdf import UrdfModel
@@ -63,21 +62,17 @@ class DesignTopics:
             JointState, "~/worst_configuration_unbalanced", DISPLAY_QOS
         )
         self._run: DesignRun | None = None
-        # the urdf model of each run model (building one can take a good part of a short run)
-        self._exports: weakref.WeakKeyDictionary[BalancingModel, UrdfModel | ExportError] = (
-            weakref.WeakKeyDictionary()
-        )
         self._costs: weakref.WeakKeyDictionary[UrdfModel, float] = weakref.WeakKeyDictionary()
 
     def start(self, model: BalancingModel | None, period: float, density: float) -> None:
         """A run begins: show its designs when its model has a URDF."""
-        from balancing_ros.export.balanced_urdf import ExportError
+        from balancing_ros.export.balanced_urdf import ExportError, export_model
 
         self._run = None
         if model is None:
             return
         try:
-            urdf_model = self._export(model)
+            urdf_model = export_model(model)
         except ExportError:
             return
         except Exception as exc:  # a display never ends the run
@@ -90,21 +85,6 @@ class DesignTopics:
         """A report's best design (shown when it changed, at most one per period)."""
         if self._run is not None:
             self._run.best(np.asarray(design, dtype=np.float64))
-
-    def _export(self, model: BalancingModel) -> UrdfModel:
-        """``export_model(model)``, built once per model (its ExportError too)."""
-        from balancing_ros.export.balanced_urdf import ExportError, export_model
-
-        known = self._exports.get(model)
-        if known is None:
-            try:
-                known = export_model(model)
-            except ExportError as exc:
-                known = exc
-            self._exports[model] = known
-        if isinstance(known, ExportError):
-            raise known
-        return known
 
     def finish(self) -> None:
         """The run ended: show its last best design if it was held back."""
